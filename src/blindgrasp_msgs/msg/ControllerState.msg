@@ -1,0 +1,33 @@
+# State of the manipulation controller, published once per control cycle (333 Hz).
+# Task-frame vectors are (p_a x, y, z [m], gamma_a alpha, beta, gamma [rad]): the grasp centroid and
+# the XYZ Euler angles of the virtual frame R_pa, both in the palm frame.
+
+uint8 MODE_OFF = 0     # zero effort is commanded
+uint8 MODE_HOLD = 1    # reference frozen at the virtual frame seen when hold was entered
+uint8 MODE_TRACK = 2   # reference follows the last accepted SetReference request
+
+std_msgs/Header header             # stamp: time of the joint state the command was computed from
+string controller                  # "proposed" (Shaw-Cortez et al.) or "conventional" (Tahara et al. 2010)
+uint8 mode                         # one of MODE_*
+uint64 cycle                       # control cycles since start
+
+float64[6] x                       # virtual frame x = (p_a [m], gamma_a [rad])
+float64[6] x_dot                   # task-frame velocity dx/dt [m/s, rad/s]
+float64[6] x_initial               # x(0): virtual frame when the controller took the grasp [m, rad]
+float64[6] reference               # reference r(t) in force this cycle (ramped) [m, rad]
+float64[6] reference_goal          # end point of the reference ramp [m, rad]
+float64[6] error                   # e = x - r, angles wrapped to (-pi, pi] [m, rad]
+float64[6] error_rate              # de/dt [m/s, rad/s]
+float64[6] manipulation_wrench     # u_m: force [N] and moment [N m] on the virtual frame
+float64[6] integrator              # integral of e dt [m s, rad s]
+float64[6] tolerance               # per-axis set-point tolerance [m, rad]
+bool[6] in_tolerance               # |e_i| <= tolerance_i
+bool all_in_tolerance              # every axis in tolerance
+bool integrator_frozen             # integrator held (in tolerance, or anti-windup)
+bool dither_active                 # static-friction dither applied this cycle
+bool saturated                     # at least one joint torque was clipped this cycle
+uint8 saturated_joints             # number of joints clipped this cycle
+float64 internal_force_gain        # k_f [N/m]
+
+float64 loop_period                # time since the previous cycle [s]
+float64 compute_time               # time spent computing this cycle's command [s]

@@ -1,0 +1,298 @@
+"""Set-up, build and run environment of the blindgrasp colcon workspace (standard library only).
+
+Two ways to get ROS 2 Jazzy:
+
+* ``venv``: a virtual environment made from the pinned ``ros-jazzy-*`` wheels of the package index
+  (machines without ROS). The venv is itself the ament prefix underlay.
+* ``system``: ``/opt/ros/jazzy`` from apt (a lab PC). The venv is then made with
+  ``--system-site-packages`` and only the stack's non-ROS requirements are installed into it.
+
+``BLINDGRASP_ROS=venv|system`` overrides the automatic choice (system when
+``/opt/ros/jazzy/setup.bash`` exists).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SYSTEM_ROS = Path(os.environ.get("BLINDGRASP_SYSTEM_ROS", "/opt/ros/jazzy"))
+VENV = Path(os.environ.get("BLINDGRASP_VENV", str(ROOT / ".venv")))
+INSTALL = ROOT / "install"
+BUILD = ROOT / "build"
+LOG = ROOT / "log"
+REQ_ROS = ROOT / "requirements" / "ros-wheels.txt"
+REQ_STACK = ROOT / "requirements" / "stack.txt"
+CONSTRAINTS = ROOT / "requirements" / "constraints.txt"
+SETUP_STAMP = VENV / ".blindgrasp-setup.json"
+BUILD_STAMP = INSTALL / ".blindgrasp-build.json"
+# Bumped whenever the fix-up steps below change, so existing venvs get them.
+SETUP_LOGIC_VERSION = 3
+
+WHEEL_PYTHON_INCLUDE = "/opt/python/cp311-cp311/include/python3.11"
+WHEEL_NUMPY_INCLUDE = "/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"
+
+
+class WorkspaceError(RuntimeError):
+    """A set-up or build step failed; the message says which and why."""
+
+
+def log(message: str) -> None:
+    print(f"[blindgrasp] {message}", file=sys.stderr, flush=True)
+
+
+def ros_mode() -> str:
+    """Return ``"system"`` or ``"venv"``: where ROS 2 comes from."""
+    forced = os.environ.get("BLINDGRASP_ROS", "").strip().lower()
+    if forced in ("venv", "system"):
+        return forced
+    if forced:
+        raise WorkspaceError(f"BLINDGRASP_ROS must be 'venv' or 'system', not {forced!r}")
+    return "system" if (SYSTEM_ROS / "setup.bash").is_file() else "venv"
+
+
+def venv_python() -> Path:
+    return VENV / "bin" / "python"
+
+
+def _digest(paths: Sequence[Path], extra: str = "") -> str:
+    h = hashlib.sha256(extra.encode())
+    for path in paths:
+        h.update(str(path.relative_to(ROOT)).encode())
+        h.update(path.read_bytes() if path.exists() else b"<missing>")
+    return h.hexdigest()
+
+
+def _setup_digest(mode: str) -> str:
+    files = [REQ_STACK, CONSTRAINTS] + ([REQ_ROS] if mode == "venv" else [])
+    return _digest(files, f"{mode}:{SETUP_LOGIC_VERSION}:{sys.version}:{SYSTEM_ROS}")
+
+
+def _read_json(path: Path) -> dict[str, object]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+@contextmanager
+def _lock(name: str) -> Iterator[None]:
+    """Serialise set-up and builds between concurrent invocations (tests, parallel trials)."""
+    lock_dir = ROOT / ".blindgrasp-locks"
+    lock_dir.mkdir(exist_ok=True)
+    with open(lock_dir / name, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _run(cmd: Sequence[str], env: Mapping[str, str] | None = None, quiet: bool = False) -> None:
+    log("$ " + " ".join(shlex.quote(c) for c in cmd))
+    result = subprocess.run(
+        list(cmd),
+        env=dict(env) if env is not None else None,
+        cwd=ROOT,
+        stdout=subprocess.PIPE if quiet else None,
+        stderr=subprocess.STDOUT if quiet else None,
+        text=True,
+    )
+    if result.returncode != 0:
+        if quiet and result.stdout:
+            print(result.stdout[-8000:], file=sys.stderr)
+        raise WorkspaceError(f"command failed with exit code {result.returncode}: {cmd[0]} {cmd[1]}")
+
+
+def setup(force: bool = False) -> bool:
+    """Create or update the virtual environment; return True when something was done."""
+    mode = ros_mode()
+    digest = _setup_digest(mode)
+    if not force and _read_json(SETUP_STAMP).get("digest") == digest and venv_python().exists():
+        return False
+    with _lock("setup"):
+        if not force and _read_json(SETUP_STAMP).get("digest") == digest and venv_python().exists():
+            return False
+        if sys.version_info[:2] != (3, 11) and mode == "venv":
+            raise WorkspaceError(
+                f"the ros-jazzy wheels are built for CPython 3.11; this is {sys.version.split()[0]}."
+                " Run ./blindgrasp with python3.11."
+            )
+        started = time.monotonic()
+        log(f"setting up {VENV} (ROS from {'the ros-jazzy wheels' if mode == 'venv' else SYSTEM_ROS})")
+        if not venv_python().exists():
+            venv_args = [sys.executable, "-m", "venv"]
+            if mode == "system":
+                venv_args.append("--system-site-packages")
+            _run([*venv_args, str(VENV)])
+        pip = [str(venv_python()), "-m", "pip", "--disable-pip-version-check"]
+        env = _pip_env()
+        if mode == "venv":
+            reqs = ["-c", str(CONSTRAINTS), "-r", str(REQ_ROS), "-r", str(REQ_STACK)]
+        else:
+            reqs = ["-r", str(REQ_STACK)]  # numpy, rclpy and colcon come from apt
+        _run([*pip, "install", "--quiet", *reqs], env=env, quiet=True)
+        if mode == "venv":
+            rewritten = fix_wheel_cmake_paths()
+            log(f"rewrote the wheel builder's include paths in {rewritten} CMake files")
+        SETUP_STAMP.write_text(json.dumps({"digest": digest, "mode": mode, "seconds": time.monotonic() - started}))
+        log(f"set-up done in {time.monotonic() - started:.0f} s")
+        return True
+
+
+def _pip_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    env["PIP_NO_INPUT"] = "1"
+    return env
+
+
+def fix_wheel_cmake_paths() -> int:
+    """Fix 2 of toolchain.md: point exported CMake files at this interpreter's headers."""
+    probe = subprocess.run(
+        [str(venv_python()), "-c", "import sysconfig, numpy; print(sysconfig.get_paths()['include']); print(numpy.get_include())"],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**_pip_env(), "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"},
+    )
+    python_include, numpy_include = probe.stdout.split()
+    count = 0
+    for path in (VENV / "share").glob("*/cmake/*.cmake"):
+        text = path.read_text()
+        if WHEEL_PYTHON_INCLUDE in text or WHEEL_NUMPY_INCLUDE in text:
+            path.write_text(text.replace(WHEEL_NUMPY_INCLUDE, numpy_include).replace(WHEEL_PYTHON_INCLUDE, python_include))
+            count += 1
+    return count
+
+
+def _prepend(env: dict[str, str], key: str, *paths: Path | str) -> None:
+    parts = [str(p) for p in paths] + [p for p in env.get(key, "").split(os.pathsep) if p]
+    seen: list[str] = []
+    for part in parts:
+        if part not in seen:
+            seen.append(part)
+    env[key] = os.pathsep.join(seen)
+
+
+def _system_ros_env(base: Mapping[str, str]) -> dict[str, str]:
+    script = f"set +u; source {shlex.quote(str(SYSTEM_ROS / 'setup.bash'))} >/dev/null 2>&1; env -0"
+    out = subprocess.run(["bash", "-c", script], env=dict(base), capture_output=True, check=True).stdout
+    return dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
+
+
+def runtime_env(base: Mapping[str, str] | None = None, with_workspace: bool = True) -> dict[str, str]:
+    """Environment for ROS processes: ROS underlay, the venv, and the built workspace overlay.
+
+    Computed directly rather than by sourcing install/setup.bash, which does not add the venv to
+    AMENT_PREFIX_PATH (fix 1 of toolchain.md) and is not ``set -u`` safe.
+    """
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault("MPLBACKEND", "Agg")
+    mode = ros_mode()
+    if mode == "system":
+        env = _system_ros_env(env)
+    pyver = f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    site = VENV / "lib" / pyver / "site-packages"
+    env["VIRTUAL_ENV"] = str(VENV)
+    _prepend(env, "PATH", VENV / "bin")
+    if mode == "venv":
+        _prepend(env, "AMENT_PREFIX_PATH", VENV)
+        _prepend(env, "CMAKE_PREFIX_PATH", VENV)
+        libs = [VENV / "lib", *sorted(site.glob("ros_*.libs"))]
+        _prepend(env, "LD_LIBRARY_PATH", *libs)
+        # The wheels' .pth would re-exec every Python once to set LD_LIBRARY_PATH: done here.
+        env["_ROS_WHEELS_BOOTSTRAP_COMPLETE"] = "1"
+    if with_workspace and INSTALL.is_dir():
+        for prefix in sorted(p for p in INSTALL.iterdir() if (p / "share" / p.name / "package.xml").exists()):
+            _prepend(env, "AMENT_PREFIX_PATH", prefix)
+            _prepend(env, "CMAKE_PREFIX_PATH", prefix)
+            if (prefix / "lib").is_dir():
+                _prepend(env, "LD_LIBRARY_PATH", prefix / "lib")
+            for pkg_site in (prefix / "lib").glob("python*/site-packages"):
+                _prepend(env, "PYTHONPATH", pkg_site)
+    return env
+
+
+def _build_inputs() -> list[Path]:
+    """Files whose change needs a colcon build (Python sources are symlink-installed)."""
+    inputs = []
+    for path in sorted((ROOT / "src").rglob("*")):
+        if not path.is_file() or "__pycache__" in path.parts or path.suffix in (".pyc",):
+            continue
+        rel = path.relative_to(ROOT / "src")
+        # Python modules inside a package need no rebuild; setup.py and launch/config files do.
+        if path.suffix == ".py" and path.name != "setup.py" and "launch" not in rel.parts:
+            continue
+        inputs.append(path)
+    return inputs
+
+
+def build_needed() -> bool:
+    stamp = _read_json(BUILD_STAMP)
+    return stamp.get("digest") != _digest(_build_inputs(), ros_mode()) or not INSTALL.is_dir()
+
+
+def build(extra_args: Sequence[str] = (), force: bool = False) -> bool:
+    """Run colcon build when an input changed (or always with ``force``)."""
+    setup()
+    if not force and not extra_args and not build_needed():
+        return False
+    with _lock("build"):
+        if not force and not extra_args and not build_needed():
+            return False
+        started = time.monotonic()
+        digest = _digest(_build_inputs(), ros_mode())
+        env = runtime_env(with_workspace=False)
+        cmd = [
+            str(VENV / "bin" / "colcon"),
+            "--log-base", str(LOG),
+            "build",
+            "--base-paths", str(ROOT / "src"),
+            "--build-base", str(BUILD),
+            "--install-base", str(INSTALL),
+            "--symlink-install",
+            "--event-handlers", "console_direct-", "console_cohesion-", "status-", "summary+",
+            "--metas", str(ROOT / "colcon.meta"),
+            *extra_args,
+        ]
+        _run(cmd, env=env, quiet=True)
+        INSTALL.mkdir(exist_ok=True)
+        BUILD_STAMP.write_text(json.dumps({"digest": digest, "seconds": time.monotonic() - started}))
+        log(f"colcon build done in {time.monotonic() - started:.0f} s")
+        return True
+
+
+def executable(package: str, name: str) -> Path:
+    """Path of a package's console script, where ``ros2 run`` finds it (lib/<package>/<name>)."""
+    path = INSTALL / package / "lib" / package / name
+    if not path.exists():
+        available = sorted(p.name for p in (INSTALL / package / "lib" / package).glob("*")) if (INSTALL / package).exists() else []
+        if not (INSTALL / package).exists():
+            packages = sorted(p.name for p in INSTALL.iterdir() if p.is_dir()) if INSTALL.is_dir() else []
+            raise WorkspaceError(f"no package {package!r} in the workspace; packages: {', '.join(packages)}")
+        raise WorkspaceError(f"package {package!r} has no executable {name!r}; executables: {', '.join(available)}")
+    return path
+
+
+def python_include() -> str:
+    return sysconfig.get_paths()["include"]
+
+
+def which(name: str) -> str | None:
+    return shutil.which(name)
