@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Sequence
 
@@ -41,7 +40,8 @@ def _ready() -> None:
 def cmd_setup(args: argparse.Namespace) -> int:
     started = time.monotonic()
     changed = workspace.setup(force=args.force)
-    log(f"setup {'done' if changed else 'up to date'} ({time.monotonic() - started:.1f} s, ROS from {workspace.ros_mode()})")
+    state = "done" if changed else "up to date"
+    log(f"setup {state} ({time.monotonic() - started:.1f} s, ROS from {workspace.ros_mode()})")
     return 0
 
 

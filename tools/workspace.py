@@ -103,7 +103,7 @@ def _lock(name: str) -> Iterator[None]:
 
 def _run(cmd: Sequence[str], env: Mapping[str, str] | None = None, quiet: bool = False) -> None:
     log("$ " + " ".join(shlex.quote(c) for c in cmd))
-    result = subprocess.run(
+    result = subprocess.run(  # noqa: PLW1510 - the exit code is checked below
         list(cmd),
         env=dict(env) if env is not None else None,
         cwd=ROOT,
@@ -163,7 +163,11 @@ def _pip_env() -> dict[str, str]:
 def fix_wheel_cmake_paths() -> int:
     """Fix 2 of toolchain.md: point exported CMake files at this interpreter's headers."""
     probe = subprocess.run(
-        [str(venv_python()), "-c", "import sysconfig, numpy; print(sysconfig.get_paths()['include']); print(numpy.get_include())"],
+        [
+            str(venv_python()),
+            "-c",
+            "import sysconfig, numpy; print(sysconfig.get_paths()['include']); print(numpy.get_include())",
+        ],
         check=True,
         capture_output=True,
         text=True,
@@ -174,7 +178,9 @@ def fix_wheel_cmake_paths() -> int:
     for path in (VENV / "share").glob("*/cmake/*.cmake"):
         text = path.read_text()
         if WHEEL_PYTHON_INCLUDE in text or WHEEL_NUMPY_INCLUDE in text:
-            path.write_text(text.replace(WHEEL_NUMPY_INCLUDE, numpy_include).replace(WHEEL_PYTHON_INCLUDE, python_include))
+            path.write_text(
+                text.replace(WHEEL_NUMPY_INCLUDE, numpy_include).replace(WHEEL_PYTHON_INCLUDE, python_include)
+            )
             count += 1
     return count
 
@@ -219,14 +225,30 @@ def runtime_env(base: Mapping[str, str] | None = None, with_workspace: bool = Tr
         # The wheels' .pth would re-exec every Python once to set LD_LIBRARY_PATH: done here.
         env["_ROS_WHEELS_BOOTSTRAP_COMPLETE"] = "1"
     if with_workspace and INSTALL.is_dir():
-        for prefix in sorted(p for p in INSTALL.iterdir() if (p / "share" / p.name / "package.xml").exists()):
-            _prepend(env, "AMENT_PREFIX_PATH", prefix)
-            _prepend(env, "CMAKE_PREFIX_PATH", prefix)
-            if (prefix / "lib").is_dir():
-                _prepend(env, "LD_LIBRARY_PATH", prefix / "lib")
-            for pkg_site in (prefix / "lib").glob("python*/site-packages"):
-                _prepend(env, "PYTHONPATH", pkg_site)
+        for prefix in sorted(p for p in INSTALL.iterdir() if (p / "share" / p.name / "package.dsv").exists()):
+            _apply_dsv(env, prefix, prefix / "share" / prefix.name / "package.dsv")
     return env
+
+
+def _apply_dsv(env: dict[str, str], prefix: Path, dsv: Path) -> None:
+    """Apply a colcon environment hook file (the machine-readable twin of the .sh hooks)."""
+    for line in dsv.read_text().splitlines():
+        kind, _, rest = line.partition(";")
+        if kind == "source":
+            target = (prefix / rest).resolve() if not Path(rest).is_absolute() else Path(rest)
+            if target.suffix == ".dsv" and target.exists():
+                _apply_dsv(env, prefix, target)
+        elif kind.startswith("prepend-non-duplicate"):
+            name, _, value = rest.partition(";")
+            for item in value.split(";") if value else [""]:
+                path = prefix / item if item and not Path(item).is_absolute() else Path(item or prefix)
+                if kind.endswith("-if-exists") and not path.exists():
+                    continue
+                _prepend(env, name, path)
+        elif kind in ("set", "set-if-unset"):
+            name, _, value = rest.partition(";")
+            if kind == "set" or name not in env:
+                env[name] = str(prefix / value) if value and (prefix / value).exists() else value
 
 
 def _build_inputs() -> list[Path]:
@@ -261,14 +283,23 @@ def build(extra_args: Sequence[str] = (), force: bool = False) -> bool:
         env = runtime_env(with_workspace=False)
         cmd = [
             str(VENV / "bin" / "colcon"),
-            "--log-base", str(LOG),
+            "--log-base",
+            str(LOG),
             "build",
-            "--base-paths", str(ROOT / "src"),
-            "--build-base", str(BUILD),
-            "--install-base", str(INSTALL),
+            "--base-paths",
+            str(ROOT / "src"),
+            "--build-base",
+            str(BUILD),
+            "--install-base",
+            str(INSTALL),
             "--symlink-install",
-            "--event-handlers", "console_direct-", "console_cohesion-", "status-", "summary+",
-            "--metas", str(ROOT / "colcon.meta"),
+            "--event-handlers",
+            "console_direct-",
+            "console_cohesion-",
+            "status-",
+            "summary+",
+            "--metas",
+            str(ROOT / "colcon.meta"),
             *extra_args,
         ]
         _run(cmd, env=env, quiet=True)
@@ -282,7 +313,11 @@ def executable(package: str, name: str) -> Path:
     """Path of a package's console script, where ``ros2 run`` finds it (lib/<package>/<name>)."""
     path = INSTALL / package / "lib" / package / name
     if not path.exists():
-        available = sorted(p.name for p in (INSTALL / package / "lib" / package).glob("*")) if (INSTALL / package).exists() else []
+        available = (
+            sorted(p.name for p in (INSTALL / package / "lib" / package).glob("*"))
+            if (INSTALL / package).exists()
+            else []
+        )
         if not (INSTALL / package).exists():
             packages = sorted(p.name for p in INSTALL.iterdir() if p.is_dir()) if INSTALL.is_dir() else []
             raise WorkspaceError(f"no package {package!r} in the workspace; packages: {', '.join(packages)}")

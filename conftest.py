@@ -1,0 +1,148 @@
+"""Fixtures shared by every test of the workspace: ROS isolation and node processes.
+
+Every ROS process a test starts gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID
+of its own, so discovery never leaves loopback and parallel runs do not see each other.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent
+INSTALL = ROOT / "install"
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+_used_domains: set[int] = set()
+
+
+def _free_domain() -> int:
+    # Fast DDS domain ids 1..100 keep the ports in range; random so concurrent runs rarely meet.
+    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
+    while True:
+        domain = rng.randint(1, 100)
+        if domain not in _used_domains:
+            _used_domains.add(domain)
+            return domain
+
+
+@pytest.fixture
+def ros_domain() -> int:
+    """A ROS_DOMAIN_ID for this test only."""
+    return _free_domain()
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> dict[str, str]:
+    """Environment for ROS processes started by this test."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class NodeProcess:
+    """A ROS executable started like `ros2 run`, with its output kept for failure messages."""
+
+    def __init__(self, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
+        self.cmd = cmd
+        self.log_path = log_path
+        self._log = open(log_path, "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 5.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+def executable_path(package: str, executable: str) -> Path:
+    path = INSTALL / package / "lib" / package / executable
+    if not path.exists():
+        pytest.fail(f"{path} is missing: build the workspace with ./blindgrasp build")
+    return path
+
+
+@pytest.fixture
+def ros_process(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    """Start `install/<package>/lib/<package>/<executable>` in its own process; stopped at teardown.
+
+    Parameters are passed as ``--ros-args -p name:=value`` (values as YAML literals).
+    """
+    started: list[NodeProcess] = []
+
+    def start(package: str, executable: str, *args: str, params: dict[str, Any] | None = None) -> NodeProcess:
+        cmd = [str(executable_path(package, executable)), *args]
+        if params:
+            cmd.append("--ros-args")
+            for key, value in params.items():
+                literal = str(value).lower() if isinstance(value, bool) else str(value)
+                cmd += ["-p", f"{key}:={literal}"]
+        node = NodeProcess(cmd, ros_env, tmp_path / f"{package}-{executable}-{len(started)}.log")
+        started.append(node)
+        return node
+
+    yield start
+    for node in reversed(started):
+        node.stop()
+
+
+@pytest.fixture
+def rclpy_node(ros_domain: int) -> Iterator[Any]:
+    """An rclpy node in the test process, on the test's own domain."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    node = rclpy.create_node(f"test_{os.getpid()}", context=context)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(node: Any, predicate: Callable[[], bool], timeout: float) -> bool:
+    """Spin a node's context until predicate() is true or timeout [s] passes."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            executor.spin_once(timeout_sec=0.02)
+        return predicate()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+@pytest.fixture
+def spin() -> Callable[..., bool]:
+    """``spin(node, predicate, timeout)``: spin until the predicate holds; returns whether it did."""
+    return spin_until
