@@ -282,7 +282,11 @@ def build(extra_args: Sequence[str] = (), force: bool = False) -> bool:
         digest = _digest(_build_inputs(), ros_mode())
         env = runtime_env(with_workspace=False)
         cmd = [
-            str(VENV / "bin" / "colcon"),
+            # colcon run by the venv's interpreter, so installed console scripts get its shebang
+            # (with apt ROS it imports apt's colcon through --system-site-packages).
+            str(venv_python()),
+            "-c",
+            "import sys; from colcon_core.command import main; sys.exit(main())",
             "--log-base",
             str(LOG),
             "build",
@@ -293,6 +297,8 @@ def build(extra_args: Sequence[str] = (), force: bool = False) -> bool:
             "--install-base",
             str(INSTALL),
             "--symlink-install",
+            # One broken package must not stop the others from building; the exit code still fails.
+            "--continue-on-error",
             "--event-handlers",
             "console_direct-",
             "console_cohesion-",
