@@ -1,0 +1,358 @@
+"""Judging a trial: tracking metrics for the virtual frame and the true object pose, torque, contacts.
+
+Pure NumPy (no rclpy). Times in the result are seconds after the reference was commanded (t0).
+
+Errors are taken against the reference *goal* (the set-point r = x(0) + Δr at the end of the ramp),
+not the ramped reference: the paper's tolerance statements ("reached at 4.56 s") are about the
+set-point. Orientation errors are wrapped to (−π, π].
+
+The object's error uses the frame rigidly attached to the object that coincides with the virtual
+frame at t0: it is where the virtual frame would be had the fingertips neither rolled nor slipped,
+so it can be compared with the same goal and tolerances.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from blindgrasp_trials.rotations import (
+    euler_xyz_from_matrix,
+    matrix_from_euler_xyz,
+    matrix_from_quaternion,
+    wrap_angle,
+)
+from blindgrasp_trials.trialdata import FINGER_ORDER, TrialData
+
+FloatArray = NDArray[np.float64]
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+# Joints the manipulation uses (index, middle, thumb); the ring finger is parked by a joint PD.
+MANIPULATION_FINGERS = ("index", "middle", "thumb")
+STEP_EPS = 1e-9
+
+
+@dataclass
+class MetricsConfig:
+    """What the judgement needs besides the signals; None means "take it from the recording"."""
+
+    reference_time: float | None = None  # t0 [s, stack clock]
+    goal: tuple[float, ...] | None = None  # reference goal (6,) [m, rad]
+    delta: tuple[float, ...] | None = None  # commanded Δr (6,), used with x(t0) when goal is None
+    tolerance: tuple[float, ...] | None = None  # per axis (6,) [m, rad]
+    torque_limit: float = 0.65  # [N m]
+    steady_window: float = 1.0  # [s], the "last 1 s" of the steady-state error
+
+    def __post_init__(self) -> None:
+        for name in ("goal", "delta", "tolerance"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.asarray(value, dtype=float)
+                if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+                    raise ValueError(f"{name} must be 6 finite numbers, got {value!r}")
+        if self.tolerance is not None and np.any(np.asarray(self.tolerance) <= 0):
+            raise ValueError("tolerances must be positive")
+        if not (self.torque_limit > 0 and math.isfinite(self.torque_limit)):
+            raise ValueError("torque_limit must be positive")
+        if not (self.steady_window > 0 and math.isfinite(self.steady_window)):
+            raise ValueError("steady_window must be positive")
+
+
+def _none_or_float(value: float | np.floating | None) -> float | None:
+    return None if value is None or not np.isfinite(value) else float(value)
+
+
+def axis_metrics(t: ArrayLike, e: ArrayLike, tolerance: float, delta: float, window: float = 1.0) -> dict[str, Any]:
+    """Metrics of one error component e(t) = x − goal against a tolerance band ±tolerance.
+
+    ``delta`` is the commanded change on this axis (sign gives the overshoot direction; zero means
+    a regulation axis, which has no overshoot, only a peak deviation).
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if t.shape != e.shape or t.ndim != 1 or t.size == 0:
+        raise ValueError("t and e must be non-empty 1-D arrays of equal length")
+    if not (tolerance > 0):
+        raise ValueError("tolerance must be positive")
+    inside = np.abs(e) <= tolerance
+    last = e[t >= t[-1] - window]
+    result: dict[str, Any] = {
+        "final": float(e[-1]),
+        "steady_state": float(np.mean(last)),
+        "steady_state_abs_max": float(np.max(np.abs(last))),
+        "peak_abs": float(np.max(np.abs(e))),
+        "tolerance": float(tolerance),
+        "in_tolerance_at_end": bool(inside[-1]),
+        "first_in_tolerance": _first_time(t, inside),
+        "settling_time": _settling_time(t, inside),
+    }
+    if abs(delta) > STEP_EPS:
+        over = max(0.0, float(np.max(np.sign(delta) * e)))
+        result["overshoot"] = over
+        result["overshoot_percent"] = 100.0 * over / abs(delta)
+    else:
+        result["overshoot"] = None
+        result["overshoot_percent"] = None
+    return result
+
+
+def _first_time(t: FloatArray, inside: NDArray[np.bool_]) -> float | None:
+    idx = np.flatnonzero(inside)
+    return float(t[idx[0]]) if idx.size else None
+
+
+def _settling_time(t: FloatArray, inside: NDArray[np.bool_]) -> float | None:
+    """Time from which the signal stays inside the band up to the end; None if it ends outside."""
+    if not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
+
+
+def tracking_metrics(
+    t: ArrayLike, error: ArrayLike, tolerance: ArrayLike, delta: ArrayLike, window: float = 1.0
+) -> dict[str, Any]:
+    """Per-axis metrics of a (N, 6) error plus the joint "all axes in tolerance" times."""
+    t = np.asarray(t, dtype=float)
+    err = np.asarray(error, dtype=float)
+    tol = np.asarray(tolerance, dtype=float)
+    dlt = np.asarray(delta, dtype=float)
+    if err.ndim != 2 or err.shape != (t.size, 6) or tol.shape != (6,) or dlt.shape != (6,):
+        raise ValueError("error must be (N, 6) with N times; tolerance and delta 6 numbers")
+    if t.size == 0:
+        raise ValueError("no samples after the reference time")
+    axes = {name: axis_metrics(t, err[:, i], float(tol[i]), float(dlt[i]), window) for i, name in enumerate(AXES)}
+    inside_all = np.all(np.abs(err) <= tol, axis=1)
+    return {
+        "axes": axes,
+        "first_in_tolerance": _first_time(t, inside_all),
+        "settling_time": _settling_time(t, inside_all),
+        "in_tolerance_at_end": bool(inside_all[-1]),
+        "final_error": [float(v) for v in err[-1]],
+        "steady_state_error": [axes[a]["steady_state"] for a in AXES],
+        "duration": float(t[-1] - t[0]),
+        "samples": int(t.size),
+    }
+
+
+def object_frame_error(
+    t_obj: ArrayLike,
+    position: ArrayLike,
+    quaternion: ArrayLike,
+    *,
+    t0: float,
+    x0: ArrayLike,
+    goal: ArrayLike,
+) -> FloatArray:
+    """Error (N, 6) of the object-fixed frame that coincides with the virtual frame x0 at t0.
+
+    The frame's origin is the object point that sat at the grasp centroid at t0; its orientation
+    is R_o(t) R_o(t0)ᵀ R(γ0), expressed in the same XYZ Euler angles as the controller's γ_a.
+    """
+    t_obj = np.asarray(t_obj, dtype=float)
+    p = np.asarray(position, dtype=float)
+    rot = matrix_from_quaternion(quaternion)
+    x0 = np.asarray(x0, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    if p.shape != (t_obj.size, 3) or rot.shape[0] != t_obj.size or t_obj.size == 0:
+        raise ValueError("object position (N, 3) and quaternion (N, 4) must match the N times")
+    i0 = int(np.argmin(np.abs(t_obj - t0)))  # the object sample nearest to the instant of x0
+    rel = rot @ rot[i0].T  # rotation of the object since t0, palm frame
+    origin = p + rel @ (x0[:3] - p[i0])
+    frame = rel @ matrix_from_euler_xyz(x0[3:])
+    angles = euler_xyz_from_matrix(frame)
+    err = np.empty((t_obj.size, 6))
+    err[:, :3] = origin - goal[:3]
+    err[:, 3:] = wrap_angle(angles - goal[3:])
+    return err
+
+
+def torque_metrics(
+    effort: ArrayLike, limit: float, joints: tuple[int, ...] | None = None, saturated: ArrayLike | None = None
+) -> dict[str, Any]:
+    """Peak and RMS joint torque and the fraction of cycles with a joint at the limit.
+
+    ``saturated`` (per cycle, from ControllerState.saturated) is used when given; the fraction
+    recomputed from the efforts (|τ| within 0.1 % of the limit) is always reported too.
+    """
+    tau = np.asarray(effort, dtype=float)
+    if tau.ndim != 2 or tau.shape[0] == 0:
+        raise ValueError("effort must be a non-empty (N, joints) array")
+    cols = list(joints) if joints is not None else list(range(tau.shape[1]))
+    used = np.abs(tau[:, cols])
+    at_limit = np.any(used >= limit * (1.0 - 1e-3), axis=1)
+    result = {
+        "peak": float(np.max(used)),
+        "rms": float(np.sqrt(np.mean(used**2))),
+        "peak_per_joint": [float(v) for v in np.max(used, axis=0)],
+        "rms_per_joint": [float(v) for v in np.sqrt(np.mean(used**2, axis=0))],
+        "joints": cols,
+        "limit": float(limit),
+        "at_limit_fraction": float(np.mean(at_limit)),
+        "saturated_fraction": float(np.mean(at_limit)),
+        "samples": int(tau.shape[0]),
+    }
+    if saturated is not None:
+        sat = np.asarray(saturated, dtype=bool)
+        if sat.size:
+            result["saturated_fraction"] = float(np.mean(sat))
+    return result
+
+
+def _reference_time(data: TrialData, config: MetricsConfig) -> float:
+    if config.reference_time is not None:
+        return float(config.reference_time)
+    meta = data.metadata.get("reference_time")
+    if meta is not None:
+        return float(meta)
+    ctrl = data.controller
+    if ctrl is not None and ctrl.t.size:
+        # First change of the goal (a SetReference call) or entry into TRACK; else the first sample.
+        changed = np.flatnonzero(np.any(np.abs(ctrl.reference_goal - ctrl.reference_goal[0]) > 1e-12, axis=1))
+        tracking = np.flatnonzero(ctrl.mode == 2)
+        candidates = [ctrl.t[i[0]] for i in (changed, tracking) if i.size]
+        return float(min(candidates)) if candidates else float(ctrl.t[0])
+    if data.joints is not None and data.joints.t.size:
+        return float(data.joints.t[0])
+    raise ValueError("the recording has neither controller_state nor joint_states")
+
+
+def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dict[str, Any]:
+    """All metrics of one trial as a JSON-ready dict (see the module docstring for conventions)."""
+    config = config or MetricsConfig()
+    ctrl = data.controller
+    if ctrl is None or ctrl.t.size == 0:
+        raise ValueError("no virtual-frame series: record controller_state or recompute it from joint_states")
+    t0 = _reference_time(data, config)
+    after = ctrl.t >= t0
+    if not np.any(after):
+        raise ValueError(f"no controller samples after the reference time t0 = {t0:.3f} s")
+    i0 = int(np.flatnonzero(after)[0])
+    x0 = ctrl.x[i0]
+    if config.goal is not None:
+        goal = np.asarray(config.goal, dtype=float)
+    elif config.delta is not None:
+        goal = x0 + np.asarray(config.delta, dtype=float)
+    else:
+        goal = ctrl.reference_goal[-1]
+    if config.tolerance is not None:
+        tol = np.asarray(config.tolerance, dtype=float)
+    else:
+        tol = ctrl.tolerance[-1]
+        if not np.all(tol > 0):
+            raise ValueError("the recording carries no positive tolerances: pass them explicitly")
+    delta = goal - x0
+    delta[3:] = wrap_angle(delta[3:])
+
+    t = ctrl.t[after] - t0
+    err_vf = ctrl.x[after] - goal
+    err_vf[:, 3:] = wrap_angle(err_vf[:, 3:])
+    result: dict[str, Any] = {
+        "reference_time": t0,
+        "x_at_reference_time": [float(v) for v in x0],
+        "goal": [float(v) for v in goal],
+        "delta": [float(v) for v in delta],
+        "tolerance": [float(v) for v in tol],
+        "virtual_frame": tracking_metrics(t, err_vf, tol, delta, config.steady_window),
+    }
+
+    drop_time: float | None = None
+    obj = data.object
+    if obj is not None and obj.t.size:
+        dropped = bool(np.any(obj.dropped))
+        if dropped:
+            first = int(np.flatnonzero(obj.dropped)[0])
+            stamped = obj.drop_time[first]
+            drop_time = float(stamped if stamped >= 0 else obj.t[first])
+        result["dropped"] = dropped
+        result["drop_time"] = drop_time
+        result["drop_time_after_reference"] = None if drop_time is None else drop_time - t0
+        sel = obj.t >= t0
+        if np.any(sel):
+            err_obj = object_frame_error(obj.t, obj.position, obj.quaternion, t0=ctrl.t[i0], x0=x0, goal=goal)[sel]
+            t_obj = obj.t[sel] - t0
+            if drop_time is not None:
+                # After the drop the object pose says nothing about manipulation: judge up to the drop.
+                keep = obj.t[sel] <= drop_time
+                keep[0] = True
+                err_obj, t_obj = err_obj[keep], t_obj[keep]
+            result["object"] = tracking_metrics(t_obj, err_obj, tol, delta, config.steady_window)
+            if drop_time is not None:
+                result["object"]["settling_time"] = None
+                result["object"]["in_tolerance_at_end"] = False
+            gap = np.abs(err_vf - _interp_rows(t, t_obj, err_obj))
+            gap[:, 3:] = np.abs(wrap_angle(gap[:, 3:]))
+            valid = t <= t_obj[-1]
+            result["virtual_frame_object_gap_max"] = [float(v) for v in np.max(gap[valid], axis=0)]
+            result["virtual_frame_object_gap_final"] = [float(v) for v in gap[valid][-1]]
+            result["min_contacts"] = int(np.min(obj.contacts[sel]))
+    else:
+        result["dropped"] = None
+        result["drop_time"] = None
+        result["object"] = None
+
+    if data.contacts is not None and data.contacts.t.size:
+        result["contacts"] = _contact_metrics(data, t0, drop_time)
+        if "min_contacts" not in result:
+            result["min_contacts"] = result["contacts"]["min_contacts"]
+    result.setdefault("min_contacts", None)
+
+    joints = _manipulation_joints()
+    if data.commands is not None and data.commands.t.size:
+        sel = data.commands.t >= t0
+        if np.any(sel):
+            sat = ctrl.saturated[after] if ctrl.saturated.size == ctrl.t.size else None
+            result["torque"] = torque_metrics(data.commands.effort[sel], config.torque_limit, joints, sat)
+            result["torque"]["source"] = "effort_commands"
+    elif data.joints is not None and data.joints.effort.size:
+        sel = data.joints.t >= t0
+        if np.any(sel):
+            result["torque"] = torque_metrics(data.joints.effort[sel], config.torque_limit, joints)
+            result["torque"]["source"] = "joint_states.effort"
+    result.setdefault("torque", None)
+    result["success"] = bool(result["virtual_frame"]["settling_time"] is not None and not result.get("dropped"))
+    return result
+
+
+def _interp_rows(t_new: FloatArray, t: FloatArray, values: FloatArray) -> FloatArray:
+    return np.stack([np.interp(t_new, t, values[:, i]) for i in range(values.shape[1])], axis=1)
+
+
+def _manipulation_joints() -> tuple[int, ...]:
+    from allegro_description import FINGER_JOINTS  # noqa: PLC0415 - keeps this module importable alone
+
+    return tuple(j for f in MANIPULATION_FINGERS for j in FINGER_JOINTS[f])
+
+
+def _contact_metrics(data: TrialData, t0: float, drop_time: float | None) -> dict[str, Any]:
+    c = data.contacts
+    assert c is not None
+    sel = c.t >= t0
+    if drop_time is not None:
+        sel &= c.t <= drop_time
+    if not np.any(sel):
+        sel = c.t >= t0
+    used = [FINGER_ORDER.index(f) for f in MANIPULATION_FINGERS]
+    touching = c.in_contact[sel][:, used]
+    count = touching.sum(axis=1)
+    lost = np.flatnonzero(count < len(used))
+    per_finger: dict[str, Any] = {}
+    for k, name in zip(used, MANIPULATION_FINGERS, strict=True):
+        force = c.normal_force[sel][:, k]
+        slip = c.slip_speed[sel][:, k]
+        on = c.in_contact[sel][:, k]
+        per_finger[name] = {
+            "contact_fraction": float(np.mean(on)),
+            "normal_force_mean": float(np.mean(force)),
+            "normal_force_max": float(np.max(force)),
+            "slip_speed_max": float(np.max(slip[on])) if np.any(on) else None,
+            "slip_speed_mean": float(np.mean(slip[on])) if np.any(on) else None,
+        }
+    return {
+        "min_contacts": int(np.min(count)),
+        "first_contact_loss": float(c.t[sel][lost[0]] - t0) if lost.size else None,
+        "fingers": per_finger,
+    }

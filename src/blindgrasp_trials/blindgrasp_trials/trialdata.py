@@ -1,0 +1,103 @@
+"""Time series of one trial as NumPy arrays: what a bag holds, in the form the metrics and plots use.
+
+Times are seconds of the stack's clock (simulated time in simulation, the hand's time on
+hardware), taken from the messages' header stamps. Each group is optional: a bag recorded with
+``ros2 bag record`` on hardware has no object ground truth and no contact state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+# Fingertip order of ContactState (index, middle, ring, thumb), the same as allegro_description.FINGERS.
+FINGER_ORDER = ("index", "middle", "ring", "thumb")
+
+
+def _check_times(name: str, t: FloatArray, *arrays: NDArray[Any]) -> None:
+    if t.ndim != 1:
+        raise ValueError(f"{name}: times must be one-dimensional")
+    for a in arrays:
+        if a.shape[0] != t.shape[0]:
+            raise ValueError(f"{name}: {a.shape[0]} samples but {t.shape[0]} times")
+    if t.size and not np.all(np.isfinite(t)):
+        raise ValueError(f"{name}: non-finite times")
+
+
+@dataclass
+class ControllerSeries:
+    """ControllerState over time (or the virtual frame recomputed from joint states)."""
+
+    t: FloatArray
+    x: FloatArray  # (N, 6) virtual frame [m, rad]
+    reference: FloatArray  # (N, 6) ramped reference in force
+    reference_goal: FloatArray  # (N, 6) end point of the ramp
+    tolerance: FloatArray  # (N, 6)
+    saturated: BoolArray  # (N,)
+    mode: NDArray[np.uint8]  # (N,)
+    x_initial: FloatArray  # (N, 6)
+
+    def __post_init__(self) -> None:
+        _check_times("controller_state", self.t, self.x, self.reference, self.reference_goal, self.tolerance)
+
+
+@dataclass
+class JointSeries:
+    """joint_states (measured) or effort_commands (commanded): 16 joints in driver order."""
+
+    t: FloatArray
+    position: FloatArray  # (N, 16) or (N, 0) for commands
+    velocity: FloatArray
+    effort: FloatArray  # (N, 16)
+
+    def __post_init__(self) -> None:
+        _check_times("joints", self.t, self.effort)
+
+
+@dataclass
+class ObjectSeries:
+    """Ground truth of the object (simulator only)."""
+
+    t: FloatArray
+    position: FloatArray  # (N, 3) centre of mass in the palm frame [m]
+    quaternion: FloatArray  # (N, 4) x, y, z, w
+    held: BoolArray
+    dropped: BoolArray
+    drop_time: FloatArray
+    contacts: NDArray[np.int64]
+
+    def __post_init__(self) -> None:
+        _check_times("object_state", self.t, self.position, self.quaternion, self.dropped, self.contacts)
+
+
+@dataclass
+class ContactSeries:
+    """Per-fingertip contact state (simulator only), columns in FINGER_ORDER."""
+
+    t: FloatArray
+    in_contact: BoolArray  # (N, 4)
+    normal_force: FloatArray  # (N, 4) [N]
+    slip_speed: FloatArray  # (N, 4) [m/s]
+
+    def __post_init__(self) -> None:
+        _check_times("contact_state", self.t, self.in_contact, self.normal_force, self.slip_speed)
+
+
+@dataclass
+class TrialData:
+    """Everything recorded in one trial; metadata is the bag's custom_data (decoded)."""
+
+    controller: ControllerSeries | None = None
+    joints: JointSeries | None = None
+    commands: JointSeries | None = None
+    object: ObjectSeries | None = None
+    contacts: ContactSeries | None = None
+    clock: FloatArray | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+    message_counts: dict[str, int] = field(default_factory=dict)

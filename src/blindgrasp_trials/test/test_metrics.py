@@ -1,0 +1,244 @@
+import numpy as np
+import pytest
+
+from blindgrasp_trials.metrics import (
+    AXES,
+    MetricsConfig,
+    axis_metrics,
+    compute_metrics,
+    object_frame_error,
+    torque_metrics,
+    tracking_metrics,
+)
+from blindgrasp_trials.rotations import matrix_from_euler_xyz, quaternion_from_matrix
+from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+
+DT = 0.003
+
+
+def test_first_order_step_has_known_times() -> None:
+    # e(t) = -Δ exp(-t/τ): inside a band b once t > τ ln(Δ/b); never overshoots.
+    t = np.arange(0.0, 5.0, 0.001)
+    tau, delta, band = 0.5, 0.6, 0.06
+    e = -delta * np.exp(-t / tau)
+    m = axis_metrics(t, e, band, delta)
+    expected = tau * np.log(delta / band)
+    assert m["first_in_tolerance"] == pytest.approx(expected, abs=0.002)
+    assert m["settling_time"] == pytest.approx(expected, abs=0.002)
+    assert m["overshoot"] == 0.0
+    assert m["final"] == pytest.approx(e[-1])
+    # Mean of the last second of −Δ e^{−t/τ}.
+    exact = -delta * tau * (np.exp(-4.0 / tau) - np.exp(-5.0 / tau)) / 1.0
+    assert m["steady_state"] == pytest.approx(exact, rel=0.01)
+    assert m["in_tolerance_at_end"]
+
+
+def test_underdamped_step_overshoot_and_settling() -> None:
+    # Second-order step response, ζ = 0.2: overshoot exp(-ζπ/sqrt(1-ζ²)) of the step.
+    zeta, wn, delta = 0.2, 6.0, 0.02
+    wd = wn * np.sqrt(1 - zeta**2)
+    t = np.arange(0.0, 6.0, 0.0005)
+    y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    e = delta * (y - 1)  # x - goal
+    m = axis_metrics(t, e, 0.05 * delta, delta)
+    assert m["overshoot_percent"] == pytest.approx(100 * np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2)), rel=1e-3)
+    assert m["first_in_tolerance"] < m["settling_time"]  # it first passes through the band, then rings
+    # Settling time from the envelope: e^{-ζ ωn t} sqrt(1/(1-ζ²)) ≤ 0.05, bounded above by that.
+    bound = np.log(0.05 * np.sqrt(1 - zeta**2)) / (-zeta * wn)
+    assert 0.7 * bound < m["settling_time"] <= bound + 1e-3
+    # Negative steps overshoot the other way; the sign convention is by direction of travel.
+    m_neg = axis_metrics(t, -e, 0.05 * delta, -delta)
+    assert m_neg["overshoot"] == pytest.approx(m["overshoot"])
+
+
+def test_regulation_axis_has_no_overshoot_and_ending_outside_never_settles() -> None:
+    t = np.linspace(0.0, 3.0, 301)
+    e = 0.01 * np.sin(2 * np.pi * t)
+    m = axis_metrics(t, e, 0.005, 0.0)
+    assert m["overshoot"] is None
+    assert m["peak_abs"] == pytest.approx(0.01, rel=1e-3)
+    ramp = np.linspace(0.0, 1.0, 301)
+    m2 = axis_metrics(t, ramp, 0.5, 0.0)
+    assert m2["settling_time"] is None
+    assert m2["first_in_tolerance"] == 0.0
+    assert not m2["in_tolerance_at_end"]
+
+
+def test_bad_inputs_are_refused() -> None:
+    with pytest.raises(ValueError, match="tolerance"):
+        axis_metrics([0.0, 1.0], [0.0, 0.0], 0.0, 1.0)
+    with pytest.raises(ValueError, match="equal length"):
+        axis_metrics([0.0, 1.0], [0.0], 0.1, 1.0)
+    with pytest.raises(ValueError, match="6 finite"):
+        MetricsConfig(tolerance=(0.1, 0.1, 0.1))
+    with pytest.raises(ValueError, match="6 finite"):
+        MetricsConfig(goal=(0.0, 0.0, np.nan, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="positive"):
+        MetricsConfig(tolerance=(0.1, 0.1, -0.1, 0.1, 0.1, 0.1))
+    with pytest.raises(ValueError, match="torque_limit"):
+        MetricsConfig(torque_limit=float("inf"))
+    with pytest.raises(ValueError, match="no samples"):
+        tracking_metrics(np.zeros(0), np.zeros((0, 6)), np.ones(6), np.zeros(6))
+
+
+def test_all_axes_settle_when_the_last_one_does() -> None:
+    t = np.arange(0.0, 4.0, DT)
+    err = np.zeros((t.size, 6))
+    err[:, 2] = -0.02 * np.exp(-t / 0.2)  # settles into 1 mm at 0.2 ln 20 ≈ 0.60 s
+    err[:, 5] = -0.6 * np.exp(-t / 0.5)  # into 0.06 rad at 0.5 ln 10 ≈ 1.15 s
+    m = tracking_metrics(t, err, [1e-3] * 3 + [0.06] * 3, [0, 0, 0.02, 0, 0, 0.6])
+    assert m["axes"]["z"]["settling_time"] == pytest.approx(0.2 * np.log(20), abs=DT)
+    assert m["axes"]["yaw"]["settling_time"] == pytest.approx(0.5 * np.log(10), abs=DT)
+    assert m["settling_time"] == pytest.approx(0.5 * np.log(10), abs=DT)
+    assert m["axes"]["x"]["settling_time"] == 0.0
+
+
+def test_torque_metrics() -> None:
+    tau = np.zeros((100, 16))
+    tau[:, 0] = 0.3
+    tau[:10, 1] = 0.65  # 10 % of the cycles at the limit
+    tau[50, 8] = 5.0  # a ring joint, not part of the manipulation set
+    m = torque_metrics(tau, 0.65, joints=(0, 1, 2, 3))
+    assert m["peak"] == pytest.approx(0.65)
+    assert m["at_limit_fraction"] == pytest.approx(0.1)
+    assert m["rms_per_joint"][0] == pytest.approx(0.3)
+    assert m["rms"] == pytest.approx(np.sqrt((100 * 0.09 + 10 * 0.65**2) / 400))
+    flagged = np.zeros(100, dtype=bool)
+    flagged[:25] = True
+    assert torque_metrics(tau, 0.65, (0, 1), saturated=flagged)["saturated_fraction"] == pytest.approx(0.25)
+
+
+def test_object_frame_follows_the_object_rigidly() -> None:
+    # The object turns about z around its centre, which is off the grasp centroid: the attached
+    # frame's origin must swing around the centre, and its yaw must follow.
+    t = np.linspace(0.0, 1.0, 11)
+    centre = np.array([0.0, 0.0, 0.1])
+    x0 = np.array([0.02, 0.0, 0.1, 0.1, -0.2, 0.3])
+    yaw = 0.5 * t
+    quats = np.array([[0.0, 0.0, np.sin(y / 2), np.cos(y / 2)] for y in yaw])
+    pos = np.tile(centre, (t.size, 1))
+    goal = x0.copy()
+    goal[5] += 0.5
+    err = object_frame_error(t, pos, quats, t0=0.0, x0=x0, goal=goal)
+    np.testing.assert_allclose(err[0, :3], x0[:3] - goal[:3], atol=1e-12)
+    # At the end the attached point has swung 0.5 rad around the centre.
+    swung = centre + 0.02 * np.array([np.cos(0.5), np.sin(0.5), 0.0])
+    np.testing.assert_allclose(err[-1, :3], swung - goal[:3], atol=1e-12)
+    # Orientation: R = Rz(0.5) R(γ0); compare against that directly.
+    r_end = matrix_from_euler_xyz([0, 0, 0.5]) @ matrix_from_euler_xyz(x0[3:])
+    goal_r = matrix_from_euler_xyz(goal[3:])
+    # Rz(0.5) R(γ0) differs from R(γ0 + 0.5 ẑ) because z is the last XYZ axis: only the error
+    # against the matching goal is near zero when γ0 has no roll/pitch.
+    assert np.linalg.norm(r_end - goal_r) > 0.01
+    x0_flat = x0.copy()
+    x0_flat[3:5] = 0.0
+    goal_flat = x0_flat.copy()
+    goal_flat[5] += 0.5
+    err_flat = object_frame_error(t, pos, quats, t0=0.0, x0=x0_flat, goal=goal_flat)
+    np.testing.assert_allclose(err_flat[-1, 3:], 0.0, atol=1e-12)
+
+
+def _synthetic_trial(drop_at: float | None = None) -> tuple[TrialData, np.ndarray]:
+    """Virtual frame converges exponentially to a 0.6 rad yaw; the object turns half as much."""
+    t_abs = 10.0 + np.arange(0.0, 6.0, DT)  # stack clock; the reference is set at 11 s
+    t0 = 11.0
+    x0 = np.array([0.01, 0.02, 0.1, 0.0, 0.0, 0.2])
+    delta = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.6])
+    goal = x0 + delta
+    s = np.clip(t_abs - t0, 0.0, None)
+    x = np.tile(x0, (t_abs.size, 1))
+    x[:, 5] = x0[5] + 0.6 * (1 - np.exp(-s / 0.4))
+    ref_goal = np.where((t_abs >= t0)[:, None], goal, x0)
+    tol = np.tile([0.008] * 3 + [0.06] * 3, (t_abs.size, 1))
+    n = t_abs.size
+    ctrl = ControllerSeries(
+        t=t_abs,
+        x=x,
+        reference=ref_goal,
+        reference_goal=ref_goal,
+        tolerance=tol,
+        saturated=(t_abs >= t0) & (t_abs < t0 + 0.3),
+        mode=np.where(t_abs >= t0, 2, 1).astype(np.uint8),
+        x_initial=np.tile(x0, (n, 1)),
+    )
+    yaw_obj = 0.3 * (1 - np.exp(-s / 0.4))
+    quats = np.array([quaternion_from_matrix(matrix_from_euler_xyz([0, 0, y])) for y in yaw_obj])
+    dropped = np.zeros(n, dtype=bool)
+    drop_time = np.full(n, -1.0)
+    contacts = np.full(n, 3)
+    if drop_at is not None:
+        dropped = t_abs >= drop_at
+        drop_time = np.where(dropped, drop_at, -1.0)
+        contacts = np.where(dropped, 0, 3)
+    obj = ObjectSeries(
+        t=t_abs,
+        position=np.tile(x0[:3], (n, 1)),
+        quaternion=quats,
+        held=t_abs < 10.5,
+        dropped=dropped,
+        drop_time=drop_time,
+        contacts=contacts,
+    )
+    effort = np.zeros((n, 16))
+    effort[:, 0] = 0.2
+    effort[t_abs < t0 + 0.3, 1] = 0.65
+    cmds = JointSeries(t=t_abs, position=np.zeros((n, 0)), velocity=np.zeros((n, 0)), effort=effort)
+    in_contact = np.tile([True, True, False, True], (n, 1))
+    contact = ContactSeries(
+        t=t_abs, in_contact=in_contact, normal_force=np.where(in_contact, 2.0, 0.0), slip_speed=np.zeros((n, 4))
+    )
+    data = TrialData(controller=ctrl, commands=cmds, object=obj, contacts=contact, metadata={"reference_time": t0})
+    return data, goal
+
+
+def test_compute_metrics_on_a_synthetic_trial() -> None:
+    data, goal = _synthetic_trial()
+    m = compute_metrics(data)
+    assert m["reference_time"] == 11.0
+    np.testing.assert_allclose(m["goal"], goal)
+    vf = m["virtual_frame"]
+    assert vf["axes"]["yaw"]["first_in_tolerance"] == pytest.approx(0.4 * np.log(10), abs=DT)
+    assert vf["settling_time"] == pytest.approx(0.4 * np.log(10), abs=DT)
+    assert m["success"]
+    # The object turned 0.3 of the 0.6 rad: it stays 0.3 rad short, never in tolerance.
+    # The attached frame starts at x(t0) (first controller sample at/after t0, 2 ms late here)
+    # and follows the object's rotation from that instant on.
+    s0 = m["x_at_reference_time"][5] - 0.2
+    expected = m["x_at_reference_time"][5] + (0.3 - 0.5 * s0) - goal[5]
+    assert m["object"]["axes"]["yaw"]["final"] == pytest.approx(expected, abs=1e-5)
+    assert m["object"]["settling_time"] is None
+    assert m["virtual_frame_object_gap_max"][5] == pytest.approx(0.3, abs=3e-3)
+    assert m["dropped"] is False
+    assert m["min_contacts"] == 3
+    assert m["torque"]["saturated_fraction"] == pytest.approx(0.3 / 5.0, abs=0.002)
+    assert m["torque"]["at_limit_fraction"] == pytest.approx(0.3 / 5.0, abs=0.002)
+    assert m["contacts"]["fingers"]["index"]["normal_force_mean"] == 2.0
+    assert set(vf["axes"]) == set(AXES)
+
+
+def test_a_drop_is_reported_and_fails_the_trial() -> None:
+    data, _ = _synthetic_trial(drop_at=12.94)
+    m = compute_metrics(data)
+    assert m["dropped"] is True
+    assert m["drop_time"] == pytest.approx(12.94)
+    assert m["drop_time_after_reference"] == pytest.approx(1.94)
+    assert not m["success"]
+    assert m["object"]["settling_time"] is None
+    # Judged up to the drop only.
+    assert m["object"]["duration"] == pytest.approx(1.94, abs=DT)
+    assert m["contacts"]["min_contacts"] == 3
+    assert m["min_contacts"] == 0
+
+
+def test_reference_time_is_found_without_metadata() -> None:
+    data, _ = _synthetic_trial()
+    data.metadata = {}
+    assert compute_metrics(data)["reference_time"] == pytest.approx(11.0, abs=DT)
+    override = compute_metrics(data, MetricsConfig(reference_time=12.0, tolerance=(0.01,) * 6))
+    assert override["reference_time"] == 12.0
+    assert override["tolerance"] == [0.01] * 6
+
+
+def test_missing_controller_series_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="virtual-frame"):
+        compute_metrics(TrialData())
