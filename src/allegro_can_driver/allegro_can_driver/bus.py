@@ -1,0 +1,21 @@
+"""Opening python-can buses for the driver and the emulator (never udp_multicast)."""
+
+from __future__ import annotations
+
+import can
+
+FORBIDDEN_INTERFACES = frozenset({"udp_multicast"})
+# python-can cannot set a SocketCAN bitrate (that is `ip link`), so it is only passed where it applies.
+_BITRATE_INTERFACES = frozenset({"pcan", "kvaser", "ixxat", "vector", "slcan", "gs_usb", "nican", "canalystii"})
+
+
+def open_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
+    """Open a python-can bus; ValueError for an interface this project must not use."""
+    if interface in FORBIDDEN_INTERFACES:
+        raise ValueError(f"interface {interface!r} is not allowed: it sends to a network multicast group")
+    if not channel:
+        raise ValueError("a CAN channel is needed, e.g. can0 or vcan0")
+    kwargs: dict[str, object] = {"receive_own_messages": False}
+    if interface in _BITRATE_INTERFACES:
+        kwargs["bitrate"] = bitrate
+    return can.Bus(interface=interface, channel=channel, **kwargs)
