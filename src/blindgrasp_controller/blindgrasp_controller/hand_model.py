@@ -1,0 +1,209 @@
+"""The controller's own approximate kinematic and gravity model of the right Allegro Hand V4.
+
+Defaults are the vendor geometry of :mod:`allegro_description.geometry`; every link offset, joint
+axis, fingertip offset, tip point and mass can be overridden, because the controller's model is
+meant to differ from the real hand (the paper's robustness is to exactly this mismatch).
+
+All four fingers have four revolute joints, so the chains are evaluated together as arrays of
+shape (4 fingers, ...): one call costs a few dozen small NumPy operations, well inside 3 ms.
+Frames: the palm frame of the vendor URDF (fingers along +z). Fingers in ``FINGERS`` order
+(index, middle, ring, thumb); joints in driver order (joint = 4 * finger + j).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from allegro_description.geometry import RIGHT_HAND, FingerGeometry
+from allegro_description.joints import FINGERS, JOINTS_PER_FINGER, NUM_JOINTS
+
+NUM_FINGERS = len(FINGERS)
+STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # palm +z up [m/s²]
+LINKS_PER_FINGER = JOINTS_PER_FINGER + 1  # four moving links plus the fingertip
+
+
+def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw to a rotation matrix, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Return the cross-product matrix of v (skew(a) @ b equals a × b)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _skew_batch(v: np.ndarray) -> np.ndarray:
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+@dataclass(frozen=True)
+class HandKinematics:
+    """Everything one forward pass gives, in the palm frame; arrays indexed [finger, joint, ...]."""
+
+    q: np.ndarray  # (16,) joint angles [rad]
+    joint_origins: np.ndarray  # (4, 4, 3) position of each joint axis [m]
+    joint_axes: np.ndarray  # (4, 4, 3) unit axis of each joint
+    tip_frames: np.ndarray  # (4, 3) fingertip frame origin (link_*_tip) [m]
+    tip_rotations: np.ndarray  # (4, 3, 3) fingertip frame orientation
+    tip_points: np.ndarray  # (4, 3) the controller's tip point p_t [m]
+    coms: np.ndarray  # (4, 5, 3) centres of mass of the four links and the tip [m]
+
+    def tip_jacobians(self) -> np.ndarray:
+        """(4, 3, 4) Jacobians of the tip points w.r.t. each finger's own four joints."""
+        lever = self.tip_points[:, None, :] - self.joint_origins
+        return np.transpose(np.cross(self.joint_axes, lever), (0, 2, 1))
+
+    def spatial_jacobians(self) -> np.ndarray:
+        """(4, 6, 4) Jacobians of (velocity of the fingertip frame origin, angular velocity)."""
+        lever = self.tip_frames[:, None, :] - self.joint_origins
+        linear = np.transpose(np.cross(self.joint_axes, lever), (0, 2, 1))
+        angular = np.transpose(self.joint_axes, (0, 2, 1))
+        return np.concatenate([linear, angular], axis=1)
+
+
+class HandModel:
+    """Approximate kinematics and gravity of the right Allegro V4 (defaults: vendor geometry).
+
+    Overrides (all optional, arrays in finger order index, middle, ring, thumb):
+    ``joint_xyz`` (4, 4, 3) joint origins in the parent link [m]; ``joint_rpy`` (4, 4, 3);
+    ``joint_axes`` (4, 4, 3); ``tip_offsets`` (4, 3) fingertip frame origin in the distal link
+    (vendor: 0.0267 m, thumb 0.0423 m); ``tip_points`` (4, 3) the controlled tip point in the
+    fingertip frame (default 0: the fingertip sphere centre, i.e. the URDF ``link_*_tip`` origin);
+    ``link_masses`` (4, 5) the four links and the tip [kg]; ``link_coms`` (4, 5, 3) centres of mass
+    in each link's frame (default: half-way to the child joint; the tip mass at the sphere centre).
+    """
+
+    def __init__(
+        self,
+        geometry: Mapping[str, FingerGeometry] = RIGHT_HAND,
+        *,
+        joint_xyz: np.ndarray | None = None,
+        joint_rpy: np.ndarray | None = None,
+        joint_axes: np.ndarray | None = None,
+        tip_offsets: np.ndarray | None = None,
+        tip_points: np.ndarray | None = None,
+        link_masses: np.ndarray | None = None,
+        link_coms: np.ndarray | None = None,
+    ) -> None:
+        fingers = [geometry[name] for name in FINGERS]
+        self.joint_xyz = _override(joint_xyz, np.array([[j.xyz for j in f.joints] for f in fingers]), (4, 4, 3))
+        self.joint_rpy = _override(joint_rpy, np.array([[j.rpy for j in f.joints] for f in fingers]), (4, 4, 3))
+        axes = _override(joint_axes, np.array([[j.axis for j in f.joints] for f in fingers]), (4, 4, 3))
+        norms = np.linalg.norm(axes, axis=-1, keepdims=True)
+        if np.any(norms < 1e-9):
+            raise ValueError("joint axes must be non-zero vectors")
+        self.joint_axes = axes / norms
+        self.tip_offsets = _override(tip_offsets, np.array([f.tip_xyz for f in fingers]), (4, 3))
+        self.tip_points = _override(tip_points, np.zeros((NUM_FINGERS, 3)), (4, 3))
+        masses = np.array([[*f.link_masses, f.tip_mass] for f in fingers])
+        self.link_masses = _override(link_masses, masses, (4, 5))
+        if np.any(self.link_masses < 0.0):
+            raise ValueError("link masses must be >= 0")
+        # Default centres of mass: half-way along each link to its child joint (or tip frame).
+        child = np.concatenate([self.joint_xyz[:, 1:, :], self.tip_offsets[:, None, :]], axis=1)
+        default_coms = np.concatenate([0.5 * child, np.zeros((NUM_FINGERS, 1, 3))], axis=1)
+        self.link_coms = _override(link_coms, default_coms, (4, 5, 3))
+        self.limits = np.array([[(j.lower, j.upper) for j in f.joints] for f in fingers]).reshape(NUM_JOINTS, 2)
+        self._fixed_rot = np.array([[rpy_matrix(rpy) for rpy in finger] for finger in self.joint_rpy])
+        k = _skew_batch(self.joint_axes)  # (4, 4, 3, 3)
+        self._k, self._k2 = k, k @ k
+
+    def forward(self, q: np.ndarray) -> HandKinematics:
+        """One forward pass of all four chains for joint angles q (16,) [rad]."""
+        q = _joint_vector(q, "q")
+        angles = q.reshape(NUM_FINGERS, JOINTS_PER_FINGER)
+        s, c = np.sin(angles)[..., None, None], np.cos(angles)[..., None, None]
+        joint_rot = np.eye(3) + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (4, 4, 3, 3)
+        rot = np.broadcast_to(np.eye(3), (NUM_FINGERS, 3, 3))
+        pos = np.zeros((NUM_FINGERS, 3))
+        origins = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
+        axes = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
+        coms = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3))
+        for j in range(JOINTS_PER_FINGER):
+            pos = pos + np.einsum("fab,fb->fa", rot, self.joint_xyz[:, j])
+            rot = rot @ self._fixed_rot[:, j]
+            origins[:, j] = pos
+            axes[:, j] = np.einsum("fab,fb->fa", rot, self.joint_axes[:, j])
+            rot = rot @ joint_rot[:, j]
+            coms[:, j] = pos + np.einsum("fab,fb->fa", rot, self.link_coms[:, j])
+        tip_frames = pos + np.einsum("fab,fb->fa", rot, self.tip_offsets)
+        tip_points = tip_frames + np.einsum("fab,fb->fa", rot, self.tip_points)
+        coms[:, JOINTS_PER_FINGER] = tip_frames + np.einsum("fab,fb->fa", rot, self.link_coms[:, JOINTS_PER_FINGER])
+        return HandKinematics(q, origins, axes, tip_frames, np.array(rot), tip_points, coms)
+
+    def fingertip_positions(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) tip points in the palm frame [m], fingers index, middle, ring, thumb."""
+        return self.forward(q).tip_points
+
+    def jacobians(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3, 4) tip-point Jacobians, finger f's block maps q[4f:4f+4] rates to tip velocity."""
+        return self.forward(q).tip_jacobians()
+
+    def spatial_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """(4, 6, 4) Ĵ_s: fingertip frame origin velocity and angular velocity per finger."""
+        return self.forward(q).spatial_jacobians()
+
+    def hand_jacobian(self, q: np.ndarray, fingers: tuple[int, ...] = (0, 1, 3)) -> np.ndarray:
+        """Ĵ_h (3n, 16): blockdiag([I, -(p_ft)×] Ĵ_si) for the given finger indices, zero elsewhere."""
+        kin = self.forward(q)
+        spatial = kin.spatial_jacobians()
+        out = np.zeros((3 * len(fingers), NUM_JOINTS))
+        for row, f in enumerate(fingers):
+            p_ft = kin.tip_points[f] - kin.tip_frames[f]
+            block = np.hstack([np.eye(3), -skew(p_ft)]) @ spatial[f]
+            out[3 * row : 3 * row + 3, JOINTS_PER_FINGER * f : JOINTS_PER_FINGER * (f + 1)] = block
+        return out
+
+    def gravity_torques(self, q: np.ndarray, g: np.ndarray = STANDARD_GRAVITY) -> np.ndarray:
+        """(16,) joint torques that hold the hand still against gravity g (palm frame) [N m].
+
+        Same convention as inverse dynamics at zero velocity and acceleration (pybullet's
+        ``calculateInverseDynamics(q, 0, 0)``): adding it to the command compensates gravity.
+        """
+        return self.gravity_torques_from(self.forward(q), g)
+
+    def gravity_torques_from(self, kin: HandKinematics, g: np.ndarray) -> np.ndarray:
+        """Gravity torques from an existing forward pass (saves a pass in the control loop)."""
+        g = np.asarray(g, dtype=float)
+        weights = self.link_masses[..., None] * g  # (4, 5, 3) force of gravity on each body
+        tau = np.empty((NUM_FINGERS, JOINTS_PER_FINGER))
+        for j in range(JOINTS_PER_FINGER):
+            lever = kin.coms[:, j:, :] - kin.joint_origins[:, j, None, :]
+            moment = np.cross(lever, weights[:, j:, :]).sum(axis=1)  # moment of the weights about joint j
+            tau[:, j] = -np.einsum("fa,fa->f", kin.joint_axes[:, j], moment)
+        return tau.reshape(NUM_JOINTS)
+
+
+def _override(value: np.ndarray | None, default: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    if value is None:
+        return np.array(default, dtype=float)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("model parameters must be finite")
+    return arr.copy()
+
+
+def _joint_vector(value: np.ndarray, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (NUM_JOINTS,):
+        raise ValueError(f"{name} must have shape ({NUM_JOINTS},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr

@@ -1,0 +1,546 @@
+"""The paper's robust manipulation law and the conventional baseline, as pure step functions.
+
+Both controllers share one interface: ``set_mode``, ``set_reference`` and
+``step(t, q, qdot) -> (tau (16,), StepInfo)``. ``t`` is the measurement time [s] (joint-state
+stamp); the controller keeps its own clock as the sum of valid sample intervals, so ramps, the
+integrator and the dither phase depend only on the stamps (deterministic in lockstep simulation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+
+import numpy as np
+
+from allegro_description.geometry import TORQUE_LIMIT
+from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
+from blindgrasp_controller.hand_model import HandKinematics, HandModel
+from blindgrasp_controller.law.frame import (
+    VirtualFrame,
+    compute_frame,
+    internal_force,
+    p_matrix,
+    rotation_xyz,
+    wrap_angle,
+)
+from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
+from blindgrasp_controller.law.reference import QuinticRamp
+
+
+class Mode(IntEnum):
+    """Controller modes (values match blindgrasp_msgs ControllerState.MODE_*)."""
+
+    OFF = 0
+    HOLD = 1
+    TRACK = 2
+
+
+class Frame(IntEnum):
+    """Reference frames of a SetReference request (values match SetReference.FRAME_*)."""
+
+    INITIAL = 0
+    CURRENT = 1
+    ABSOLUTE = 2
+
+
+def _per_joint(values: dict[str, tuple[float, float, float, float]]) -> np.ndarray:
+    out = np.zeros(NUM_JOINTS)
+    for finger, row in values.items():
+        out[list(FINGER_JOINTS[finger])] = row
+    return out
+
+
+# Appendix table of the paper: d_j = a_j sin(2π f t) + b_j [N m], f = 150 Hz; the ring finger has none.
+PAPER_DITHER_AMPLITUDE = _per_joint(
+    {
+        "index": (0.0990, 0.0873, 0.0936, 0.0828),
+        "middle": (0.0981, 0.0639, 0.0747, 0.0648),
+        "thumb": (0.1152, 0.0720, 0.1224, 0.0648),
+    }
+)
+PAPER_DITHER_OFFSET = _per_joint(
+    {
+        "index": (-0.0110, -0.0255, -0.0260, -0.0140),
+        "middle": (-0.0175, -0.0045, -0.0065, -0.0040),
+        "thumb": (-0.0250, -0.0130, -0.0180, 0.0010),
+    }
+)
+# Parked posture of an unused finger (the ring by default): flexed, clear of the grasp.
+DEFAULT_PARK_POSITION = np.tile([0.0, 1.2, 1.2, 1.0], 4)
+# Joint PD gains for the parked finger; the distal joint's inertia is ~1.4e-5 kg m², so K_d·T/I
+# stays below 1 at 3 ms with K_d = 0.003.
+DEFAULT_PARK_KP = np.tile([0.3, 0.3, 0.3, 0.3], 4)
+DEFAULT_PARK_KD = np.tile([0.003, 0.003, 0.003, 0.003], 4)
+
+
+def _vec(value: object, size: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == ():
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have {size} values, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything that parameterises both laws (units SI; task-frame vectors are (p [m], γ [rad]))."""
+
+    gains: PidGains = PAPER_HARDWARE
+    fingers: tuple[str, ...] = ("index", "middle", "thumb")  # tips 1, 2, 3 define the frame
+    internal_force_gain: float = 80.0  # k_f [N/m]
+    integral_limit: np.ndarray = field(default_factory=lambda: np.array([5.0, 5.0, 5.0, 0.3, 0.3, 0.3]))  # |K_i ∫e|
+    freeze_integrator_on_saturation: bool = True
+    tolerance: np.ndarray = field(default_factory=lambda: np.zeros(6))  # set-point tolerance [m, rad]
+    tolerance_gating: bool = True  # integrator and dither off inside the tolerance (paper's hardware)
+    hand_gravity_compensation: bool = True
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))  # palm frame [m/s²]
+    nominal_object_mass: float = 0.0  # m̂_o [kg] (proposed law only)
+    dither_enabled: bool = False
+    dither_frequency: float = 150.0  # [Hz]
+    dither_amplitude: np.ndarray = field(default_factory=PAPER_DITHER_AMPLITUDE.copy)  # a_j [N m]
+    dither_offset: np.ndarray = field(default_factory=PAPER_DITHER_OFFSET.copy)  # b_j [N m]
+    torque_limit: np.ndarray = field(default_factory=lambda: np.full(NUM_JOINTS, TORQUE_LIMIT))  # [N m]
+    park_position: np.ndarray = field(default_factory=DEFAULT_PARK_POSITION.copy)  # [rad]
+    park_kp: np.ndarray = field(default_factory=DEFAULT_PARK_KP.copy)  # [N m/rad]
+    park_kd: np.ndarray = field(default_factory=DEFAULT_PARK_KD.copy)  # [N m s/rad]
+    ramp_duration: float = 2.0  # default ramp duration [s]
+    max_ramp_duration: float = 60.0  # [s]
+    max_translation: float = 0.05  # |p_goal - p_a(0)| bound [m]
+    max_rotation: float = 1.0  # per-axis |γ_goal - γ_a(0)| bound [rad]
+    max_abs_beta: float = 1.3  # keep goals away from the Euler singularity at |β| = π/2 [rad]
+    min_cos_beta: float = 0.1  # below it the manipulation wrench is switched off (singular S)
+    max_dt: float = 0.05  # longer sample gaps do not advance the controller clock [s]
+    joint_damping: float | None = None  # conventional: C [N m s/rad]; None = matched to K_d
+    attitude_gain: float | None = None  # conventional: K_o [N m]; None = mean(K_p rotation) / 2
+    damping_length: float = 0.1  # nominal lever arm [m] for matching C to K_d (C = K_d ℓ² / n)
+
+    def __post_init__(self) -> None:
+        fingers = tuple(self.fingers)
+        if len(fingers) < 3 or len(set(fingers)) != len(fingers) or any(f not in FINGERS for f in fingers):
+            raise ValueError(f"fingers must be >= 3 distinct names of {FINGERS}, got {fingers}")
+        object.__setattr__(self, "fingers", fingers)
+        for name, size in (("integral_limit", 6), ("tolerance", 6), ("gravity", 3)):
+            object.__setattr__(self, name, _vec(getattr(self, name), size, name))
+        for name in ("dither_amplitude", "dither_offset", "torque_limit", "park_position", "park_kp", "park_kd"):
+            object.__setattr__(self, name, _vec(getattr(self, name), NUM_JOINTS, name))
+        if np.any(self.torque_limit <= 0.0):
+            raise ValueError("torque_limit must be > 0")
+        if np.any(self.tolerance < 0.0) or np.any(self.integral_limit < 0.0):
+            raise ValueError("tolerance and integral_limit must be >= 0")
+        if np.any(self.park_kp < 0.0) or np.any(self.park_kd < 0.0):
+            raise ValueError("park gains must be >= 0")
+        for name in ("internal_force_gain", "nominal_object_mass", "dither_frequency", "ramp_duration"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        for name in ("max_ramp_duration", "max_translation", "max_rotation", "max_dt", "damping_length"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not 0.0 < self.max_abs_beta < np.pi / 2 or not 0.0 < self.min_cos_beta < 1.0:
+            raise ValueError("max_abs_beta must be in (0, π/2) and min_cos_beta in (0, 1)")
+        for name in ("joint_damping", "attitude_gain"):
+            value = getattr(self, name)
+            if value is not None and (not np.isfinite(value) or value < 0.0):
+                raise ValueError(f"{name} must be finite and >= 0 (or None), got {value}")
+
+    def with_(self, **changes: object) -> ControllerConfig:
+        """Copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+
+@dataclass
+class StepInfo:
+    """What one control step computed (the content of the ControllerState message)."""
+
+    mode: Mode
+    x: np.ndarray
+    x_dot: np.ndarray
+    x_initial: np.ndarray
+    reference: np.ndarray
+    reference_goal: np.ndarray
+    error: np.ndarray
+    error_rate: np.ndarray
+    manipulation_wrench: np.ndarray
+    integrator: np.ndarray
+    tolerance: np.ndarray
+    in_tolerance: np.ndarray
+    all_in_tolerance: bool
+    integrator_frozen: bool
+    dither_active: bool
+    saturated_joints: int
+    singular: bool
+    tau_unsaturated: np.ndarray
+    dt: float
+
+    @property
+    def saturated(self) -> bool:
+        """Whether at least one joint torque was clipped."""
+        return self.saturated_joints > 0
+
+
+@dataclass(frozen=True)
+class ReferenceResult:
+    """Answer to a set_reference call."""
+
+    accepted: bool
+    message: str
+    reference_goal: np.ndarray
+    tolerance: np.ndarray
+
+
+class VirtualFrameController:
+    """Common part of both laws: modes, reference ramps, safety, compensators, saturation."""
+
+    name = "base"
+
+    def __init__(self, config: ControllerConfig | None = None, model: HandModel | None = None) -> None:
+        self.config = config if config is not None else ControllerConfig()
+        self.model = model if model is not None else HandModel()
+        self._fidx = tuple(FINGERS.index(f) for f in self.config.fingers)
+        self._used_joints = np.array([j for f in self.config.fingers for j in FINGER_JOINTS[f]])
+        unused = [j for f in FINGERS if f not in self.config.fingers for j in FINGER_JOINTS[f]]
+        self._unused_joints = np.array(unused, dtype=int)
+        self.mode = Mode.OFF
+        self.tolerance = self.config.tolerance.copy()
+        self.x_initial = np.zeros(6)
+        self.goal = np.zeros(6)
+        self._ramp: QuinticRamp | None = None
+        self._pending_duration: float | None = None
+        self._integral = np.zeros(6)
+        self._time = 0.0  # controller clock: sum of valid sample intervals [s]
+        self._t_last: float | None = None
+        self._last_q: np.ndarray | None = None
+        self._last_x: np.ndarray | None = None
+        self._last_singular = False
+        self._last_saturated = False
+
+    # ----------------------------------------------------------------------------- modes
+    def set_mode(self, mode: int, reset_integrator: bool = False) -> tuple[bool, str]:
+        """Switch mode using the latest measurement; returns (success, message). Refusals change nothing."""
+        try:
+            mode = Mode(int(mode))
+        except ValueError:
+            return False, f"unknown mode {mode}; expected 0 (OFF), 1 (HOLD) or 2 (TRACK)"
+        previous = self.mode
+        if mode == Mode.OFF:
+            self.mode = Mode.OFF
+            self._ramp = None
+            self._integral[:] = 0.0
+            return True, "OFF: zero effort"
+        if self._last_x is None:
+            return False, "no joint state received yet: cannot take the grasp"
+        if self._last_singular:
+            return False, "virtual frame orientation is singular (cos beta ~ 0): choose another grasp"
+        x = self._last_x
+        if previous == Mode.OFF:
+            self.x_initial = x.copy()
+            self.goal = x.copy()
+            self._ramp = QuinticRamp(self._time, 0.0, x, x)
+            self._integral[:] = 0.0
+        if mode == Mode.HOLD:
+            self.goal = x.copy()
+            self._ramp = QuinticRamp(self._time, 0.0, x, x)
+            self._integral[:] = 0.0
+            self._pending_duration = None
+            self.mode = Mode.HOLD
+            return True, "HOLD: reference := current virtual frame, integrator reset"
+        if reset_integrator:
+            self._integral[:] = 0.0
+        if previous != Mode.TRACK:
+            duration = self._pending_duration if self._pending_duration is not None else self.config.ramp_duration
+            self._start_ramp(duration)
+            self._pending_duration = None
+        self.mode = Mode.TRACK
+        captured = " (x(0) captured)" if previous == Mode.OFF else ""
+        return True, f"TRACK{captured}: following the reference goal"
+
+    def reset(self) -> None:
+        """Back to OFF and forget x(0), the clock and the last measurement (e.g. after a scenario reset)."""
+        self.__init__(self.config, self.model)  # type: ignore[misc]
+
+    # ----------------------------------------------------------------------------- reference
+    def set_reference(
+        self,
+        frame: int,
+        translation: np.ndarray,
+        rotation: np.ndarray,
+        tolerance: np.ndarray | None = None,
+        duration: float | None = None,
+    ) -> ReferenceResult:
+        """Validate and take a new reference goal; a refused request changes nothing."""
+
+        def refuse(message: str) -> ReferenceResult:
+            return ReferenceResult(False, message, self.goal.copy(), self.tolerance.copy())
+
+        try:
+            delta = np.concatenate([_vec(translation, 3, "translation"), _vec(rotation, 3, "rotation")])
+            tol = None if tolerance is None else _vec(tolerance, 6, "tolerance")
+            frame = Frame(int(frame))
+        except ValueError as exc:
+            return refuse(f"refused: {exc}")
+        if duration is not None and not np.isfinite(duration):
+            return refuse("refused: duration is NaN or inf")
+        if self.mode == Mode.OFF:
+            return refuse("refused: controller is OFF; switch to HOLD or TRACK first (that captures x(0))")
+        if frame == Frame.INITIAL:
+            goal = self.x_initial + delta
+        elif frame == Frame.CURRENT:
+            goal = self.goal + delta
+        else:
+            goal = delta.copy()
+        goal[3:] = wrap_angle(goal[3:])
+        offset = np.linalg.norm(goal[:3] - self.x_initial[:3])
+        if offset > self.config.max_translation:
+            return refuse(
+                f"refused: translation {offset:.4f} m from x(0) exceeds max_translation {self.config.max_translation} m"
+            )
+        turn = np.abs(wrap_angle(goal[3:] - self.x_initial[3:]))
+        if np.any(turn > self.config.max_rotation):
+            return refuse(
+                f"refused: rotation {np.max(turn):.3f} rad from x(0) exceeds max_rotation "
+                f"{self.config.max_rotation} rad"
+            )
+        if abs(goal[4]) > self.config.max_abs_beta:
+            return refuse(f"refused: beta {goal[4]:.3f} rad is too close to the Euler singularity at ±π/2")
+        if tol is not None and np.any(tol < 0.0):
+            return refuse("refused: tolerances must be >= 0")
+        if duration is None or duration <= 0.0:
+            duration = self.config.ramp_duration
+        if duration > self.config.max_ramp_duration:
+            return refuse(f"refused: duration {duration} s exceeds max_ramp_duration {self.config.max_ramp_duration} s")
+        if tol is not None and np.any(tol > 0.0):
+            self.tolerance = tol
+        self.goal = goal
+        if self.mode == Mode.TRACK:
+            self._start_ramp(duration)
+            note = f"ramp of {duration:.3f} s started"
+        else:
+            self._pending_duration = duration
+            note = f"stored; a ramp of {duration:.3f} s starts on entering TRACK"
+        return ReferenceResult(True, f"accepted: {note}", self.goal.copy(), self.tolerance.copy())
+
+    def _start_ramp(self, duration: float) -> None:
+        if self._ramp is None:
+            raise RuntimeError("no reference state yet")
+        r, rdot, rddot = self._ramp.evaluate(self._time)
+        goal = self.goal.copy()
+        goal[3:] = r[3:] + wrap_angle(goal[3:] - r[3:])  # shortest way round from the current reference
+        self._ramp = QuinticRamp(self._time, duration, r, goal, v0=rdot, a0=rddot)
+
+    # ----------------------------------------------------------------------------- step
+    def step(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, StepInfo]:
+        """One control cycle at measurement time t [s]; returns saturated torques (16,) [N m] and info.
+
+        Raises ValueError (and changes nothing) on non-finite or wrongly shaped input.
+        """
+        t = float(t)
+        if not np.isfinite(t):
+            raise ValueError("t is NaN or inf")
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        if q.shape != (NUM_JOINTS,) or qdot.shape != (NUM_JOINTS,):
+            raise ValueError(f"q and qdot must have shape ({NUM_JOINTS},), got {q.shape} and {qdot.shape}")
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+            raise ValueError("q or qdot contains NaN or inf")
+        kin = self.model.forward(q)
+        frame = compute_frame(kin.tip_points[list(self._fidx)])
+        dt = 0.0 if self._t_last is None else t - self._t_last
+        if dt < 0.0 or dt > self.config.max_dt:
+            dt = 0.0  # a gap or a clock jump: do not integrate across it
+        self._t_last = t
+        self._time += dt
+        jac = kin.tip_jacobians()
+        n = len(self._fidx)
+        J_t = np.zeros((3 * n, 4 * n))
+        for i, f in enumerate(self._fidx):
+            J_t[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = jac[f]
+        qdot_used = qdot[self._used_joints]
+        x = frame.x
+        singular = bool(np.cos(x[4]) < self.config.min_cos_beta)
+        x_dot = np.zeros(6) if singular else frame.task_jacobian_tips() @ (J_t @ qdot_used)
+        self._last_q, self._last_x, self._last_singular = q, x, singular
+        zero6 = np.zeros(6)
+        if self.mode == Mode.OFF or self._ramp is None:
+            info = StepInfo(
+                Mode.OFF, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
+                self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, 0, singular,
+                np.zeros(NUM_JOINTS), dt,
+            )  # fmt: skip
+            self._last_saturated = False
+            return np.zeros(NUM_JOINTS), info
+        r, rdot, _ = self._ramp.evaluate(self._time)
+        error = x - r
+        error[3:] = wrap_angle(error[3:])
+        error_rate = x_dot - rdot
+        in_tol = np.abs(error) <= self.tolerance
+        all_in = bool(np.all(in_tol))
+        gated = self.config.tolerance_gating and all_in and self._ramp.done(self._time)
+        task_tau, wrench, frozen = self._task_torques(
+            kin, frame, J_t, qdot_used, r, error, error_rate, dt, gated, singular
+        )
+        tau = np.zeros(NUM_JOINTS)
+        tau[self._used_joints] = task_tau
+        if self.config.hand_gravity_compensation:
+            tau += self.model.gravity_torques_from(kin, self.config.gravity)
+        if self._unused_joints.size:
+            u = self._unused_joints
+            tau[u] += self.config.park_kp[u] * (self.config.park_position[u] - q[u]) - self.config.park_kd[u] * qdot[u]
+        dither = self.config.dither_enabled and not gated
+        if dither:
+            phase = np.sin(2.0 * np.pi * self.config.dither_frequency * self._time)
+            u = self._used_joints
+            tau[u] += self.config.dither_amplitude[u] * phase + self.config.dither_offset[u]
+        limit = self.config.torque_limit
+        clipped = np.clip(tau, -limit, limit)
+        saturated = int(np.count_nonzero(np.abs(tau) > limit))
+        self._last_saturated = saturated > 0
+        reference = r.copy()
+        reference[3:] = wrap_angle(reference[3:])
+        info = StepInfo(
+            self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
+            self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
+        )  # fmt: skip
+        return clipped, info
+
+    def _task_torques(
+        self,
+        *,
+        kin: HandKinematics,
+        frame: VirtualFrame,
+        J_t: np.ndarray,
+        qdot_used: np.ndarray,
+        r: np.ndarray,
+        error: np.ndarray,
+        error_rate: np.ndarray,
+        dt: float,
+        gated: bool,
+        singular: bool,
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Torques on the used joints (4n,), the manipulation wrench (6,), integrator frozen."""
+        raise NotImplementedError
+
+
+class ProposedController(VirtualFrameController):
+    """Shaw-Cortez et al.: u = Ĵ_hᵀ((PᵀĜ)† u_m + u_f) - Ĵ_hᵀĜ† ŵ_e, u_m = -K_p e - K_i ∫e - K_d ė."""
+
+    name = "proposed"
+
+    def _task_torques(
+        self,
+        *,
+        kin: HandKinematics,
+        frame: VirtualFrame,
+        J_t: np.ndarray,
+        qdot_used: np.ndarray,
+        r: np.ndarray,
+        error: np.ndarray,
+        error_rate: np.ndarray,
+        dt: float,
+        gated: bool,
+        singular: bool,
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        g = self.config.gains
+        frozen = self._integrate(error, dt, gated or singular)
+        u_m = -g.kp * error - g.ki * self._integral - g.kd * error_rate
+        G = frame.grasp_matrix()
+        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
+        if not singular:
+            forces = forces + np.linalg.pinv(p_matrix(frame.euler).T @ G) @ u_m
+        else:
+            u_m = np.zeros(6)
+        if self.config.nominal_object_mass > 0.0:
+            # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
+            weight = np.concatenate([self.config.nominal_object_mass * self.config.gravity, np.zeros(3)])
+            forces = forces - np.linalg.pinv(G) @ weight
+        return J_t.T @ forces, u_m, frozen
+
+    def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
+        """Advance ∫e dt with clamping anti-windup; returns whether the integrator was held anywhere."""
+        if hold or dt <= 0.0:
+            return hold
+        ki = self.config.gains.ki
+        new = self._integral + error * dt
+        blocked = np.zeros(6, dtype=bool)
+        if self.config.freeze_integrator_on_saturation and self._last_saturated:
+            blocked = np.abs(new) > np.abs(self._integral)  # only let it unwind while saturated
+        new = np.where(blocked, self._integral, new)
+        with np.errstate(divide="ignore"):
+            bound = np.where(ki > 0.0, self.config.integral_limit / ki, np.inf)
+        clamped = np.abs(new) > bound
+        self._integral = np.clip(new, -bound, bound)
+        return bool(np.any(blocked) or np.any(clamped))
+
+
+class ConventionalController(VirtualFrameController):
+    """Tahara, Arimoto, Yoshida (ICRA 2010): virtual-frame PD, no integral, no weight compensation.
+
+    τ_i = k_f Ĵ_iᵀ(p_a - p_ti) - (K_p/n) Ĵ_iᵀ(p_a - p_a^d) + K_o Ĵ_iᵀ Σ_l (∂ρ_l/∂p_ti)ᵀ ρ_l^d - C q̇_i.
+    Gains matched to the proposed law: K_p = its translational K_p; K_o = mean rotational K_p / 2
+    (the attitude spring's moment is ≈ 2 K_o θ for a small rotation θ); C = K_d ℓ² / n, the joint
+    damping whose centroid damping equals the translational K_d for a nominal lever arm ℓ.
+    """
+
+    name = "conventional"
+
+    @property
+    def attitude_gain(self) -> float:
+        """K_o [N m]."""
+        if self.config.attitude_gain is not None:
+            return float(self.config.attitude_gain)
+        return float(np.mean(self.config.gains.kp[3:]) / 2.0)
+
+    @property
+    def joint_damping(self) -> float:
+        """C [N m s/rad] on the used joints."""
+        if self.config.joint_damping is not None:
+            return float(self.config.joint_damping)
+        n = len(self.config.fingers)
+        return float(np.mean(self.config.gains.kd[:3]) * self.config.damping_length**2 / n)
+
+    def _task_torques(
+        self,
+        *,
+        kin: HandKinematics,
+        frame: VirtualFrame,
+        J_t: np.ndarray,
+        qdot_used: np.ndarray,
+        r: np.ndarray,
+        error: np.ndarray,
+        error_rate: np.ndarray,
+        dt: float,
+        gated: bool,
+        singular: bool,
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        n = frame.tips.shape[0]
+        kp = self.config.gains.kp[:3]
+        position_force = -kp * (frame.centroid - r[:3])  # net force of the n position springs
+        desired = rotation_xyz(r[3:])
+        k_o = self.attitude_gain
+        attitude = k_o * sum(frame.d_columns[col].T @ desired[:, col] for col in range(3))
+        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
+        forces = forces + np.tile(position_force / n, n) + attitude
+        moment = k_o * sum(np.cross(frame.rotation[:, col], desired[:, col]) for col in range(3))
+        tau = J_t.T @ forces - self.joint_damping * qdot_used
+        return tau, np.concatenate([position_force, moment]), True
+
+
+CONTROLLERS: dict[str, type[VirtualFrameController]] = {
+    "proposed": ProposedController,
+    "conventional": ConventionalController,
+}
+
+
+def make_controller(
+    kind: str, config: ControllerConfig | None = None, model: HandModel | None = None
+) -> VirtualFrameController:
+    """A controller by name: "proposed" or "conventional"."""
+    try:
+        cls = CONTROLLERS[kind]
+    except KeyError:
+        raise ValueError(f"unknown controller {kind!r}; expected one of {sorted(CONTROLLERS)}") from None
+    return cls(config, model)

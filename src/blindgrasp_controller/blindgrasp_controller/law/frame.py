@@ -1,0 +1,148 @@
+"""The virtual (task) frame of the paper, from fingertip points only.
+
+x = (p_a, γ_a): p_a the centroid of the n tip points; R_pa = [ρx ρy ρz] from tips 1, 2, 3
+(index, middle, thumb by default); γ_a the XYZ Euler angles of R_pa (R = Rx(α) Ry(β) Rz(γ)),
+with β = asin(ρz1) (the paper prints sqrt(1 - ρz1²), which is cos β) and atan2 for α, γ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from blindgrasp_controller.hand_model import skew
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to (-π, π]."""
+    a = np.asarray(angle, dtype=float)
+    wrapped = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def euler_xyz(rot: np.ndarray) -> np.ndarray:
+    """XYZ Euler angles (α, β, γ) of R = Rx(α) Ry(β) Rz(γ)."""
+    return np.array(
+        [
+            np.arctan2(-rot[1, 2], rot[2, 2]),
+            np.arcsin(np.clip(rot[0, 2], -1.0, 1.0)),
+            np.arctan2(-rot[0, 1], rot[0, 0]),
+        ]
+    )
+
+
+def rotation_xyz(gamma: np.ndarray) -> np.ndarray:
+    """R = Rx(α) Ry(β) Rz(γ) for gamma = (α, β, γ)."""
+    a, b, c = gamma
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    return np.array(
+        [
+            [cb * cc, -cb * sc, sb],
+            [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
+            [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
+        ]
+    )
+
+
+def s_matrix(gamma: np.ndarray) -> np.ndarray:
+    """S(γ) with ω_a = S(γ) γ̇ (angular velocity in the palm frame) for XYZ Euler angles."""
+    a, b = gamma[0], gamma[1]
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    return np.array([[1.0, 0.0, sb], [0.0, ca, -sa * cb], [0.0, sa, ca * cb]])
+
+
+def p_matrix(gamma: np.ndarray) -> np.ndarray:
+    """P = blockdiag(I3, S(γ)): (ṗ_a, ω_a) = P ẋ."""
+    out = np.eye(6)
+    out[3:, 3:] = s_matrix(gamma)
+    return out
+
+
+def grasp_matrix(tips: np.ndarray, centroid: np.ndarray) -> np.ndarray:
+    """Ĝ (6, 3n) = [[I ... I], [(p_t1 - p_a)× ... (p_tn - p_a)×]]."""
+    n = tips.shape[0]
+    out = np.zeros((6, 3 * n))
+    for i in range(n):
+        out[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        out[3:, 3 * i : 3 * i + 3] = skew(tips[i] - centroid)
+    return out
+
+
+def internal_force(tips: np.ndarray, centroid: np.ndarray, gain: float) -> np.ndarray:
+    """u_f (3n,) = k_f (p_a - p_t1, ..., p_a - p_tn): a squeeze towards the centroid, in ker Ĝ."""
+    return (gain * (centroid[None, :] - tips)).reshape(-1)
+
+
+@dataclass(frozen=True)
+class VirtualFrame:
+    """The virtual frame of n tip points and its first derivatives w.r.t. the tip points."""
+
+    tips: np.ndarray  # (n, 3) [m]
+    centroid: np.ndarray  # p_a (3,) [m]
+    rotation: np.ndarray  # R_pa (3, 3), columns ρx, ρy, ρz
+    euler: np.ndarray  # γ_a (3,) [rad]
+    d_columns: np.ndarray  # (3, 3, 3n): d_columns[l] = ∂ρ_l/∂p_t for l = x, y, z
+    omega_map: np.ndarray  # W (3, 3n): ω_a = W ṗ_t
+
+    @property
+    def x(self) -> np.ndarray:
+        """The task-frame state x = (p_a, γ_a) (6,)."""
+        return np.concatenate([self.centroid, self.euler])
+
+    def grasp_matrix(self) -> np.ndarray:
+        """Ĝ (6, 3n) at these tips."""
+        return grasp_matrix(self.tips, self.centroid)
+
+    def task_jacobian_tips(self, min_cos_beta: float = 1e-6) -> np.ndarray:
+        """∂x/∂p_t (6, 3n): centroid rows and S(γ)⁻¹ W; raises if cos β < min_cos_beta."""
+        if np.cos(self.euler[1]) < min_cos_beta:
+            raise FloatingPointError(f"orientation singular: beta = {self.euler[1]:.3f} rad (cos beta ~ 0)")
+        n = self.tips.shape[0]
+        out = np.empty((6, 3 * n))
+        out[:3] = np.tile(np.eye(3), n) / n
+        out[3:] = np.linalg.solve(s_matrix(self.euler), self.omega_map)
+        return out
+
+
+def compute_frame(tips: np.ndarray) -> VirtualFrame:
+    """Virtual frame of n >= 3 tip points (n, 3); orientation from tips 0, 1, 2."""
+    tips = np.asarray(tips, dtype=float)
+    if tips.ndim != 2 or tips.shape[1] != 3 or tips.shape[0] < 3:
+        raise ValueError(f"tips must have shape (n >= 3, 3), got {tips.shape}")
+    n = tips.shape[0]
+    p1, p2, p3 = tips[0], tips[1], tips[2]
+    dy = p1 - p2
+    ny = np.linalg.norm(dy)
+    a, b = p3 - p1, p2 - p1
+    cz = np.cross(a, b)
+    nz = np.linalg.norm(cz)
+    if ny < 1e-9 or nz < 1e-12:
+        raise ValueError("tip points are coincident or collinear: the virtual frame is undefined")
+    rho_y, rho_z = dy / ny, cz / nz
+    rho_x = np.cross(rho_y, rho_z)
+    rotation = np.column_stack([rho_x, rho_y, rho_z])
+    # Derivatives of the unit vectors w.r.t. the stacked tip points (d(v/|v|) = (I - ρρᵀ) dv / |v|).
+    m = 3 * n
+    d_dy = np.zeros((3, m))
+    d_dy[:, 0:3], d_dy[:, 3:6] = np.eye(3), -np.eye(3)
+    d_y = (np.eye(3) - np.outer(rho_y, rho_y)) @ d_dy / ny
+    d_cz = np.zeros((3, m))  # d(a × b) = da × b + a × db, a = p3 - p1, b = p2 - p1
+    sb, sa = skew(b), skew(a)
+    d_cz[:, 0:3] = sb - sa  # -(-sb) from da = -dp1, and -sa from db = -dp1
+    d_cz[:, 3:6] = sa
+    d_cz[:, 6:9] = -sb
+    d_z = (np.eye(3) - np.outer(rho_z, rho_z)) @ d_cz / nz
+    d_x = -skew(rho_z) @ d_y + skew(rho_y) @ d_z
+    d_columns = np.stack([d_x, d_y, d_z])
+    # ω = ½ Σ_l ρ_l × ρ̇_l for the columns of a rotation matrix.
+    omega_map = 0.5 * (skew(rho_x) @ d_x + skew(rho_y) @ d_y + skew(rho_z) @ d_z)
+    return VirtualFrame(tips, tips.mean(axis=0), rotation, euler_xyz(rotation), d_columns, omega_map)
+
+
+def virtual_frame(tips: np.ndarray) -> np.ndarray:
+    """The virtual frame x = (p_a, γ_a) (6,) of tip points (n, 3) in the palm frame.
+
+    Rows 0, 1, 2 are fingers 1, 2, 3 of the paper (index, middle, thumb); further rows only move p_a.
+    """
+    return compute_frame(tips).x
