@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -53,9 +54,23 @@ def _bag_name(topic: str) -> str:
 
 def msg_dir() -> Path:
     """Installed ``share/blindgrasp_msgs/msg`` (the .msg text is what rosbags registers)."""
-    from ament_index_python.packages import get_package_share_directory  # noqa: PLC0415 - ROS lookup only here
+    from ament_index_python.packages import (  # noqa: PLC0415 - ROS lookup only here
+        PackageNotFoundError,
+        get_package_share_directory,
+    )
 
-    return Path(get_package_share_directory("blindgrasp_msgs")) / "msg"
+    try:
+        return Path(get_package_share_directory("blindgrasp_msgs")) / "msg"
+    except PackageNotFoundError:
+        # The package's Python module is importable although its prefix is not on AMENT_PREFIX_PATH
+        # (an ament_cmake package whose environment hooks were not applied): find share/ from it.
+        import blindgrasp_msgs  # noqa: PLC0415
+
+        for parent in Path(blindgrasp_msgs.__file__).absolute().parents:
+            candidate = parent / "share" / "blindgrasp_msgs" / "msg"
+            if candidate.is_dir():
+                return candidate
+        raise
 
 
 def make_typestore(msgs: Path | None = None) -> Typestore:
@@ -135,23 +150,21 @@ class TrialBagWriter:
 
 
 def read_metadata(path: Path | str) -> dict[str, Any]:
-    """The trial metadata (custom_data) of a bag; non-blindgrasp keys are kept as plain strings."""
-    with AnyReader([Path(path)]) as reader:
-        return _decode_custom(reader)
-
-
-def _decode_custom(reader: AnyReader) -> dict[str, Any]:
+    """The trial metadata (custom_data of metadata.yaml); keys not written by us stay plain strings."""
+    meta_path = Path(path) / "metadata.yaml"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{path} is not a rosbag2 directory (no metadata.yaml)")
+    info = yaml.safe_load(meta_path.read_text()) or {}
+    raw = (info.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
     custom: dict[str, Any] = {}
-    for sub in reader.readers:
-        raw = getattr(sub.metadata, "custom", None) or {}
-        for key, value in raw.items():
-            if key.startswith(METADATA_PREFIX):
-                try:
-                    custom[key[len(METADATA_PREFIX) :]] = json.loads(value)
-                except ValueError:
-                    custom[key[len(METADATA_PREFIX) :]] = value
-            else:
-                custom[key] = value
+    for key, value in raw.items():
+        if key.startswith(METADATA_PREFIX):
+            try:
+                custom[key[len(METADATA_PREFIX) :]] = json.loads(value)
+            except (TypeError, ValueError):
+                custom[key[len(METADATA_PREFIX) :]] = value
+        else:
+            custom[key] = value
     return custom
 
 
@@ -260,12 +273,10 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
     from allegro_description import JOINT_NAMES  # noqa: PLC0415 - the one joint table
 
     path = Path(path)
-    if not (path / "metadata.yaml").is_file():
-        raise FileNotFoundError(f"{path} is not a rosbag2 directory (no metadata.yaml)")
     wanted = {t.lstrip("/") for t in (topics or TOPICS)}
     raw: dict[str, list[Any]] = {name: [] for name in wanted}
+    metadata = read_metadata(path)
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        metadata = _decode_custom(reader)
         conns = [c for c in reader.connections if c.topic.rsplit("/", 1)[-1] in wanted or c.topic == "/clock"]
         counts = {c.topic: c.msgcount for c in reader.connections}
         for conn, _t, data in reader.messages(connections=conns):
