@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import workspace
+from vcan import runner as vcan
 from workspace import ROOT, WorkspaceError, log
 
 # `./blindgrasp bench NAME` runs the `bench` executable of the package that owns NAME.
@@ -96,10 +99,119 @@ def _pytest(paths: Sequence[str], extra: Sequence[str] = ()) -> int:
     return code
 
 
+def _vcan_part(pytest_args: Sequence[str]) -> tuple[str, str]:
+    """How `test` covers the vcan suite: 'host' (in the main run), 'guest' (qemu after it) or 'skip'."""
+    if os.environ.get("BLINDGRASP_VCAN", "").strip().lower() in ("0", "no", "off", "skip"):
+        return "skip", "BLINDGRASP_VCAN is off"
+    suite = ROOT / vcan.SUITE
+    if not suite.is_dir():
+        return "skip", f"there is no vcan suite ({vcan.SUITE})"
+    paths = [(ROOT / a.split("::")[0]).resolve() for a in pytest_args if not a.startswith("-")]
+    paths = [p for p in paths if p.exists()]
+    if paths and not any(p == suite or p in suite.parents or suite in p.parents for p in paths):
+        return "skip", "the test paths given do not include it (./blindgrasp test-vcan runs it)"
+    only_suite = bool(paths) and all(p == suite or suite in p.parents for p in paths)
+    host = vcan.host_can()
+    if host.state == "ready":
+        return "host", host.reason
+    if host.state == "no-interface":
+        return "skip", host.reason
+    plan = vcan.guest_plan()
+    if plan.possible:
+        return "guest-only" if only_suite else "guest", f"{host.reason}: the suite runs in a qemu guest ({plan.reason})"
+    return "skip", f"{host.reason}, and no qemu guest can be made: {plan.reason}"
+
+
+def _junit_option(pytest_args: Sequence[str]) -> str | None:
+    for i, arg in enumerate(pytest_args):
+        for name in ("--junitxml", "--junit-xml"):
+            if arg.startswith(name + "="):
+                return arg.split("=", 1)[1]
+            if arg == name and i + 1 < len(pytest_args):
+                return pytest_args[i + 1]
+    return None
+
+
+def _has_marker_option(pytest_args: Sequence[str]) -> bool:
+    return any(a == "-m" or (a.startswith("-m") and not a.startswith("--")) for a in pytest_args)
+
+
+def _guest_timeout() -> float:
+    text = os.environ.get("BLINDGRASP_VCAN_TIMEOUT", "")
+    try:
+        return float(text) if text else vcan.DEFAULT_TIMEOUT
+    except ValueError as exc:
+        raise WorkspaceError(f"BLINDGRASP_VCAN_TIMEOUT must be seconds, not {text!r}") from exc
+
+
+def _run_vcan_guest(
+    pytest_args: Sequence[str], interface: str, timeout: float, paths: Sequence[str] = (vcan.SUITE,)
+) -> vcan.RunResult:
+    try:
+        return vcan.run_in_guest(
+            workspace.venv_python(),
+            workspace.runtime_env(),
+            pytest_args=pytest_args,
+            paths=paths,
+            interface=interface,
+            timeout=timeout,
+        )
+    except vcan.VcanError as exc:
+        log(f"vcan guest: {exc}")
+        return vcan.RunResult(1, vcan.Counts(failed=1), 0.0, "guest", str(exc))
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     _ready()
-    code = _pytest([], args.pytest_args)
+    extra = list(args.pytest_args)
+    mode, reason = _vcan_part(extra)
+    timeout = _guest_timeout()
+    if mode == "guest" and not _has_marker_option(extra):
+        extra = ["-m", "not vcan", *extra]  # they run in the guest, not skipped here as well
+    code, counts = 0, vcan.Counts()
+    if mode == "guest-only":
+        log("only vcan tests were given: they all run in the guest")
+    else:
+        with tempfile.TemporaryDirectory(prefix="blindgrasp-test-") as tmp:
+            junit = _junit_option(extra)
+            if junit is None:
+                junit = str(Path(tmp) / "main.xml")
+                extra.append(f"--junitxml={junit}")
+            code = _pytest([], extra)
+            counts = vcan.read_junit(Path(junit)) or vcan.Counts()
+        if code != 0 and counts.failed == 0:
+            counts.failed = 1  # interrupted, internal error or no tests: never a clean line
+        log(f"main suite: {counts.line()} (pytest exit code {code})")
+    if mode in ("guest", "guest-only"):
+        log(f"vcan suite: {reason}")
+        # Given only tests of the suite, the guest runs exactly those (with the options given).
+        guest_args = (extra, ()) if mode == "guest-only" else ((), (vcan.SUITE,))
+        guest = _run_vcan_guest(guest_args[0], vcan.DEFAULT_INTERFACE, timeout, paths=guest_args[1])
+        log(f"vcan suite in the qemu guest: {guest.counts.line()} in {guest.seconds:.1f} s ({guest.note})")
+        counts = counts + guest.counts
+        code = code or guest.code
+    elif mode == "host":
+        log(f"vcan suite: ran in the main run ({reason})")
+    else:
+        log(f"vcan suite skipped: {reason}")
+    print(f"total: {counts.line()}", flush=True)
     return code
+
+
+def cmd_test_vcan(args: argparse.Namespace) -> int:
+    _ready()
+    host = vcan.host_can(args.interface)
+    if host.state == "ready" and not args.guest:
+        log(f"vcan suite on this host: {host.reason}")
+        result = vcan.run_on_host(workspace.venv_python(), workspace.runtime_env(), args.pytest_args, args.interface)
+    else:
+        if args.interface != vcan.DEFAULT_INTERFACE:
+            raise WorkspaceError(f"{args.interface} is not usable here ({host.reason}); the guest has only vcan0")
+        log(f"{host.reason}: running the vcan suite in a qemu guest")
+        result = _run_vcan_guest(args.pytest_args, args.interface, args.timeout or _guest_timeout())
+    log(f"vcan suite on the {result.where}: {result.counts.line()} in {result.seconds:.1f} s ({result.note})")
+    print(f"vcan: {result.counts.line()}", flush=True)
+    return result.code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,6 +229,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("test", help="run every test (pytest over src/*/test and tests/, lint included)")
     p.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra pytest arguments")
     p.set_defaults(func=cmd_test)
+
+    p = sub.add_parser(
+        "test-vcan", help="the SocketCAN suite on a real vcan0: on this host, or in a qemu guest when it has none"
+    )
+    p.add_argument("--interface", default=vcan.DEFAULT_INTERFACE, help="CAN interface on this host (default vcan0)")
+    p.add_argument("--guest", action="store_true", help="use the qemu guest even if this host has SocketCAN")
+    p.add_argument("--timeout", type=float, default=0.0, help="bound of the guest run [s] (default 900)")
+    p.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra pytest arguments")
+    p.set_defaults(func=cmd_test_vcan)
 
     p = sub.add_parser("demo", help="the main job: a simulated manipulation trial, recorded and plotted")
     p.add_argument("args", nargs=argparse.REMAINDER)
