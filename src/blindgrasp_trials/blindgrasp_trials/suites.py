@@ -1,0 +1,246 @@
+"""Trial specifications and the named suites of issue 5 (pure data, no rclpy).
+
+A TrialSpec is everything that decides one closed-loop run; the runner turns it into simulator and
+controller parameters and service calls. Values chosen here that the paper does not give are
+marked "ours" and explained in the README.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+CONTROLLERS = ("proposed", "conventional")
+GAIN_PROFILES = ("paper_hardware", "paper_simulation")
+
+# The paper's hardware tolerances (Sec. hardware): rotation demos r_ψ ± 0.06 rad, r_z ± 0.008 m;
+# translation demo r_z ± 0.004 m, r_ψ ± 0.12 rad. The paper states them for z and ψ; we apply the
+# position one to x, y, z and the orientation one to all three angles (ours).
+ROTATION_DEMO_TOLERANCE = (0.008, 0.008, 0.008, 0.06, 0.06, 0.06)
+TRANSLATION_DEMO_TOLERANCE = (0.004, 0.004, 0.004, 0.12, 0.12, 0.12)
+# The paper's simulation Δr and a band of 5 % of ‖Δr‖ for position (controller.md) and 0.02 rad for
+# the (uncommanded) orientation (ours).
+PAPER_SIM_DELTA = (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
+PAPER_SIM_TOLERANCE = (0.05 * math.hypot(0.01, 0.02),) * 3 + (0.02,) * 3
+DEFAULT_TOLERANCE = ROTATION_DEMO_TOLERANCE
+
+
+def _six(name: str, value: tuple[float, ...]) -> tuple[float, ...]:
+    out = tuple(float(v) for v in value)
+    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name} must be 6 finite numbers (x y z roll pitch yaw), got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One closed-loop trial. Lengths in m, angles in rad, times in s of simulated time."""
+
+    name: str
+    scenario: str
+    controller: str = "proposed"
+    mass: float | None = None  # true object mass [kg]; None keeps the scenario's
+    reference: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # Δr from x(0)
+    duration: float = 8.0  # recorded time after the reference command
+    epsilon: float | None = None  # ε rule; None keeps the gain profile's gains
+    gain_profile: str = "paper_hardware"
+    mass_estimate: float = 0.0  # m̂_o for the weight feed-forward [kg]; 0 = none
+    dither: bool = False
+    tolerance: tuple[float, ...] = DEFAULT_TOLERANCE
+    ramp_time: float = 2.0  # duration of the reference ramp
+    hold_time: float | None = None  # start-up hold of the simulator; None keeps the scenario's
+    friction: float | None = None
+    label: str = ""  # legend/row text in suite figures
+    controller_params: dict[str, Any] = field(default_factory=dict)
+    sim_params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.name or any(c in self.name for c in "/\\ "):
+            raise ValueError(f"trial name must be non-empty without slashes or spaces, got {self.name!r}")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+        if self.gain_profile not in GAIN_PROFILES:
+            raise ValueError(f"gain_profile must be one of {GAIN_PROFILES}, got {self.gain_profile!r}")
+        object.__setattr__(self, "reference", _six("reference", self.reference))
+        object.__setattr__(self, "tolerance", _six("tolerance", self.tolerance))
+        if any(v <= 0 for v in self.tolerance):
+            raise ValueError("tolerances must be positive")
+        for name in ("mass", "epsilon", "hold_time", "friction"):
+            value = getattr(self, name)
+            if value is not None and not ((math.isfinite(value) and value > 0) or (name == "hold_time" and value == 0)):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be positive, got {self.duration!r}")
+        if not (math.isfinite(self.ramp_time) and self.ramp_time >= 0):
+            raise ValueError(f"ramp_time must be >= 0, got {self.ramp_time!r}")
+        if not (math.isfinite(self.mass_estimate) and self.mass_estimate >= 0):
+            raise ValueError(f"mass_estimate must be >= 0, got {self.mass_estimate!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (tuples become lists)."""
+        d = asdict(self)
+        d["reference"] = list(self.reference)
+        d["tolerance"] = list(self.tolerance)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrialSpec:
+        """Inverse of to_dict; unknown keys are an error."""
+        known = set(cls.__dataclass_fields__)
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown trial fields: {', '.join(sorted(unknown))}")
+        d = dict(d)
+        for key in ("reference", "tolerance"):
+            if key in d:
+                d[key] = tuple(d[key])
+        return cls(**d)
+
+    def with_changes(self, **changes: Any) -> TrialSpec:
+        """A validated copy with fields replaced."""
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A named set of trials and how its comparison figure is drawn."""
+
+    name: str
+    description: str
+    trials: tuple[TrialSpec, ...]
+    figure_rows: tuple[str, ...] | None = None  # label prefixes grouping runs into figure rows
+    figure_components: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+
+
+def _paper_sim() -> Suite:
+    trials = []
+    for mass in (0.05, 0.10, 0.20):
+        for controller in CONTROLLERS:
+            trials.append(
+                TrialSpec(
+                    name=f"prism-{mass:.2f}kg-{controller}",
+                    scenario="paper-prism",
+                    controller=controller,
+                    mass=mass,
+                    reference=PAPER_SIM_DELTA,
+                    duration=10.0,
+                    gain_profile="paper_simulation",
+                    mass_estimate=0.0,  # the paper's simulation has no weight feed-forward
+                    dither=False,
+                    tolerance=PAPER_SIM_TOLERANCE,
+                    ramp_time=1.0,  # ours: steps saturate the joints in pybullet (controller.md)
+                    label=f"{mass:.2f} kg {controller}",
+                )
+            )
+    return Suite(
+        "paper-sim",
+        "The paper's simulation: prism at 0.05 / 0.10 / 0.20 kg, proposed vs conventional, "
+        "Δr = (0, −0.01, −0.02, 0, 0, 0), 10 s, the paper's simulation gains.",
+        tuple(trials),
+        figure_rows=("0.05 kg", "0.10 kg", "0.20 kg"),
+    )
+
+
+EPSILON_SWEEP = (0.16, 0.08, 0.04, 0.02)
+
+
+def _epsilon_sweep() -> Suite:
+    trials = tuple(
+        TrialSpec(
+            name=f"prism-0.20kg-eps{eps:g}",
+            scenario="paper-prism",
+            controller="proposed",
+            mass=0.20,
+            reference=PAPER_SIM_DELTA,
+            duration=10.0,
+            epsilon=eps,
+            gain_profile="paper_simulation",
+            tolerance=PAPER_SIM_TOLERANCE,
+            ramp_time=1.0,
+            label=f"ε = {eps:g}",
+        )
+        for eps in EPSILON_SWEEP
+    )
+    return Suite(
+        "epsilon-sweep",
+        "Proposed controller, prism 0.20 kg, the paper's Δr, gains from the ε rule "
+        f"(M̄ = diag(1, 1, 1, .01, .01, .01), K1 = I, K2 = 2.5 I) for ε in {EPSILON_SWEEP}.",
+        trials,
+        figure_components=(4,),  # the paper's figure: e5, rotation about y
+    )
+
+
+def demo_trials() -> tuple[TrialSpec, ...]:
+    """The paper's four hardware demonstrations, in simulation, with the hardware set-up."""
+    common: dict[str, Any] = {
+        "controller": "proposed",
+        "gain_profile": "paper_hardware",
+        "mass_estimate": 0.10,
+        "dither": True,
+        "duration": 8.0,
+    }
+    rotate = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
+    lift = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
+    return (
+        TrialSpec(
+            name="demo1-sphere-0.20kg-rotate",
+            scenario="sphere",
+            mass=0.20,
+            reference=rotate,
+            tolerance=ROTATION_DEMO_TOLERANCE,
+            ramp_time=3.0,
+            label="demo 1: sphere 0.20 kg, ψ 0.6 rad",
+            **common,
+        ),
+        TrialSpec(
+            name="demo2-cube-0.20kg-rotate",
+            scenario="cube",
+            mass=0.20,
+            reference=rotate,
+            tolerance=ROTATION_DEMO_TOLERANCE,
+            ramp_time=3.0,
+            label="demo 2: cube 0.20 kg, ψ 0.6 rad",
+            **common,
+        ),
+        TrialSpec(
+            name="demo3-sphere-0.09kg-rotate",
+            scenario="sphere",
+            mass=0.09,
+            reference=rotate,
+            tolerance=ROTATION_DEMO_TOLERANCE,
+            ramp_time=3.0,
+            label="demo 3: sphere 0.09 kg, ψ 0.6 rad",
+            **common,
+        ),
+        TrialSpec(
+            name="demo4-sphere-0.20kg-translate",
+            scenario="sphere",
+            mass=0.20,
+            reference=lift,
+            tolerance=TRANSLATION_DEMO_TOLERANCE,
+            ramp_time=2.0,
+            label="demo 4: sphere 0.20 kg, z 0.04 m",
+            **common,
+        ),
+    )
+
+
+def _paper_demos() -> Suite:
+    return Suite(
+        "paper-demos",
+        "The paper's four hardware demonstrations in simulation: hardware gains, m̂_o = 0.10 kg, "
+        "dither, the paper's tolerances.",
+        demo_trials(),
+    )
+
+
+SUITES: dict[str, Suite] = {s.name: s for s in (_paper_sim(), _epsilon_sweep(), _paper_demos())}
+
+
+def get_suite(name: str) -> Suite:
+    """The named suite; ValueError listing the known names otherwise."""
+    try:
+        return SUITES[name]
+    except KeyError:
+        raise ValueError(f"unknown suite {name!r}; known: {', '.join(SUITES)}") from None

@@ -1,0 +1,62 @@
+import pytest
+
+from blindgrasp_trials.suites import SUITES, TrialSpec, get_suite
+
+
+def test_paper_sim_is_the_issue_list() -> None:
+    suite = get_suite("paper-sim")
+    combos = {(t.mass, t.controller) for t in suite.trials}
+    assert combos == {(m, c) for m in (0.05, 0.10, 0.20) for c in ("proposed", "conventional")}
+    for t in suite.trials:
+        assert t.scenario == "paper-prism"
+        assert t.reference == (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
+        assert t.duration == 10.0
+        assert t.gain_profile == "paper_simulation"
+        assert t.mass_estimate == 0.0
+
+
+def test_epsilon_sweep_varies_only_epsilon() -> None:
+    trials = get_suite("epsilon-sweep").trials
+    assert len({t.epsilon for t in trials}) == len(trials) >= 3
+    assert {(t.mass, t.controller, t.scenario) for t in trials} == {(0.20, "proposed", "paper-prism")}
+
+
+def test_paper_demos_are_the_four_hardware_demonstrations() -> None:
+    trials = get_suite("paper-demos").trials
+    got = [(t.scenario, t.mass, t.reference) for t in trials]
+    rot, lift = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6), (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
+    assert got == [("sphere", 0.20, rot), ("cube", 0.20, rot), ("sphere", 0.09, rot), ("sphere", 0.20, lift)]
+    for t in trials:
+        assert t.gain_profile == "paper_hardware"
+        assert t.mass_estimate == 0.10
+        assert t.dither
+        assert t.controller == "proposed"
+    assert trials[0].tolerance[2] == 0.008
+    assert trials[0].tolerance[5] == 0.06
+    assert trials[3].tolerance[2] == 0.004
+    assert trials[3].tolerance[5] == 0.12
+
+
+def test_names_are_unique_and_specs_round_trip() -> None:
+    for suite in SUITES.values():
+        names = [t.name for t in suite.trials]
+        assert len(set(names)) == len(names)
+        for t in suite.trials:
+            assert TrialSpec.from_dict(t.to_dict()) == t
+
+
+def test_bad_specs_are_refused() -> None:
+    with pytest.raises(ValueError, match="controller"):
+        TrialSpec(name="a", scenario="sphere", controller="pid")
+    with pytest.raises(ValueError, match="6 finite"):
+        TrialSpec(name="a", scenario="sphere", reference=(0.0, 0.0, float("nan"), 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="6 finite"):
+        TrialSpec(name="a", scenario="sphere", reference=(0.0, 0.0))
+    with pytest.raises(ValueError, match="mass"):
+        TrialSpec(name="a", scenario="sphere", mass=-0.1)
+    with pytest.raises(ValueError, match="duration"):
+        TrialSpec(name="a", scenario="sphere", duration=0.0)
+    with pytest.raises(ValueError, match="unknown trial fields"):
+        TrialSpec.from_dict({"name": "a", "scenario": "sphere", "gain": 3})
+    with pytest.raises(ValueError, match="unknown suite"):
+        get_suite("nope")
