@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law.frame import (
     compute_frame,
@@ -109,6 +110,14 @@ def test_task_jacobian_in_joint_space_matches_finite_differences_of_x_of_q():
     assert np.linalg.matrix_rank(dxdq) == 6
 
 
+def test_example_grasp_is_on_the_sphere():
+    from blindgrasp_controller.grasps import SPHERE_CENTRE, SPHERE_RADIUS
+
+    tips = HandModel().fingertip_positions(SPHERE_GRASP)[USED]
+    np.testing.assert_allclose(np.linalg.norm(tips - SPHERE_CENTRE, axis=1), SPHERE_RADIUS + 0.012, atol=5e-4)
+    assert np.linalg.cond(s_matrix(compute_frame(tips).euler)) < 2.0
+
+
 def test_internal_force_lies_in_the_null_space_of_g():
     for n in (3, 4):
         tips = random_tips(n)
@@ -132,7 +141,8 @@ def test_grasp_matrix_maps_forces_to_the_wrench_about_the_centroid():
 def test_wrap_angle_range():
     angles = np.array([-3 * np.pi, -np.pi, -0.1, 0.0, np.pi, 3 * np.pi + 0.2, 7.0])
     wrapped = wrap_angle(angles)
-    assert np.all(wrapped > -np.pi) and np.all(wrapped <= np.pi)
+    assert np.all(wrapped > -np.pi)
+    assert np.all(wrapped <= np.pi)
     np.testing.assert_allclose(np.sin(wrapped), np.sin(angles), atol=1e-12)
     np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
     assert wrap_angle(-np.pi) == pytest.approx(np.pi)

@@ -22,7 +22,8 @@ def test_minimum_jerk_boundary_conditions_and_monotonicity():
     np.testing.assert_allclose(vmid, 1.875 * np.array([0.02, -0.6]) / 2.0)  # min-jerk peak rate 15/8 h/T
     samples = np.array([ramp.evaluate(t)[0][0] for t in np.linspace(1.0, 3.0, 200)])
     assert np.all(np.diff(samples) >= -1e-15)
-    assert not ramp.done(2.9) and ramp.done(3.0)
+    assert not ramp.done(2.9)
+    assert ramp.done(3.0)
     np.testing.assert_allclose(ramp.evaluate(10.0)[0], [0.02, -0.6])
     np.testing.assert_allclose(ramp.evaluate(0.0)[0], 0.0)  # before the start it holds the start
 
@@ -49,7 +50,7 @@ def test_replanning_mid_ramp_is_continuous():
 
 def test_zero_duration_is_a_step():
     ramp = QuinticRamp(0.0, 0.0, np.zeros(3), np.ones(3))
-    r, v, a = ramp.evaluate(0.0)
+    r, v, _ = ramp.evaluate(0.0)
     np.testing.assert_allclose(r, 1.0)
     np.testing.assert_allclose(v, 0.0)
     assert ramp.done(0.0)
