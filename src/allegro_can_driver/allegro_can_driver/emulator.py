@@ -14,6 +14,7 @@ Run alone: ``python -m allegro_can_driver.emulator --interface socketcan --chann
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import threading
@@ -66,6 +67,7 @@ class EmulatedHand:
         self,
         bus: can.BusABC,
         device_id: int = 0,
+        *,
         model: JointModel | None = None,
         posture: tuple[float, ...] = DEFAULT_POSTURE,
         serial: str = "EMU00001",
@@ -243,7 +245,12 @@ class EmulatedHand:
         if message_id == MessageId.INFORMATION:
             self._send(
                 codec.encode_information(
-                    self.hardware_version, self.firmware_version, self.right_hand, self.temperature, self.status_bits(), dev
+                    self.hardware_version,
+                    self.firmware_version,
+                    self.right_hand,
+                    self.temperature,
+                    self.status_bits(),
+                    device_id=dev,
                 )
             )
         elif message_id == MessageId.SERIAL:
@@ -256,10 +263,9 @@ class EmulatedHand:
             self._send(codec.encode_temperature(f, (self.temperature,) * 4, dev))
 
     def _send(self, msg: can.Message) -> None:
-        try:
+        # A real hand does not report its own transmit failures either.
+        with contextlib.suppress(can.CanError, OSError):
             self.bus.send(msg)
-        except (can.CanError, OSError):
-            pass  # a real hand does not report its own transmit failures either
 
     @property
     def position_resolution(self) -> float:
@@ -277,7 +283,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--pwm-per-nm", type=float, default=DEFAULT_PWM_PER_NM)
     args = parser.parse_args(argv)
     bus = open_bus(args.interface, args.channel)
-    hand = EmulatedHand(bus, args.device_id, JointModel(pwm_per_nm=args.pwm_per_nm), serial=args.serial)
+    hand = EmulatedHand(bus, args.device_id, model=JointModel(pwm_per_nm=args.pwm_per_nm), serial=args.serial)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: FrameType | None) -> None:

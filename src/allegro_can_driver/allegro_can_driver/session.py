@@ -29,7 +29,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import can
 import numpy as np
@@ -51,7 +51,7 @@ _ALL_FINGERS = (1 << NUM_FINGERS) - 1
 _DRAIN_LIMIT = 100_000
 
 
-class SessionState(str, Enum):
+class SessionState(StrEnum):
     """Where the session is."""
 
     CLOSED = "closed"  # no bus
@@ -186,7 +186,9 @@ class HandSession:
         self._counts = [0] * NUM_JOINTS
         self._mask = 0
         self._cycle = 0
-        self._velocity = VelocityEstimator(NUM_JOINTS, self.config.position_period_ms / 1000.0, self.config.velocity_cutoff_hz)
+        self._velocity = VelocityEstimator(
+            NUM_JOINTS, self.config.position_period_ms / 1000.0, self.config.velocity_cutoff_hz
+        )
         self._zero_frames = self._torque_frames(np.zeros(NUM_JOINTS, dtype=np.int64))
         # (frames, applied N·m, monotonic time) swapped atomically by set_command from any thread.
         self._command: tuple[list[can.Message], NDArray[np.float64], float] | None = None

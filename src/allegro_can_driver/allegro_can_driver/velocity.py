@@ -48,6 +48,8 @@ class VelocityEstimator:
         if self.cutoff_hz > 0.0:
             alpha = dt / (dt + 1.0 / (2.0 * math.pi * self.cutoff_hz))
             self._v += alpha * (raw - self._v)
+            # The decaying filter state would otherwise run into denormals (slow, and noise on the topic).
+            self._v[np.abs(self._v) < 1e-12] = 0.0
         else:
             self._v[:] = raw
         self._q = q.copy()

@@ -207,7 +207,9 @@ _REQUESTABLE = frozenset((MessageId.INFORMATION, MessageId.SERIAL, *POSITION_IDS
 
 
 # ---- encoders (host→hand, and hand→host for the emulator) ------------------------------------
-def _msg(message_id: int, device_id: int, data: bytes = b"", remote: bool = False, dlc: int | None = None) -> can.Message:
+def _msg(
+    message_id: int, device_id: int, data: bytes = b"", remote: bool = False, dlc: int | None = None
+) -> can.Message:
     return can.Message(
         arbitration_id=arbitration_id(message_id, device_id),
         is_extended_id=False,
@@ -249,7 +251,13 @@ def encode_set_torque(finger: int, pwm: Sequence[int], device_id: int = 0) -> ca
 
 
 def encode_set_periodic_read(
-    position_ms: int, imu_ms: int = 0, temperature_ms: int = 0, status_ms: int = 0, *, device_id: int = 0, length: int = 6
+    position_ms: int,
+    imu_ms: int = 0,
+    temperature_ms: int = 0,
+    status_ms: int = 0,
+    *,
+    device_id: int = 0,
+    length: int = 6,
 ) -> can.Message:
     """Set periodic read: uint16 LE periods [ms]; ``length`` 6 (vendor drivers) or 8 (manual, with status)."""
     periods = (position_ms, imu_ms, temperature_ms, status_ms)
@@ -291,7 +299,13 @@ def encode_status(bits: int, device_id: int = 0) -> can.Message:
 
 
 def encode_information(
-    hardware_version: int, firmware_version: int, right_hand: bool, palm_temperature: int, status: int, device_id: int = 0
+    hardware_version: int,
+    firmware_version: int,
+    right_hand: bool,
+    palm_temperature: int,
+    status: int,
+    *,
+    device_id: int = 0,
 ) -> can.Message:
     """Hand→host information answer, DLC 7 (emulator)."""
     data = _INFO.pack(hardware_version, firmware_version, 0 if right_hand else 1, palm_temperature, status)

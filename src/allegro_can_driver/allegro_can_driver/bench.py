@@ -1,0 +1,150 @@
+"""``./blindgrasp bench driver``: per-cycle processing time and frame-to-torque latency on the virtual bus.
+
+One process: the emulated hand, the driver's session and a passive sniffer share a python-can
+virtual bus. Per cycle the session reads the four position frames, sends four torque frames, and
+the host side then builds the joint_states message and converts the next command (what the node
+does). The sniffer sees every frame with its send time, so the latency from the last position frame
+of a cycle to the fourth torque frame is measured on the bus itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import threading
+import time
+import uuid
+
+import can
+import numpy as np
+from sensor_msgs.msg import JointState  # the node's per-cycle message, built but not published
+
+from allegro_can_driver.emulator import EmulatedHand
+from allegro_can_driver.protocol.ids import MessageId, split_id
+from allegro_can_driver.session import HandSession, SessionConfig
+from allegro_description import JOINT_NAMES
+
+
+def _sniff(bus: can.BusABC, out: list[tuple[float, int]], stop: threading.Event) -> None:
+    while not stop.is_set():
+        msg = bus.recv(timeout=0.05)
+        if msg is not None:
+            out.append((msg.timestamp, msg.arbitration_id))
+
+
+def frame_to_torque_latencies(frames: list[tuple[float, int]]) -> list[float]:
+    """Seconds from each cycle's last position frame (finger 3) to the fourth torque frame after it."""
+    latencies: list[float] = []
+    last_position: float | None = None
+    torques = 0
+    for stamp, can_id in frames:
+        message_id, _ = split_id(can_id)
+        if message_id == MessageId.POSITION_3:
+            last_position, torques = stamp, 0
+        elif MessageId.SET_TORQUE_0 <= message_id <= MessageId.SET_TORQUE_3 and last_position is not None:
+            torques += 1
+            if torques == 4:
+                latencies.append(stamp - last_position)
+                last_position = None
+    return latencies
+
+
+def _pct(values: list[float] | np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+def run(cycles: int) -> dict[str, float]:
+    """Run the bench for ``cycles`` position sets; figures in milliseconds and counts."""
+    channel = f"bench-{uuid.uuid4().hex[:8]}"
+    hand_bus = can.Bus(interface="virtual", channel=channel)
+    drv_bus = can.Bus(interface="virtual", channel=channel)
+    sniff_bus = can.Bus(interface="virtual", channel=channel)
+    frames: list[tuple[float, int]] = []
+    stop = threading.Event()
+    sniffer = threading.Thread(target=_sniff, args=(sniff_bus, frames, stop), daemon=True)
+    hand = EmulatedHand(hand_bus)
+    session = HandSession(drv_bus, SessionConfig())
+    names = list(JOINT_NAMES)
+    host_times: list[float] = []
+    try:
+        hand.start()
+        sniffer.start()
+        session.start()
+        gc.freeze()
+        started = time.monotonic()
+        while session.stats.position_sets < cycles and time.monotonic() - started < cycles * 0.01 + 5.0:
+            sample = session.poll(0.05)
+            if sample is None:
+                continue
+            t0 = time.perf_counter()
+            msg = JointState(name=names)
+            msg.position = sample.position.tolist()
+            msg.velocity = sample.velocity.tolist()
+            msg.effort = sample.effort.tolist()
+            session.set_command(0.05 * np.sin(2.0 * np.pi * 0.5 * sample.stamp + np.arange(16)))
+            host_times.append(sample.processing_time + time.perf_counter() - t0)
+        elapsed = time.monotonic() - started
+        session.stop()
+        time.sleep(0.05)
+    finally:
+        stop.set()
+        sniffer.join(timeout=1.0)
+        hand.stop()
+        for bus in (drv_bus, hand_bus, sniff_bus):
+            bus.shutdown()
+    processing = list(session.processing_times)[-cycles:]
+    latency = frame_to_torque_latencies(frames)
+    stamps = [t for t, i in frames if split_id(i)[0] == MessageId.POSITION_3]
+    periods = np.diff(stamps) if len(stamps) > 1 else np.array([])
+    return {
+        "cycles": float(session.stats.position_sets),
+        "set_rate_hz": session.stats.position_sets / elapsed,
+        "processing_p50_ms": _pct(processing, 50) * 1e3,
+        "processing_p99_ms": _pct(processing, 99) * 1e3,
+        "host_cycle_p50_ms": _pct(host_times, 50) * 1e3,
+        "host_cycle_p99_ms": _pct(host_times, 99) * 1e3,
+        "latency_p50_ms": _pct(latency, 50) * 1e3,
+        "latency_p99_ms": _pct(latency, 99) * 1e3,
+        "latency_over_3ms": float(sum(1 for x in latency if x > 0.003)),
+        "hand_period_p50_ms": _pct(periods, 50) * 1e3,
+        "hand_period_p99_ms": _pct(periods, 99) * 1e3,
+        "incomplete_sets": float(session.stats.incomplete_sets),
+        "torque_frames_sent": float(session.stats.torque_frames_sent),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console script ``bench``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=3000, help="position sets to run (333 per second)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args(argv)
+    figures = run(args.cycles)
+    if args.json:
+        print(json.dumps(figures, indent=2))
+        return
+    f = figures
+    print(f"allegro_can_driver bench: {f['cycles']:.0f} cycles on the python-can virtual bus, emulated V4 hand")
+    print(
+        f"  hand set rate        {f['set_rate_hz']:.1f} Hz "
+        f"(period p50 {f['hand_period_p50_ms']:.3f} ms, p99 {f['hand_period_p99_ms']:.3f} ms)"
+    )
+    print(
+        f"  cycle processing     p50 {f['processing_p50_ms']:.3f} ms  p99 {f['processing_p99_ms']:.3f} ms"
+        "  (4th position frame read -> 4th torque frame sent)"
+    )
+    print(
+        f"  host cycle           p50 {f['host_cycle_p50_ms']:.3f} ms  p99 {f['host_cycle_p99_ms']:.3f} ms"
+        "  (the above + JointState build + next command conversion)"
+    )
+    print(
+        f"  bus latency          p50 {f['latency_p50_ms']:.3f} ms  p99 {f['latency_p99_ms']:.3f} ms"
+        f"  (last position frame -> 4th torque frame; {f['latency_over_3ms']:.0f} over 3 ms)"
+    )
+    print(f"  incomplete sets {f['incomplete_sets']:.0f}, torque frames sent {f['torque_frames_sent']:.0f}")
+
+
+if __name__ == "__main__":
+    main()

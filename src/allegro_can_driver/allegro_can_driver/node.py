@@ -1,0 +1,403 @@
+"""Lifecycle driver node: the hand session on ROS topics (``ros2 run allegro_can_driver driver``).
+
+configure: open the bus, check for another sender, read information and serial (servo off).
+activate: periodic read + servo on; a session thread publishes one ``joint_states`` per complete
+position set (the hand is the clock) and sends the newest ``effort_commands`` each cycle.
+deactivate / shutdown / error: zero torque, servo off, streaming off. Commands are ignored unless
+active. ``/diagnostics`` about once a second in every state.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import threading
+import time
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import Node, State, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from allegro_can_driver.bus import FORBIDDEN_INTERFACES, open_bus
+from allegro_can_driver.command import CommandError, efforts_in_driver_order
+from allegro_can_driver.emulator import EmulatedHand, JointModel
+from allegro_can_driver.session import HandSession, JointSample, SecondSenderError, SessionConfig, SessionState
+from allegro_description import JOINT_NAMES
+
+STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
+
+# name: (default, description). Types follow the defaults.
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "interface": (
+        "socketcan",
+        "python-can interface: socketcan on a lab PC, virtual for the emulator (never udp_multicast)",
+    ),
+    "channel": ("can0", "CAN channel (can0, vcan0, or any name for the virtual bus)"),
+    "bitrate": (1_000_000, "bit/s; SocketCAN takes it from `ip link`, adapters opened by python-can get it here"),
+    "device_id": (0, "hand device id 0..3 (low two bits of every CAN id)"),
+    "torque_scale": (1200.0, "PWM counts per N·m (uncalibrated; vendor code: 1.0 torque unit = 1200 PWM)"),
+    "max_torque": (0.65, "N·m limit per joint applied before the scale; the per-joint PWM clamps always hold too"),
+    "command_timeout": (0.05, "s a command is held; older commands give zero torque"),
+    "position_timeout": (0.1, "s without a complete position set before the session reconnects"),
+    "reconnect_period": (0.5, "s between re-runs of the start-up sequence while reconnecting"),
+    "startup_timeout": (0.5, "s to wait for the information and serial answers on configure"),
+    "second_sender_listen": (0.05, "s to listen for another sender's torque frames before taking the bus"),
+    "position_period_ms": (3, "position streaming period requested from the hand [ms]"),
+    "temperature_period_ms": (1000, "temperature streaming period [ms], 0 = off"),
+    "status_period_ms": (0, "status streaming period [ms], 0 = off; needs periodic_read_length 8"),
+    "periodic_read_length": (6, "bytes of the set-periodic-read frame: 6 (vendor drivers) or 8 (manual)"),
+    "info_period": (1.0, "s between information requests (status bits, palm temperature), 0 = off"),
+    "velocity_cutoff_hz": (60.0, "low-pass cutoff of the velocity estimate [Hz], 0 = raw differences"),
+    "diagnostics_period": (1.0, "s between /diagnostics messages"),
+    "emulate_hand": (False, "run the CAN-level hand emulator in this process (interface must be virtual)"),
+    "autostart": (False, "configure and activate at start-up (otherwise use the lifecycle services)"),
+}
+# Applied to a running session at once; every other parameter takes effect at the next configure.
+LIVE_PARAMETERS = ("torque_scale", "max_torque", "command_timeout")
+
+
+def session_config(values: dict[str, Any]) -> SessionConfig:
+    """SessionConfig from parameter values (ValueError when invalid)."""
+    return SessionConfig(
+        device_id=int(values["device_id"]),
+        pwm_per_nm=float(values["torque_scale"]),
+        max_torque_nm=float(values["max_torque"]),
+        command_timeout=float(values["command_timeout"]),
+        position_timeout=float(values["position_timeout"]),
+        reconnect_period=float(values["reconnect_period"]),
+        startup_timeout=float(values["startup_timeout"]),
+        second_sender_listen=float(values["second_sender_listen"]),
+        position_period_ms=int(values["position_period_ms"]),
+        temperature_period_ms=int(values["temperature_period_ms"]),
+        status_period_ms=int(values["status_period_ms"]),
+        periodic_read_length=int(values["periodic_read_length"]),
+        info_period=float(values["info_period"]),
+        velocity_cutoff_hz=float(values["velocity_cutoff_hz"]),
+    ).validate()
+
+
+def validate_parameters(values: dict[str, Any]) -> None:
+    """ValueError naming the problem, for a parameter set the driver must not run with."""
+    session_config(values)
+    if values["interface"] in FORBIDDEN_INTERFACES:
+        raise ValueError(f"interface {values['interface']!r} is not allowed")
+    if not values["channel"]:
+        raise ValueError("channel must not be empty")
+    if values["emulate_hand"] and values["interface"] != "virtual":
+        raise ValueError("emulate_hand needs interface 'virtual' (the emulator is in-process)")
+    if int(values["bitrate"]) <= 0:
+        raise ValueError("bitrate must be positive")
+    period = float(values["diagnostics_period"])
+    if not math.isfinite(period) or period <= 0.0:
+        raise ValueError("diagnostics_period must be > 0 s")
+
+
+class AllegroDriver(Node):
+    """Lifecycle node around :class:`HandSession`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("allegro_can_driver", **kwargs)
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        validate_parameters(self._values())  # bad start-up parameters: fail loudly at construction
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.session: HandSession | None = None
+        self.emulator: EmulatedHand | None = None
+        self._emulator_bus: Any = None
+        self._active = False
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.commands_accepted = 0
+        self.commands_rejected = 0
+        self.last_reject = ""
+        self._last_reject_log = -math.inf
+        self._names = list(JOINT_NAMES)
+        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
+        self.create_subscription(JointState, "effort_commands", self._on_command, COMMAND_QOS)
+        self._diag_prev: tuple[float, int, int, int] | None = None
+        self._diag_timer = self.create_timer(float(self._values()["diagnostics_period"]), self._publish_diagnostics)
+        self._reported_state: SessionState | None = None
+
+    # ---- parameters ------------------------------------------------------------------------------
+    def _values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        for param in overrides or []:
+            values[param.name] = param.value
+        return values
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name in PARAMETERS and type(param.value) is not type(PARAMETERS[param.name][0]):
+                return SetParametersResult(
+                    successful=False, reason=f"{param.name} must be {type(PARAMETERS[param.name][0]).__name__}"
+                )
+        values = self._values(params)
+        try:
+            validate_parameters(values)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        session = self.session
+        if session is not None:
+            session.config.pwm_per_nm = float(values["torque_scale"])
+            session.config.max_torque_nm = float(values["max_torque"])
+            session.config.command_timeout = float(values["command_timeout"])
+        return SetParametersResult(successful=True)
+
+    # ---- lifecycle ----------------------------------------------------------------------------------
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Open the bus (and the in-process emulator), check for another sender, read info and serial."""
+        values = self._values()
+        try:
+            config = session_config(values)
+            if values["emulate_hand"]:
+                self._emulator_bus = open_bus("virtual", values["channel"])
+                self.emulator = EmulatedHand(
+                    self._emulator_bus, config.device_id, JointModel(pwm_per_nm=config.pwm_per_nm)
+                )
+                self.emulator.start()
+            interface, channel, bitrate = values["interface"], values["channel"], int(values["bitrate"])
+            self.session = HandSession(lambda: open_bus(interface, channel, bitrate), config)
+            self.session.open()
+        except (SecondSenderError, ValueError, OSError, RuntimeError, ImportError) as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        hand = self.session.hand
+        self.get_logger().info(
+            f"hand on {values['interface']}:{values['channel']} device {config.device_id}: serial {hand.serial}, "
+            f"hw 0x{hand.hardware_version or 0:04X}, fw 0x{hand.firmware_version or 0:04X}, "
+            f"{'right' if hand.right_hand else 'left'} hand"
+        )
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Streaming and servo on; the session thread starts."""
+        assert self.session is not None
+        try:
+            if self.session.state is SessionState.FAULT:
+                self.session.reset_fault()
+                self.session.open()  # listens again for the other sender
+            self.session.start_streaming()
+        except (SecondSenderError, RuntimeError, OSError) as exc:
+            self.get_logger().error(f"activate failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._session_loop, name="allegro-session", daemon=True)
+        self._active = True
+        self._thread.start()
+        gc.freeze()  # start-up garbage stays out of the 333 Hz loop's collections
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Zero torque, servo off, streaming off."""
+        self._halt()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Close the bus (and the emulator)."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """Zero torque and close, from any state."""
+        self.shutdown_hardware()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        """Zero torque and close; the node goes back to unconfigured."""
+        self.shutdown_hardware()
+        return TransitionCallbackReturn.SUCCESS
+
+    def shutdown_hardware(self) -> None:
+        """Zero torque, servo off, streaming off, bus closed (safe to call in any state, repeatedly)."""
+        self._halt()
+        self._release()
+
+    def _halt(self) -> None:
+        self._active = False
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self.session is not None and self.session.bus is not None:
+            self.session.stop()
+
+    def _release(self) -> None:
+        if self.session is not None:
+            try:
+                self.session.close()
+            except (RuntimeError, OSError) as exc:
+                self.get_logger().warning(f"closing the bus: {exc}")
+            self.session = None
+        if self.emulator is not None:
+            self.emulator.stop()
+            self.emulator = None
+        if self._emulator_bus is not None:
+            self._emulator_bus.shutdown()
+            self._emulator_bus = None
+
+    # ---- the 333 Hz path --------------------------------------------------------------------------
+    def _session_loop(self) -> None:
+        session = self.session
+        assert session is not None
+        while not self._stop.is_set():
+            sample = session.poll(0.02)
+            if sample is not None:
+                try:
+                    self._publish_state(sample)
+                except Exception:
+                    if not self.context.ok():
+                        return  # Ctrl-C shut the context down; main() zeroes the torque next
+                    raise
+            if session.state is not self._reported_state:
+                self._report_state(session)
+
+    def _publish_state(self, sample: JointSample) -> None:
+        msg = JointState()
+        sec = math.floor(sample.stamp)
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = min(int((sample.stamp - sec) * 1e9), 999_999_999)
+        msg.name = self._names
+        msg.position = sample.position.tolist()
+        msg.velocity = sample.velocity.tolist()
+        msg.effort = sample.effort.tolist()
+        self._state_pub.publish(msg)
+
+    def _report_state(self, session: HandSession) -> None:
+        state = session.state
+        if state is SessionState.FAULT:
+            self.get_logger().error(session.fault)
+        elif state is SessionState.RECONNECTING:
+            self.get_logger().warning(f"position frames stopped ({session.stats.last_error}); reconnecting")
+        elif state is SessionState.STREAMING and self._reported_state is SessionState.RECONNECTING:
+            self.get_logger().info("position frames are back: streaming")
+        self._reported_state = state
+
+    def _on_command(self, msg: JointState) -> None:
+        session = self.session
+        if not self._active or session is None:
+            return  # rclpy has no lifecycle subscriptions: the gate is here
+        try:
+            effort = efforts_in_driver_order(msg.name, msg.effort)
+            session.set_command(effort)
+        except (CommandError, ValueError) as exc:
+            self.commands_rejected += 1
+            self.last_reject = str(exc)
+            now = time.monotonic()
+            if now - self._last_reject_log >= 1.0:
+                self._last_reject_log = now
+                self.get_logger().warning(f"effort command rejected ({self.commands_rejected} so far): {exc}")
+            return
+        self.commands_accepted += 1
+
+    # ---- diagnostics -------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        values = self._values()
+        status = DiagnosticStatus(
+            name="allegro_can_driver: hand", hardware_id=f"{values['interface']}:{values['channel']}"
+        )
+        session = self.session
+        kv: dict[str, str] = {"lifecycle_active": str(self._active), "commands_accepted": str(self.commands_accepted)}
+        kv["commands_rejected"] = str(self.commands_rejected)
+        if self.last_reject:
+            kv["last_command_reject"] = self.last_reject
+        if session is None:
+            status.level, status.message = DiagnosticStatus.WARN, "not configured"
+        else:
+            stats, hand = session.stats, session.hand
+            now = time.monotonic()
+            counts = (now, stats.position_sets, stats.torque_frames_sent, stats.frames_received)
+            if self._diag_prev is not None and now > self._diag_prev[0]:
+                dt = now - self._diag_prev[0]
+                kv["position_set_rate_hz"] = f"{(counts[1] - self._diag_prev[1]) / dt:.1f}"
+                kv["torque_frame_rate_hz"] = f"{(counts[2] - self._diag_prev[2]) / dt:.1f}"
+                kv["frame_rate_hz"] = f"{(counts[3] - self._diag_prev[3]) / dt:.1f}"
+            self._diag_prev = counts
+            p50, p99 = session.processing_percentiles()
+            kv.update(
+                {
+                    "session_state": session.state.value,
+                    "serial": str(hand.serial),
+                    "firmware_version": f"0x{hand.firmware_version or 0:04X}",
+                    "command_age_s": f"{session.command_age(now):.4f}",
+                    "cycle_processing_p50_ms": f"{p50 * 1e3:.3f}",
+                    "cycle_processing_p99_ms": f"{p99 * 1e3:.3f}",
+                    "palm_temperature_c": str(hand.palm_temperature),
+                    "joint_temperatures_c": ",".join(str(t) for t in hand.joint_temperatures),
+                    "status_faults": ",".join(hand.status.faults) if hand.status else "unknown",
+                    "decode_rejects": ",".join(f"{k}={v}" for k, v in sorted(stats.rejected.items())) or "0",
+                }
+            )
+            for name in (
+                "position_sets",
+                "incomplete_sets",
+                "torque_frames_sent",
+                "zero_torque_cycles",
+                "enobufs",
+                "send_errors",
+                "receive_errors",
+                "error_frames",
+                "second_sender_frames",
+                "foreign_host_frames",
+                "position_losses",
+                "reconnect_attempts",
+                "reconnects",
+            ):
+                kv[name] = str(getattr(stats, name))
+            if stats.last_error:
+                kv["last_error"] = stats.last_error
+            status.level, status.message = self._level(session)
+        status.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    def _level(self, session: HandSession) -> tuple[bytes, str]:
+        state = session.state
+        if state is SessionState.FAULT:
+            return DiagnosticStatus.ERROR, session.fault
+        if state is SessionState.RECONNECTING:
+            return DiagnosticStatus.ERROR, "no position frames: reconnecting"
+        if session.stats.enobufs:
+            return DiagnosticStatus.WARN, f"{session.stats.enobufs} ENOBUFS: raise txqueuelen to 1000"
+        if session.hand.status is not None and session.hand.status.faults:
+            return DiagnosticStatus.WARN, "hand reports " + ", ".join(session.hand.status.faults)
+        if state is SessionState.STREAMING:
+            if session.command_age() > session.config.command_timeout:
+                return DiagnosticStatus.WARN, "streaming, no fresh effort command (zero torque)"
+            return DiagnosticStatus.OK, "streaming"
+        return DiagnosticStatus.OK, f"{state.value} (not active)"
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console script ``driver``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = AllegroDriver()
+        if node.get_parameter("autostart").value:
+            node.trigger_configure()
+            node.trigger_activate()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown_hardware()  # zero torque and servo off whatever state we were in
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
