@@ -1,0 +1,211 @@
+"""From a recorded bag to metrics.json, figures and text: shared by `trial` and `report` (no rclpy).
+
+A bag recorded on hardware with ``ros2 bag record`` may lack controller_state; the virtual frame
+is then recomputed from joint_states with the controller's own kinematics
+(``blindgrasp_controller.hand_model.HandModel`` and ``blindgrasp_controller.law.virtual_frame``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from blindgrasp_trials.bagfile import read_trial
+from blindgrasp_trials.metrics import AXES, MetricsConfig, compute_metrics
+from blindgrasp_trials.plots import plot_trial
+from blindgrasp_trials.suites import DEFAULT_TOLERANCE
+from blindgrasp_trials.trialdata import ControllerSeries, JointSeries, TrialData
+
+# Fingertips that define the virtual frame, rows of HandModel.fingertip_positions: index, middle, thumb.
+FRAME_FINGERS = (0, 1, 3)
+
+
+def virtual_frame_from_joints(
+    joints: JointSeries, delta: Sequence[float], tolerance: Sequence[float]
+) -> ControllerSeries:
+    """The virtual frame x(t) from joint angles with the controller's kinematic model.
+
+    The goal is x(first sample) + delta (the recording carries no reference).
+    """
+    from blindgrasp_controller.hand_model import HandModel  # noqa: PLC0415 - only for bags without controller_state
+    from blindgrasp_controller.law import virtual_frame  # noqa: PLC0415
+
+    model = HandModel()
+    good = np.all(np.isfinite(joints.position), axis=1)
+    if not np.any(good):
+        raise ValueError("joint_states carry no complete joint positions: cannot recompute the virtual frame")
+    t = joints.t[good]
+    x = np.array([virtual_frame(model.fingertip_positions(q)[list(FRAME_FINGERS)]) for q in joints.position[good]])
+    n = t.size
+    goal = np.tile(x[0] + np.asarray(delta, dtype=float), (n, 1))
+    return ControllerSeries(
+        t=t,
+        x=x,
+        reference=goal,
+        reference_goal=goal,
+        tolerance=np.tile(np.asarray(tolerance, dtype=float), (n, 1)),
+        saturated=np.zeros(0, dtype=bool),
+        mode=np.full(n, 2, dtype=np.uint8),
+        x_initial=np.tile(x[0], (n, 1)),
+    )
+
+
+def analyse_bag(
+    bag: Path,
+    out_dir: Path | None = None,
+    *,
+    delta: Sequence[float] | None = None,
+    tolerance: Sequence[float] | None = None,
+    reference_time: float | None = None,
+    torque_limit: float = 0.65,
+    plots: bool = True,
+) -> tuple[dict[str, Any], TrialData]:
+    """Read a bag, compute the metrics, write metrics.json and the figures into out_dir."""
+    data = read_trial(bag)
+    spec = data.metadata.get("spec") or {}
+    if delta is None and data.controller is None:
+        delta = spec.get("reference", (0.0,) * 6)
+    if tolerance is None and data.controller is None:
+        tolerance = spec.get("tolerance", DEFAULT_TOLERANCE)
+    recomputed = False
+    if data.controller is None:
+        if data.joints is None:
+            raise ValueError(f"{bag}: neither controller_state nor joint_states recorded")
+        assert delta is not None
+        assert tolerance is not None
+        data.controller = virtual_frame_from_joints(data.joints, delta, tolerance)
+        recomputed = True
+    config = MetricsConfig(
+        reference_time=reference_time,
+        delta=tuple(delta) if delta is not None and not recomputed else None,
+        tolerance=tuple(tolerance) if tolerance is not None else None,
+        torque_limit=torque_limit,
+    )
+    metrics = compute_metrics(data, config)
+    metrics["virtual_frame_source"] = "joint_states (recomputed)" if recomputed else "controller_state"
+    metrics["trial"] = spec or None
+    metrics["metadata"] = {k: v for k, v in data.metadata.items() if k != "spec"}
+    metrics["message_counts"] = data.message_counts
+    metrics["bag"] = str(bag)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+        if plots:
+            title = spec.get("label") or spec.get("name") or bag.parent.name
+            metrics["figures"] = [str(p) for p in plot_trial(data, metrics, out_dir, str(title))]
+            (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+    return metrics, data
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _fmt(value: float | None, scale: float = 1.0, width: int = 8, prec: int = 2) -> str:
+    return f"{'—':>{width}}" if value is None else f"{value * scale:>{width}.{prec}f}"
+
+
+def _row(label: str, values: Sequence[float | None]) -> str:
+    cells = [_fmt(v, 1000.0 if i < 3 else 1.0, 8, 2 if i < 3 else 3) for i, v in enumerate(values)]
+    return f"  {label:<22}" + "".join(cells)
+
+
+def summary_text(metrics: dict[str, Any]) -> str:
+    """The one-screen summary printed after a trial or a report."""
+    spec = metrics.get("trial") or {}
+    lines = []
+    if spec:
+        mass = spec.get("mass")
+        true_mass = "scenario default" if mass is None else f"{mass:.2f} kg"
+        gains = str(spec.get("gain_profile"))
+        if spec.get("epsilon") is not None:
+            gains += f" ε = {spec['epsilon']}"
+        lines.append(
+            f"trial {spec.get('name')}: {spec.get('scenario')}, {spec.get('controller')} controller, "
+            f"m_o = {true_mass}, m̂_o = {spec.get('mass_estimate', 0):.2f} kg, {gains}"
+            f"{', dither' if spec.get('dither') else ''}"
+        )
+    lines.append(
+        "Δr = (" + ", ".join(f"{v:.3g}" for v in metrics["delta"]) + ")   tolerance = ("
+        + ", ".join(f"{v:.3g}" for v in metrics["tolerance"]) + f")   t0 = {metrics['reference_time']:.3f} s"
+    )  # fmt: skip
+    lines.append(f"  {'error':<22}" + "".join(f"{a + (' mm' if i < 3 else ' rad'):>8}" for i, a in enumerate(AXES)))
+    judged = [("virtual frame", metrics["virtual_frame"])]
+    if metrics.get("object"):
+        judged.append(("object", metrics["object"]))
+    for name, m in judged:
+        lines.append(_row(f"{name} final", m["final_error"]))
+        lines.append(_row(f"{name} mean last 1 s", m["steady_state_error"]))
+        lines.append(_row(f"{name} peak |e|", [m["axes"][a]["peak_abs"] for a in AXES]))
+        lines.append(_row(f"{name} overshoot", [m["axes"][a]["overshoot"] for a in AXES]))
+    for name, m in judged:
+        lines.append(
+            f"  {name}: tolerance first reached {_fmt(m['first_in_tolerance'], width=0)} s, "
+            f"settled (kept) from {_fmt(m['settling_time'], width=0)} s, in tolerance at the end: "
+            f"{'yes' if m['in_tolerance_at_end'] else 'no'}"
+        )
+    if metrics.get("dropped") is None:
+        lines.append("  object: no ground truth in this recording")
+    else:
+        drop = metrics.get("drop_time_after_reference")
+        lines.append(
+            f"  dropped: {f'YES at {drop:.2f} s' if metrics['dropped'] else 'no'}   "
+            f"min contacts: {metrics.get('min_contacts')}"
+        )
+    tq = metrics.get("torque")
+    if tq:
+        lines.append(
+            f"  torque ({tq['source']}): peak {tq['peak']:.3f} N m, RMS {tq['rms']:.3f} N m, "
+            f"saturated {100 * tq['saturated_fraction']:.1f} % of cycles (limit {tq['limit']} N m)"
+        )
+    if metrics.get("virtual_frame_object_gap_max"):
+        gap = metrics["virtual_frame_object_gap_max"]
+        lines.append(
+            f"  frame-object gap max: {1000 * max(gap[:3]):.1f} mm, {max(gap[3:]):.3f} rad"
+            "  (the tips roll: the virtual frame is not the object)"
+        )
+    lines.append(f"  verdict: {'reached and kept the tolerance' if metrics['success'] else 'NOT reached/kept'}")
+    return "\n".join(lines)
+
+
+def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]]) -> str:
+    """Suite summary: one row per trial (label, metrics or None when it failed, trial directory)."""
+    head = (
+        "| trial | dropped (s) | first in tol. (s) | settled (s) | final e [mm, mm, mm, rad, rad, rad] "
+        "| mean e last 1 s | object final e | peak τ (N m) | sat. % | min contacts |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    out = [head]
+    for label, m, where in rows:
+        if m is None:
+            out.append(f"| {label} | run failed: see {where} |  |  |  |  |  |  |  |  |\n")
+            continue
+        vf = m["virtual_frame"]
+
+        def vec(v: Sequence[float]) -> str:
+            return ", ".join(f"{x * 1000:.1f}" for x in v[:3]) + "; " + ", ".join(f"{x:.3f}" for x in v[3:])
+
+        drop = m.get("drop_time_after_reference")
+        dropped = "—" if m.get("dropped") is None else (f"yes, {drop:.2f}" if m["dropped"] else "no")
+        obj = vec(m["object"]["final_error"]) if m.get("object") else "—"
+        tq = m.get("torque") or {}
+        out.append(
+            f"| {label} | {dropped} | {_fmt(vf['first_in_tolerance'], width=0)} | {_fmt(vf['settling_time'], width=0)} "
+            f"| {vec(vf['final_error'])} | {vec(vf['steady_state_error'])} | {obj} "
+            f"| {tq.get('peak', float('nan')):.3f} | {100 * tq.get('saturated_fraction', float('nan')):.1f} "
+            f"| {m.get('min_contacts')} |\n"
+        )
+    return "".join(out)

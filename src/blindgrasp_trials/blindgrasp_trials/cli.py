@@ -1,0 +1,245 @@
+"""Console scripts: ``trial``, ``suite``, ``report``, ``demo`` (also ``ros2 run blindgrasp_trials ...``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from blindgrasp_trials.suites import CONTROLLERS, GAIN_PROFILES, SUITES, TrialSpec, get_suite
+
+
+def default_root() -> Path:
+    """Where trials go without --out: $BLINDGRASP_TRIALS, else <workspace>/trials, else ./trials."""
+    env = os.environ.get("BLINDGRASP_TRIALS")
+    if env:
+        return Path(env)
+    for parent in Path(__file__).absolute().parents:
+        # In a colcon workspace the package is installed below <ws>/install (symlinked sources).
+        if parent.name == "install" and (parent.parent / "src").is_dir():
+            return parent.parent / "trials"
+    return Path.cwd() / "trials"
+
+
+def _stamp() -> str:
+    return datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _floats(n: int):  # noqa: ANN202 - argparse type factory
+    def parse(text: str) -> float:
+        value = float(text)
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"not a finite number: {text}")
+        return value
+
+    return parse
+
+
+def trial_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="trial",
+        description="Run one closed-loop trial: simulator + controller as ROS processes, recorded as a rosbag2 "
+        "bag, judged (metrics.json) and plotted.",
+    )
+    p.add_argument("scenario", nargs="?", help="simulator scenario: paper-prism, sphere, cube, ...")
+    p.add_argument("--controller", choices=CONTROLLERS, default="proposed")
+    p.add_argument("--mass", type=_floats(1), help="true object mass [kg] (default: the scenario's)")
+    p.add_argument(
+        "--reference",
+        nargs=6,
+        type=_floats(1),
+        metavar=("DX", "DY", "DZ", "DROLL", "DPITCH", "DYAW"),
+        default=[0.0, 0.0, 0.0, 0.0, 0.0, 0.6],
+        help="Δr from x(0): m, m, m, rad, rad, rad (default: rotate 0.6 rad about z)",
+    )
+    p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated seconds after the command")
+    p.add_argument("--epsilon", type=_floats(1), help="gains from the ε rule (paper_simulation M̄, K1, K2)")
+    p.add_argument("--gains", choices=GAIN_PROFILES, default="paper_hardware", help="controller gain profile")
+    p.add_argument("--mass-estimate", type=_floats(1), default=0.10, help="m̂_o of the weight feed-forward [kg]")
+    p.add_argument("--no-dither", action="store_true", help="switch the static-friction dither off")
+    p.add_argument("--ramp", type=_floats(1), default=2.0, help="reference ramp duration [s]")
+    p.add_argument("--hold-time", type=_floats(1), help="simulator start-up hold [s]")
+    p.add_argument("--friction", type=_floats(1), help="object friction coefficient")
+    p.add_argument(
+        "--tolerance",
+        nargs=6,
+        type=_floats(1),
+        metavar="TOL",
+        help="per-axis tolerance (default: the paper's rotation demo)",
+    )
+    p.add_argument("--name", help="trial name (default: derived from the options)")
+    p.add_argument("--out", type=Path, help="trial directory (default: trials/<time>-<name>)")
+    p.add_argument("--domain", type=int, help="ROS_DOMAIN_ID to use (default: a free one is claimed)")
+    p.add_argument("--spec", type=Path, help="a TrialSpec as JSON (used by `suite`); replaces the options above")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--keep-after-drop", action="store_true", help="record the full duration even after a drop")
+    return p
+
+
+def spec_from_args(args: argparse.Namespace) -> TrialSpec:
+    """The TrialSpec the command line describes."""
+    if args.spec is not None:
+        return TrialSpec.from_dict(json.loads(args.spec.read_text()))
+    if not args.scenario:
+        raise ValueError("a SCENARIO is required (or --spec FILE)")
+    kwargs: dict[str, Any] = {}
+    if args.tolerance is not None:
+        kwargs["tolerance"] = tuple(args.tolerance)
+    name = args.name or f"{args.scenario}-{args.controller}" + ("" if args.mass is None else f"-{args.mass:g}kg")
+    return TrialSpec(
+        name=name,
+        scenario=args.scenario,
+        controller=args.controller,
+        mass=args.mass,
+        reference=tuple(args.reference),
+        duration=args.duration,
+        epsilon=args.epsilon,
+        gain_profile="paper_simulation" if args.epsilon is not None and args.gains == "paper_hardware" else args.gains,
+        mass_estimate=args.mass_estimate,
+        dither=not args.no_dither,
+        ramp_time=args.ramp,
+        hold_time=args.hold_time,
+        friction=args.friction,
+        label=name,
+        **kwargs,
+    )
+
+
+def trial_main(argv: Sequence[str] | None = None) -> int:
+    """``trial SCENARIO [options]``."""
+    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415 - rclpy only when needed
+
+    args = trial_parser().parse_args(argv)
+    try:
+        spec = spec_from_args(args)
+    except (ValueError, OSError) as exc:
+        print(f"trial: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or default_root() / f"{_stamp()}-{spec.name}"
+    try:
+        outcome = run_trial(
+            spec, out, progress=not args.no_progress, domain=args.domain, stop_after_drop=not args.keep_after_drop
+        )
+    except TrialError as exc:
+        print(f"trial {spec.name} failed: {exc}\n  logs: {out}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"trial {spec.name} interrupted; partial recording in {out}", file=sys.stderr)
+        return 130
+    print(outcome.summary)
+    return 0 if outcome.metrics["success"] else 3
+
+
+def _run_child(spec: TrialSpec, out: Path) -> tuple[int, float]:
+    out.mkdir(parents=True, exist_ok=True)
+    spec_path = out / "spec.json"
+    spec_path.write_text(json.dumps(spec.to_dict(), indent=2) + "\n")
+    started = time.monotonic()
+    with open(out / "trial-output.txt", "w") as log:
+        code = subprocess.call(
+            [sys.executable, "-m", "blindgrasp_trials.cli", "trial", "--spec", str(spec_path), "--out", str(out),
+             "--no-progress"],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    return code, time.monotonic() - started
+
+
+def suite_main(argv: Sequence[str] | None = None) -> int:
+    """``suite NAME [--out DIR] [--jobs N]``: the suite's trials in parallel, a table and a figure."""
+    p = argparse.ArgumentParser(prog="suite", description="Run a named suite of trials in parallel.")
+    p.add_argument("name", choices=sorted(SUITES))
+    p.add_argument("--out", type=Path, help="suite directory (default: trials/<time>-<suite>)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="trials at once (default: the cores)")
+    p.add_argument("--only", nargs="+", help="run only the trials with these names")
+    args = p.parse_args(argv)
+    suite = get_suite(args.name)
+    trials = [t for t in suite.trials if not args.only or t.name in args.only]
+    if not trials:
+        print(f"suite {suite.name}: no trial matches {args.only}", file=sys.stderr)
+        return 2
+    out = args.out or default_root() / f"{_stamp()}-{suite.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"suite {suite.name}: {len(trials)} trials, {max(1, args.jobs)} at a time, into {out}", flush=True)
+    results: dict[str, tuple[int, float]] = {}
+
+    def one(spec: TrialSpec) -> None:
+        code, seconds = _run_child(spec, out / spec.name)
+        results[spec.name] = (code, seconds)
+        state = {0: "ok", 3: "ran, tolerance not kept"}.get(code, f"FAILED (exit {code})")
+        print(f"  {spec.name}: {state} in {seconds:.0f} s", flush=True)
+
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        list(pool.map(one, trials))
+    from blindgrasp_trials.report import write_suite_report  # noqa: PLC0415
+
+    text = write_suite_report(suite, out, [t.name for t in trials])
+    print(text)
+    failed = [n for n, (code, _) in results.items() if code not in (0, 3)]
+    return 1 if failed else 0
+
+
+def report_main(argv: Sequence[str] | None = None) -> int:
+    """``report DIR...``: recompute metrics and figures from recorded bags (ours or ros2 bag record)."""
+    from blindgrasp_trials.report import report_dirs  # noqa: PLC0415
+
+    p = argparse.ArgumentParser(prog="report", description="Recompute metrics and plots from recorded bags.")
+    p.add_argument("dirs", nargs="+", type=Path, help="trial directories, bag directories or suite directories")
+    p.add_argument("--reference", nargs=6, type=_floats(1), help="Δr, for bags that do not record it")
+    p.add_argument("--tolerance", nargs=6, type=_floats(1), help="per-axis tolerance override")
+    p.add_argument("--reference-time", type=_floats(1), help="t0 [s, bag clock] override")
+    p.add_argument("--torque-limit", type=_floats(1), default=0.65)
+    p.add_argument("--out", type=Path, help="write the results here instead of next to each bag")
+    args = p.parse_args(argv)
+    return report_dirs(
+        args.dirs,
+        delta=args.reference,
+        tolerance=args.tolerance,
+        reference_time=args.reference_time,
+        torque_limit=args.torque_limit,
+        out=args.out,
+    )
+
+
+def demo_main(argv: Sequence[str] | None = None) -> int:
+    """``demo``: the paper's demonstration 1 (sphere 0.20 kg, rotate 0.6 rad) end to end."""
+    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415
+    from blindgrasp_trials.suites import demo_trials  # noqa: PLC0415
+
+    p = argparse.ArgumentParser(prog="demo", description=demo_main.__doc__)
+    p.add_argument("--out", type=Path)
+    args = p.parse_args(argv)
+    spec = demo_trials()[0]
+    out = args.out or default_root() / f"{_stamp()}-{spec.name}"
+    print(f"demo 1 of the paper in simulation: {spec.label}; hardware gains, m̂_o = 0.10 kg, dither", flush=True)
+    try:
+        outcome = run_trial(spec, out)
+    except TrialError as exc:
+        print(f"demo failed: {exc}\n  logs: {out}", file=sys.stderr)
+        return 1
+    print(outcome.summary)
+    print(f"\nplot: {out / 'errors.png'}\n      {out / 'torques.png'}\n      {out / 'contacts.png'}")
+    return 0 if outcome.metrics["success"] else 3
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m blindgrasp_trials.cli trial|suite|report|demo ...``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    tools = {"trial": trial_main, "suite": suite_main, "report": report_main, "demo": demo_main}
+    if not argv or argv[0] not in tools:
+        print(f"usage: python -m blindgrasp_trials.cli {{{','.join(tools)}}} ...", file=sys.stderr)
+        return 2
+    return tools[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

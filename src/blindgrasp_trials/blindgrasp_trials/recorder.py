@@ -1,0 +1,76 @@
+"""An rclpy node that records the trial topics into a rosbag2 bag as raw CDR bytes.
+
+Raw subscriptions (``raw=True``) hand over the serialized message, which is written unchanged:
+no deserialisation in the hot path except /clock and object_state, whose few fields the runner
+needs (simulated time for the progress bar, the start-up hold flag). Subscriptions are RELIABLE
+with a deep queue so that a briefly busy recorder does not lose samples; the bag's receive
+timestamps are wall time, as ``ros2 bag record`` writes them.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from blindgrasp_msgs.msg import ContactState, ControllerState, ObjectState
+from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter
+
+MSG_CLASSES = {
+    "sensor_msgs/msg/JointState": JointState,
+    "blindgrasp_msgs/msg/ControllerState": ControllerState,
+    "blindgrasp_msgs/msg/ObjectState": ObjectState,
+    "blindgrasp_msgs/msg/ContactState": ContactState,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+RECORD_QOS = QoSProfile(depth=2000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class BagRecorder(Node):
+    """Subscribes to every topic of TOPICS and appends each message to the bag."""
+
+    def __init__(self, writer: TrialBagWriter, **kwargs: object) -> None:
+        super().__init__("blindgrasp_trial_recorder", **kwargs)  # type: ignore[arg-type]
+        self.writer = writer
+        self.sim_time: float | None = None
+        self.object_held: bool | None = None
+        self.object_dropped = False
+        self.last_controller_stamp: float | None = None
+        self._subs = []
+        for topic, msgtype in TOPICS.items():
+            self._subs.append(
+                self.create_subscription(MSG_CLASSES[msgtype], topic, self._callback(topic), RECORD_QOS, raw=True)
+            )
+
+    def _callback(self, topic: str):  # noqa: ANN202 - a closure per topic
+        write = self.writer.write
+        if topic == "/clock":
+
+            def on_clock(data: bytes) -> None:
+                write(topic, time.time_ns(), data)
+                clock = deserialize_message(data, Clock).clock
+                self.sim_time = clock.sec + 1e-9 * clock.nanosec
+
+            return on_clock
+        if topic == "object_state":
+
+            def on_object(data: bytes) -> None:
+                write(topic, time.time_ns(), data)
+                msg = deserialize_message(data, ObjectState)
+                self.object_held = bool(msg.held)
+                self.object_dropped = bool(msg.dropped)
+
+            return on_object
+
+        def on_message(data: bytes) -> None:
+            write(topic, time.time_ns(), data)
+
+        return on_message
+
+    def publisher_count(self, topic: str) -> int:
+        """Publishers currently matched on a recorded topic (for start-up checks)."""
+        return self.count_publishers(topic)

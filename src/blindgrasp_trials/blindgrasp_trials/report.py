@@ -1,0 +1,107 @@
+"""Reports over recorded trials: one bag, many bags, or a whole suite directory (no rclpy)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
+from blindgrasp_trials.plots import plot_comparison
+from blindgrasp_trials.suites import Suite, get_suite
+
+
+def find_bags(path: Path) -> list[Path]:
+    """Bag directories at or below path (a bag is a directory with metadata.yaml)."""
+    if (path / "metadata.yaml").is_file():
+        return [path]
+    return sorted(p.parent for p in path.rglob("metadata.yaml"))
+
+
+def _out_for(bag: Path, out: Path | None, many: bool) -> Path:
+    # Our trials keep the bag in <trial>/bag: results go next to it, in <trial>/.
+    base = bag.parent if bag.name == "bag" else bag
+    if out is None:
+        return base if bag.name == "bag" else base.parent / f"{base.name}-report"
+    return out / base.name if many else out
+
+
+def report_dirs(
+    dirs: Sequence[Path],
+    *,
+    delta: Sequence[float] | None = None,
+    tolerance: Sequence[float] | None = None,
+    reference_time: float | None = None,
+    torque_limit: float = 0.65,
+    out: Path | None = None,
+) -> int:
+    """Recompute metrics.json and figures for every bag found; print each summary; exit code."""
+    bags = [b for d in dirs for b in find_bags(d)]
+    missing = [d for d in dirs if not d.exists()]
+    if missing:
+        print(f"report: no such directory: {', '.join(map(str, missing))}", file=sys.stderr)
+        return 2
+    if not bags:
+        print("report: no rosbag2 bag (metadata.yaml) found", file=sys.stderr)
+        return 2
+    failures = 0
+    for bag in bags:
+        target = _out_for(bag, out, len(bags) > 1)
+        try:
+            metrics, _ = analyse_bag(
+                bag, target, delta=delta, tolerance=tolerance, reference_time=reference_time, torque_limit=torque_limit
+            )
+        except (ValueError, OSError) as exc:
+            print(f"{bag}: {exc}", file=sys.stderr)
+            failures += 1
+            continue
+        print(f"== {bag}\n{summary_text(metrics)}\n  written: {target}/metrics.json and figures\n")
+    for d in dirs:
+        suite = _suite_of(d)
+        if suite is not None:
+            print(write_suite_report(suite, d, [t.name for t in suite.trials if (d / t.name).is_dir()]))
+    return 1 if failures else 0
+
+
+def _suite_of(path: Path) -> Suite | None:
+    # Suite directories are named <time>-<suite name> by `suite`.
+    for name in ("paper-sim", "epsilon-sweep", "paper-demos"):
+        if path.is_dir() and path.name.endswith(name):
+            return get_suite(name)
+    return None
+
+
+def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
+    """summary.md (markdown table) and comparison.png from the trial directories of a suite run."""
+    by_name = {t.name: t for t in suite.trials}
+    rows: list[tuple[str, dict[str, Any] | None, str]] = []
+    runs = []
+    for name in names:
+        spec = by_name[name]
+        trial_dir = out / name
+        bag = trial_dir / "bag"
+        label = spec.label or name
+        if not (bag / "metadata.yaml").is_file():
+            rows.append((label, None, str(trial_dir)))
+            continue
+        try:
+            metrics, data = analyse_bag(bag, trial_dir, plots=not (trial_dir / "errors.png").is_file())
+        except (ValueError, OSError):
+            rows.append((label, None, str(trial_dir)))
+            continue
+        rows.append((label, metrics, str(trial_dir)))
+        runs.append((label, data, metrics))
+    table = markdown_table(rows)
+    figure = out / "comparison.png"
+    if runs:
+        plot_comparison(
+            runs,
+            figure,
+            components=suite.figure_components,
+            rows=suite.figure_rows,
+            title=f"{suite.name}: virtual-frame error (grey: tolerance; red: drop)",
+        )
+    text = f"# suite {suite.name}\n\n{suite.description}\n\n{table}\n![comparison]({figure.name})\n"
+    (out / "summary.md").write_text(text)
+    return text + f"\n(written {out / 'summary.md'} and {figure})"

@@ -1,0 +1,451 @@
+"""One closed-loop trial: simulator + controller as separate ROS processes, recorded and judged.
+
+The runner does what a user at a lab PC would do: start ``blindgrasp_sim sim`` and
+``blindgrasp_controller controller`` (their installed executables, parameters in YAML files),
+wait for them, put the controller in HOLD while the simulator holds the object, then command the
+reference through ``set_reference`` / ``set_mode``, record every trial topic into a rosbag2 bag,
+stop both processes by PID and judge the bag.
+
+Each trial runs on its own ROS_DOMAIN_ID (claimed with a lock file so parallel trials of this
+machine never share one, and checked to be empty of other participants) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the user set a range.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import yaml
+
+from blindgrasp_trials.analysis import analyse_bag, summary_text
+from blindgrasp_trials.bagfile import TrialBagWriter
+from blindgrasp_trials.suites import TrialSpec
+
+DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgrasp-trial-domains"))
+# Fast DDS: domain ids up to ~100 keep the participant ports below the ephemeral range.
+DOMAIN_RANGE = (1, 100)
+CONTROL_PERIOD = 1.0 / 333.0
+DROP_GRACE = 0.5  # s of simulated time recorded after a drop before the trial stops
+
+
+class TrialError(RuntimeError):
+    """The trial could not be run (a process died, a service refused, time stood still)."""
+
+
+@dataclass
+class TrialOutcome:
+    """Where a trial's files are and what it measured."""
+
+    out_dir: Path
+    metrics: dict[str, Any]
+    summary: str
+
+
+# ----------------------------------------------------------------------------------------------
+# Parameters of the two processes. The names are the simulator's and controller's own
+# (src/blindgrasp_sim/config, src/blindgrasp_controller/config); this is the one place to adapt.
+
+
+def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
+    """ROS parameters of the simulator node for this trial (lockstep, started paused)."""
+    params: dict[str, Any] = {"scenario": spec.scenario, "mode": "lockstep", "start_paused": True}
+    if spec.mass is not None:
+        params["mass"] = spec.mass
+    if spec.friction is not None:
+        params["friction"] = spec.friction
+    if spec.hold_time is not None:
+        params["hold_time"] = spec.hold_time
+    params.update(spec.sim_params)
+    return params
+
+
+def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
+    """ROS parameters of the controller node for this trial."""
+    params: dict[str, Any] = {
+        "controller": spec.controller,
+        "gain_profile": spec.gain_profile,
+        "nominal_object_mass": spec.mass_estimate,
+        "dither_enabled": spec.dither,
+        "ramp_duration": spec.ramp_time,
+        "tolerance": list(spec.tolerance),
+    }
+    if spec.epsilon is not None:
+        params["epsilon"] = spec.epsilon
+    params.update(spec.controller_params)
+    return params
+
+
+# ----------------------------------------------------------------------------------------------
+# Domains and processes.
+
+
+@contextmanager
+def claimed_domain(requested: int | None = None) -> Iterator[int]:
+    """A ROS_DOMAIN_ID held for the block: a lock file per id, so parallel trials never share one."""
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    candidates = [requested] if requested is not None else list(range(DOMAIN_RANGE[0], DOMAIN_RANGE[1] + 1))
+    if requested is None:
+        random.shuffle(candidates)
+    for domain in candidates:
+        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held for the block
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise TrialError(f"no free ROS domain id (requested {requested}); locks in {DOMAIN_LOCK_DIR}")
+
+
+def trial_environment(domain: int) -> dict[str, str]:
+    """The environment of the trial's processes."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def executable(package: str, name: str) -> Path:
+    """Installed console script, where ``ros2 run`` finds it: <prefix>/lib/<package>/<name>."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix  # noqa: PLC0415
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError:
+        raise TrialError(f"package {package!r} is not installed: build the workspace (./blindgrasp build)") from None
+    path = prefix / "lib" / package / name
+    if not path.exists():
+        raise TrialError(f"{path} is missing: {package} has no executable {name!r} (yet)")
+    return path
+
+
+def _config_file(package: str, name: str) -> Path | None:
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory  # noqa: PLC0415
+
+    try:
+        path = Path(get_package_share_directory(package)) / "config" / name
+    except PackageNotFoundError:
+        return None
+    return path if path.is_file() else None
+
+
+class RosProcess:
+    """A node process started like ``ros2 run``; output to a log file; stopped by its PID."""
+
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.log_path = log_path
+        self._log: TextIO = open(log_path, "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def tail(self, lines: int = 25) -> str:
+        self._log.flush()
+        text = self.log_path.read_text(errors="replace").splitlines()
+        return "\n".join(text[-lines:])
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT (the node's own clean shutdown), then SIGKILL after timeout; returns the exit code."""
+        if self.proc.poll() is None:
+            with suppress(ProcessLookupError):
+                os.kill(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                with suppress(ProcessLookupError):
+                    os.kill(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        if not self._log.closed:
+            self._log.close()
+        return int(self.proc.returncode)
+
+
+def _start(
+    name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, env: dict[str, str], config: str
+) -> RosProcess:
+    params_path = out_dir / f"{name}_params.yaml"
+    params_path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=True))
+    cmd = [str(executable(package, exe)), "--ros-args"]
+    defaults = _config_file(package, config)
+    if defaults is not None:
+        cmd += ["--params-file", str(defaults)]
+    cmd += ["--params-file", str(params_path)]
+    return RosProcess(name, cmd, env, out_dir / f"{name}.log")
+
+
+# ----------------------------------------------------------------------------------------------
+# The trial.
+
+
+class _Session:
+    """The runner's own ROS side: context, recorder node, service clients, executor."""
+
+    def __init__(self, domain: int, writer: TrialBagWriter) -> None:
+        import rclpy  # noqa: PLC0415 - ROS only when a trial runs
+        from rclpy.context import Context  # noqa: PLC0415
+        from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+        from std_srvs.srv import SetBool  # noqa: PLC0415
+
+        from blindgrasp_msgs.srv import SetControllerMode, SetReference  # noqa: PLC0415
+        from blindgrasp_trials.recorder import BagRecorder  # noqa: PLC0415
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = BagRecorder(writer, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.SetBool, self.SetControllerMode, self.SetReference = SetBool, SetControllerMode, SetReference
+        self.pause = self.node.create_client(SetBool, "pause")
+        self.set_mode = self.node.create_client(SetControllerMode, "set_mode")
+        self.set_reference = self.node.create_client(SetReference, "set_reference")
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, check: Callable[[], None]) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+            check()
+        return predicate()
+
+    def call(self, client: Any, request: Any, what: str, check: Callable[[], None], timeout: float = 20.0) -> Any:
+        if not self.spin_until(client.service_is_ready, timeout, check):
+            raise TrialError(f"service {client.srv_name} did not appear within {timeout:.0f} s ({what})")
+        future = client.call_async(request)
+        if not self.spin_until(future.done, timeout, check):
+            raise TrialError(f"{what}: no answer from {client.srv_name} within {timeout:.0f} s")
+        return future.result()
+
+    def close(self) -> None:
+        import rclpy  # noqa: PLC0415
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def run_trial(
+    spec: TrialSpec,
+    out_dir: Path,
+    *,
+    progress: bool = True,
+    domain: int | None = None,
+    startup_timeout: float = 90.0,
+    stall_timeout: float = 60.0,
+    stop_after_drop: bool = True,
+) -> TrialOutcome:
+    """Run one trial into out_dir (bag/, metrics.json, figures, logs); raises TrialError on failure."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag_dir = out_dir / "bag"
+    if bag_dir.exists():
+        raise TrialError(f"{bag_dir} exists already: choose a new --out directory")
+    env_domain = os.environ.get("ROS_DOMAIN_ID")
+    requested = domain if domain is not None else None
+    with claimed_domain(requested) as dom:
+        metadata = _record(
+            spec,
+            out_dir,
+            bag_dir,
+            dom,
+            progress=progress,
+            startup_timeout=startup_timeout,
+            stall_timeout=stall_timeout,
+            stop_after_drop=stop_after_drop,
+        )
+    metadata["user_domain_id"] = env_domain
+    metrics, _ = analyse_bag(bag_dir, out_dir)
+    text = summary_text(metrics) + f"\n  files: {out_dir}/ (bag/, metrics.json, errors.png, torques.png, contacts.png)"
+    (out_dir / "summary.txt").write_text(text + "\n")
+    return TrialOutcome(out_dir, metrics, text)
+
+
+def _record(
+    spec: TrialSpec,
+    out_dir: Path,
+    bag_dir: Path,
+    domain: int,
+    *,
+    progress: bool,
+    startup_timeout: float,
+    stall_timeout: float,
+    stop_after_drop: bool,
+) -> dict[str, Any]:
+    env = trial_environment(domain)
+    sim_params = sim_parameters(spec)
+    ctrl_params = controller_parameters(spec)
+    metadata: dict[str, Any] = {
+        "spec": spec.to_dict(),
+        "sim_parameters": sim_params,
+        "controller_parameters": ctrl_params,
+        "domain_id": domain,
+        "discovery_range": env["ROS_AUTOMATIC_DISCOVERY_RANGE"],
+        "host": socket.gethostname(),
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "runner": "blindgrasp_trials 0.1.0",
+    }
+    writer = TrialBagWriter(bag_dir, metadata)
+    session = _Session(domain, writer)
+    procs: list[RosProcess] = []
+    wall_start = time.monotonic()
+    try:
+        # The session joins the domain first: a domain that already has other participants is not ours.
+        session.spin_until(lambda: False, 0.5, lambda: None)
+        others = [n for n in session.node.get_node_names() if n != session.node.get_name()]
+        if others:
+            raise TrialError(f"ROS domain {domain} is in use by {others}: set another with --domain")
+        procs.append(
+            _start("sim", "blindgrasp_sim", "sim", params=sim_params, out_dir=out_dir, env=env, config="sim.yaml")
+        )
+        procs.append(
+            _start(
+                "controller",
+                "blindgrasp_controller",
+                "controller",
+                params=ctrl_params,
+                out_dir=out_dir,
+                env=env,
+                config="controller.yaml",
+            )
+        )
+
+        def check() -> None:
+            for p in procs:
+                if not p.alive():
+                    raise TrialError(f"{p.name} exited with code {p.proc.returncode}:\n{p.tail()}")
+
+        recorder = session.node
+        S = session
+        ready = S.spin_until(
+            lambda: (
+                S.pause.service_is_ready()
+                and S.set_mode.service_is_ready()
+                and S.set_reference.service_is_ready()
+                and all(recorder.count_publishers(t) > 0 for t in ("joint_states", "controller_state", "object_state"))
+            ),
+            startup_timeout,
+            check,
+        )
+        if not ready:
+            raise TrialError(f"simulator/controller not up within {startup_timeout:.0f} s")
+        pause = S.call(S.pause, S.SetBool.Request(data=True), "pause the simulator", check)
+        if not pause.success:
+            raise TrialError(f"the simulator refused to pause: {pause.message}")
+        hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", check)
+        if not hold.success:
+            raise TrialError(f"the controller refused HOLD: {hold.message}")
+        S.call(S.pause, S.SetBool.Request(data=False), "run the start-up hold", check)
+        # Start-up: the simulator holds the object while the controller establishes the squeeze.
+        last_change = [time.monotonic(), recorder.sim_time]
+
+        def stalled() -> None:
+            check()
+            if recorder.sim_time != last_change[1]:
+                last_change[:] = [time.monotonic(), recorder.sim_time]
+            elif time.monotonic() - last_change[0] > stall_timeout:
+                raise TrialError(f"simulated time stood still for {stall_timeout:.0f} s at {recorder.sim_time}")
+
+        if not S.spin_until(lambda: recorder.object_held is False, startup_timeout + 60.0, stalled):
+            raise TrialError("the simulator never released the object (ObjectState.held stayed true)")
+        released = recorder.sim_time
+        S.call(S.pause, S.SetBool.Request(data=True), "pause for the reference command", check)
+        S.spin_until(lambda: False, 0.1, check)  # the last ticks before the pause reach the recorder
+        t0 = recorder.sim_time
+        request = S.SetReference.Request(frame=0, duration=float(spec.ramp_time))
+        request.translation = [float(v) for v in spec.reference[:3]]
+        request.rotation = [float(v) for v in spec.reference[3:]]
+        request.tolerance = [float(v) for v in spec.tolerance]
+        ref = S.call(S.set_reference, request, "set the reference", check)
+        if not ref.accepted:
+            raise TrialError(f"the controller refused the reference: {ref.message}")
+        track = S.call(S.set_mode, S.SetControllerMode.Request(mode=2, reset_integrator=False), "TRACK", check)
+        if not track.success:
+            raise TrialError(f"the controller refused TRACK: {track.message}")
+        S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", check)
+        metadata.update(
+            reference_time=t0,
+            release_time=released,
+            reference_goal=list(ref.reference_goal),
+            tolerance_in_force=list(ref.tolerance),
+        )
+        end = t0 + spec.duration
+        bar = _progress(spec, progress)
+        drop_seen: list[float | None] = [None]
+
+        def finished() -> bool:
+            now = recorder.sim_time or t0
+            bar.update(max(0.0, min(now, end) - t0) - bar.n)
+            if recorder.object_dropped and drop_seen[0] is None:
+                drop_seen[0] = now
+                bar.set_postfix_str(f"object dropped at {now - t0:.2f} s")
+            if stop_after_drop and drop_seen[0] is not None and now >= drop_seen[0] + DROP_GRACE:
+                return True
+            return now >= end
+
+        S.spin_until(finished, float("inf"), stalled)
+        bar.close()
+        S.call(S.pause, S.SetBool.Request(data=True), "pause at the end", check)
+        S.spin_until(lambda: False, 0.2, check)
+        metadata.update(
+            end_time=recorder.sim_time,
+            stopped_after_drop=drop_seen[0] is not None and stop_after_drop,
+            wall_seconds=time.monotonic() - wall_start,
+        )
+    finally:
+        codes = {p.name: p.stop() for p in reversed(procs)}
+        metadata["exit_codes"] = codes
+        metadata["recorded_counts"] = dict(writer.counts)
+        writer.set_metadata(metadata)
+        try:
+            session.close()
+        finally:
+            writer.close()
+        (out_dir / "trial.json").write_text(json.dumps(metadata, indent=2, default=str) + "\n")
+    return metadata
+
+
+class _NoBar:
+    n = 0.0
+
+    def update(self, value: float) -> None:
+        self.n += value
+
+    def set_postfix_str(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(spec: TrialSpec, enabled: bool) -> Any:
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm  # noqa: PLC0415
+
+    return tqdm(
+        total=spec.duration,
+        unit="s",
+        desc=f"{spec.name} (simulated time)",
+        bar_format="{l_bar}{bar}| {n:.2f}/{total:.1f} s [{elapsed}<{remaining}]",
+    )

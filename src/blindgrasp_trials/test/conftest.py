@@ -1,0 +1,113 @@
+"""Fixtures of the blindgrasp_trials tests: synthetic trial bags written with our writer."""
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from allegro_description import JOINT_NAMES
+from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore
+
+DT = 0.003
+
+
+def _stamp(types: dict, t: float):
+    sec = int(np.floor(t))
+    return types["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9))
+
+
+def _header(types: dict, t: float):
+    return types["std_msgs/msg/Header"](stamp=_stamp(types, t), frame_id="palm")
+
+
+def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True, reverse_names: bool = False) -> None:
+    store = make_typestore()
+    T = store.types
+    meta = {"scenario": "sphere", "controller": "proposed", "mass": 0.2, "reference_time": 0.3}
+    topics = TOPICS if with_truth else {k: v for k, v in TOPICS.items() if k in ("joint_states", "controller_state")}
+    with TrialBagWriter(path, meta, topics=topics, typestore=store) as bag:
+        names = list(JOINT_NAMES)[::-1] if reverse_names else list(JOINT_NAMES)
+        for k in range(ticks):
+            t = k * DT
+            ns = int(1e9 * (1000.0 + t))
+            q = 0.01 * k + np.arange(16, dtype=float)
+            order = [JOINT_NAMES.index(n) for n in names]
+            js = T["sensor_msgs/msg/JointState"](
+                header=_header(T, t), name=names, position=q[order], velocity=np.zeros(16), effort=0.1 * q[order]
+            )
+            bag.write_message("joint_states", ns, js)
+            yaw = 0.0 if t < 0.3 else 0.6 * (1 - np.exp(-(t - 0.3) / 0.2))
+            goal = [0.0, 0.0, 0.1, 0.0, 0.0, 0.6 if t >= 0.3 else 0.0]
+            cs = T["blindgrasp_msgs/msg/ControllerState"](
+                header=_header(T, t),
+                controller="proposed",
+                mode=2 if t >= 0.3 else 1,
+                cycle=k,
+                x=np.array([0.0, 0.0, 0.1, 0.0, 0.0, yaw]),
+                x_dot=np.zeros(6),
+                x_initial=np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]),
+                reference=np.array(goal),
+                reference_goal=np.array(goal),
+                error=np.zeros(6),
+                error_rate=np.zeros(6),
+                manipulation_wrench=np.zeros(6),
+                integrator=np.zeros(6),
+                tolerance=np.array([0.008] * 3 + [0.06] * 3),
+                in_tolerance=np.zeros(6, dtype=bool),
+                all_in_tolerance=False,
+                integrator_frozen=False,
+                dither_active=True,
+                saturated=False,
+                saturated_joints=0,
+                internal_force_gain=80.0,
+                loop_period=DT,
+                compute_time=1e-4,
+            )
+            bag.write_message("controller_state", ns, cs)
+            if not with_truth:
+                continue
+            cmd = T["sensor_msgs/msg/JointState"](
+                header=_header(T, t), name=list(JOINT_NAMES), position=np.zeros(0), velocity=np.zeros(0), effort=0.1 * q
+            )
+            bag.write_message("effort_commands", ns, cmd)
+            quat = [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]
+            obj = T["blindgrasp_msgs/msg/ObjectState"](
+                header=_header(T, t),
+                pose=T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.1),
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
+                ),
+                twist=T["geometry_msgs/msg/Twist"](
+                    linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                ),
+                held=t < 0.1,
+                dropped=False,
+                drop_time=-1.0,
+                contacts=3,
+            )
+            bag.write_message("object_state", ns, obj)
+            tips = [
+                T["blindgrasp_msgs/msg/FingertipContact"](
+                    finger=f,
+                    in_contact=f != "ring",
+                    normal_force=0.0 if f == "ring" else 1.5,
+                    slip_speed=0.001,
+                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                )
+                for f in ("index", "middle", "ring", "thumb")
+            ]
+            bag.write_message(
+                "contact_state", ns, T["blindgrasp_msgs/msg/ContactState"](header=_header(T, t), fingertips=tips)
+            )
+            sec = int(np.floor(t))
+            clock = T["rosgraph_msgs/msg/Clock"](clock=_stamp(T, t))
+            assert sec >= 0
+            bag.write_message("/clock", ns, clock)
+
+
+@pytest.fixture
+def synthetic_bag() -> Callable[..., None]:
+    """``synthetic_bag(path, ticks=400, with_truth=True, reverse_names=False)``: a 0.6 rad yaw trial."""
+    return write_synthetic_bag

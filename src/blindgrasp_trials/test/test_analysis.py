@@ -1,0 +1,83 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from allegro_description import JOINT_NAMES
+from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
+from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore
+from blindgrasp_trials.cli import report_main
+
+# A posture with the index, middle and thumb tips spread around a grasp (not collinear).
+Q_GRASP = np.array([0.1, 0.8, 0.6, 0.5, 0.0, 0.8, 0.6, 0.5, 0.0, 1.2, 1.2, 1.0, 1.2, 0.4, 0.5, 0.6])
+
+
+def _joint_states_only_bag(path: Path) -> None:
+    """What `ros2 bag record joint_states` gives on hardware: no controller_state, no ground truth."""
+    store = make_typestore()
+    T = store.types
+    with TrialBagWriter(path, topics={"joint_states": "sensor_msgs/msg/JointState"}, typestore=store) as bag:
+        for k in range(300):
+            t = 5.0 + 0.003 * k
+            q = Q_GRASP.copy()
+            q[0] += 0.1 * min(1.0, k / 100)  # index abduction moves, then stops
+            stamp = T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=round((t - int(t)) * 1e9))
+            msg = T["sensor_msgs/msg/JointState"](
+                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
+                name=list(JOINT_NAMES),
+                position=q,
+                velocity=np.zeros(16),
+                effort=np.full(16, 0.1),
+            )
+            bag.write_message("joint_states", int(t * 1e9), msg)
+
+
+def test_hardware_bag_recomputes_the_virtual_frame_from_joint_states(tmp_path: Path) -> None:
+    from blindgrasp_controller.hand_model import HandModel
+    from blindgrasp_controller.law import virtual_frame
+
+    bag = tmp_path / "hw"
+    _joint_states_only_bag(bag)
+    metrics, data = analyse_bag(bag, tmp_path / "out", delta=[0.0] * 6, tolerance=[0.008] * 3 + [0.06] * 3)
+    assert metrics["virtual_frame_source"] == "joint_states (recomputed)"
+    q_end = Q_GRASP.copy()
+    q_end[0] += 0.1
+    x_end = virtual_frame(HandModel().fingertip_positions(q_end)[[0, 1, 3]])
+    assert data.controller is not None
+    np.testing.assert_allclose(data.controller.x[-1], x_end, atol=1e-12)
+    # Regulation to x(0): the final error is the frame's motion caused by the index abduction.
+    np.testing.assert_allclose(metrics["virtual_frame"]["final_error"], x_end - data.controller.x[0], atol=1e-9)
+    assert metrics["object"] is None
+    assert metrics["torque"]["source"] == "joint_states.effort"
+    written = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert written["virtual_frame"]["samples"] == 300
+    assert (tmp_path / "out" / "errors.png").is_file()
+    assert "no ground truth" in summary_text(metrics)
+
+
+def test_report_cli_on_our_bag_writes_metrics_next_to_it(tmp_path: Path, synthetic_bag, capsys) -> None:
+    trial = tmp_path / "trial"
+    synthetic_bag(trial / "bag")
+    assert report_main([str(trial)]) == 0
+    out = capsys.readouterr().out
+    assert "virtual frame final" in out
+    m = json.loads((trial / "metrics.json").read_text())
+    assert m["virtual_frame"]["settling_time"] == pytest.approx(0.2 * np.log(10), abs=0.004)
+    assert {p.name for p in trial.glob("*.png")} == {"errors.png", "torques.png", "contacts.png"}
+
+
+def test_report_cli_refuses_what_is_not_a_bag(tmp_path: Path, capsys) -> None:
+    assert report_main([str(tmp_path)]) == 2
+    assert report_main([str(tmp_path / "missing")]) == 2
+    assert "no such directory" in capsys.readouterr().err
+
+
+def test_markdown_table_marks_failed_runs(tmp_path: Path, synthetic_bag) -> None:
+    synthetic_bag(tmp_path / "bag")
+    metrics, _ = analyse_bag(tmp_path / "bag")
+    table = markdown_table([("ok run", metrics, "a"), ("broken run", None, "b")])
+    lines = table.strip().splitlines()
+    assert len(lines) == 4
+    assert "| ok run | no |" in lines[2]
+    assert "run failed: see b" in lines[3]
