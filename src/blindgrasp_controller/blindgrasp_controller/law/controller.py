@@ -330,6 +330,8 @@ class VirtualFrameController:
         r, rdot, rddot = self._ramp.evaluate(self._time)
         goal = self.goal.copy()
         goal[3:] = r[3:] + wrap_angle(goal[3:] - r[3:])  # shortest way round from the current reference
+        if np.array_equal(goal, r) and not np.any(rdot) and not np.any(rddot):
+            duration = 0.0  # already there and at rest: nothing to ramp
         self._ramp = QuinticRamp(self._time, duration, r, goal, v0=rdot, a0=rddot)
 
     # ----------------------------------------------------------------------------- step
@@ -379,10 +381,14 @@ class VirtualFrameController:
         error_rate = x_dot - rdot
         in_tol = np.abs(error) <= self.tolerance
         all_in = bool(np.all(in_tol))
-        gated = self.config.tolerance_gating and all_in and self._ramp.done(self._time)
-        task_tau, wrench, frozen = self._task_torques(
-            kin, frame, J_t, qdot_used, r, error, error_rate, dt, gated, singular
+        # Gating needs a band on every axis (all-zero tolerances mean "no band") and a finished ramp.
+        gated = bool(
+            self.config.tolerance_gating and all_in and np.all(self.tolerance > 0.0) and self._ramp.done(self._time)
         )
+        task_tau, wrench, frozen = self._task_torques(
+            kin=kin, frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
+            dt=dt, gated=gated, singular=singular,
+        )  # fmt: skip
         tau = np.zeros(NUM_JOINTS)
         tau[self._used_joints] = task_tau
         if self.config.hand_gravity_compensation:

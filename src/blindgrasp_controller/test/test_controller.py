@@ -1,0 +1,356 @@
+"""Both control laws at a fixed grasp: wrench mapping, compensators, modes, references, safety."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blindgrasp_controller.grasps import SPHERE_GRASP
+from blindgrasp_controller.hand_model import HandModel
+from blindgrasp_controller.law import (
+    ControllerConfig,
+    ConventionalController,
+    Frame,
+    Mode,
+    PidGains,
+    ProposedController,
+    compute_frame,
+    make_controller,
+)
+from blindgrasp_controller.law.controller import PAPER_DITHER_AMPLITUDE, PAPER_DITHER_OFFSET
+from blindgrasp_controller.law.frame import p_matrix, rotation_xyz, wrap_angle
+
+USED = [0, 1, 3]
+USED_JOINTS = [0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15]
+RING = [8, 9, 10, 11]
+DT = 0.003
+BARE = {"internal_force_gain": 0.0, "hand_gravity_compensation": False, "park_kp": 0.0, "park_kd": 0.0}
+BIG_LIMIT = {"torque_limit": 1e6}
+
+
+def bare(**changes: object) -> ControllerConfig:
+    """A config with every term off except what the test turns on, and no torque limit."""
+    base = {**BARE, **BIG_LIMIT, "gains": PidGains(np.zeros(6), np.zeros(6), np.zeros(6))}
+    base.update(changes)
+    return ControllerConfig(**base)  # type: ignore[arg-type]
+
+
+def started(controller_cls: type, config: ControllerConfig, mode: Mode = Mode.TRACK, q: np.ndarray = SPHERE_GRASP):
+    controller = controller_cls(config)
+    controller.step(0.0, q, np.zeros(16))
+    ok, message = controller.set_mode(mode)
+    assert ok, message
+    return controller
+
+
+def tip_forces(tau: np.ndarray, q: np.ndarray = SPHERE_GRASP) -> np.ndarray:
+    """Recover the fingertip forces (9,) from the used joints' torques (J_t has full row rank)."""
+    jac = HandModel().jacobians(q)
+    J_t = np.zeros((9, 12))
+    for i, f in enumerate(USED):
+        J_t[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = jac[f]
+    forces, *_ = np.linalg.lstsq(J_t.T, tau[USED_JOINTS], rcond=None)
+    np.testing.assert_allclose(J_t.T @ forces, tau[USED_JOINTS], atol=1e-9)  # torques are in range(J_tᵀ)
+    return forces
+
+
+def wrench_of(forces: np.ndarray, q: np.ndarray = SPHERE_GRASP) -> np.ndarray:
+    frame = compute_frame(HandModel().fingertip_positions(q)[USED])
+    return frame.grasp_matrix() @ forces
+
+
+def test_proposed_law_maps_u_m_through_pt_g_pseudo_inverse():
+    gains = PidGains(np.array([500, 400, 300, 0.3, 0.2, 0.1]), np.zeros(6), np.zeros(6))
+    controller = started(ProposedController, bare(gains=gains))
+    assert controller.set_reference(Frame.INITIAL, [0.004, -0.002, 0.003], [0.05, -0.03, 0.02], duration=0.001).accepted
+    tau, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.manipulation_wrench, -gains.kp * info.error)
+    frame = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[USED])
+    forces = tip_forces(tau)
+    np.testing.assert_allclose(
+        p_matrix(frame.euler).T @ frame.grasp_matrix() @ forces, info.manipulation_wrench, atol=1e-9
+    )
+    np.testing.assert_allclose(tau[RING], 0.0)
+
+
+def test_internal_force_squeezes_without_net_wrench():
+    controller = started(ProposedController, bare(internal_force_gain=80.0))
+    tau, _ = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    forces = tip_forces(tau)
+    np.testing.assert_allclose(wrench_of(forces), 0.0, atol=1e-9)
+    tips = HandModel().fingertip_positions(SPHERE_GRASP)[USED]
+    for i in range(3):
+        np.testing.assert_allclose(forces[3 * i : 3 * i + 3], 80.0 * (tips.mean(axis=0) - tips[i]), atol=1e-9)
+
+
+def test_weight_compensation_pushes_against_gravity():
+    g = np.array([0.0, -3.0, -9.0])
+    controller = started(ProposedController, bare(nominal_object_mass=0.1, gravity=g))
+    tau, _ = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    wrench = wrench_of(tip_forces(tau))
+    np.testing.assert_allclose(wrench[:3], -0.1 * g, atol=1e-9)  # up: opposes the weight m̂_o g
+    np.testing.assert_allclose(wrench[3:], 0.0, atol=1e-9)
+
+
+def test_hand_gravity_compensation_and_parked_ring_finger():
+    config = bare(hand_gravity_compensation=True, park_kp=0.3, park_kd=0.003)
+    controller = started(ProposedController, config)
+    q = SPHERE_GRASP.copy()
+    q[RING] += 0.1
+    qdot = np.zeros(16)
+    qdot[RING] = 0.5
+    tau, _ = controller.step(DT, q, qdot)
+    gravity = HandModel().gravity_torques(q)
+    np.testing.assert_allclose(tau[USED_JOINTS], gravity[USED_JOINTS], atol=1e-12)
+    np.testing.assert_allclose(tau[RING], gravity[RING] - 0.3 * 0.1 - 0.003 * 0.5, atol=1e-12)
+
+
+def test_off_commands_zero_and_still_tracks_the_frame():
+    controller = ProposedController()
+    tau, info = controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_array_equal(tau, 0.0)
+    assert info.mode == Mode.OFF
+    np.testing.assert_allclose(info.x, compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[USED]).x)
+
+
+def test_leaving_off_needs_a_measurement_and_captures_x0():
+    controller = ProposedController()
+    ok, message = controller.set_mode(Mode.TRACK)
+    assert not ok
+    assert "joint state" in message
+    assert controller.mode == Mode.OFF
+    controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert controller.set_mode(Mode.HOLD)[0]
+    x0 = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[USED]).x
+    np.testing.assert_allclose(controller.x_initial, x0)
+    _, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.error, 0.0, atol=1e-12)
+    assert not controller.set_mode(7)[0]
+
+
+def test_hold_freezes_reference_at_current_frame_and_resets_integrator():
+    config = ControllerConfig(gains=PidGains(np.full(6, 100.0), np.full(6, 10.0), np.zeros(6)), **BIG_LIMIT)
+    controller = started(ProposedController, config)
+    q = SPHERE_GRASP.copy()
+    q[1] += 0.05
+    for k in range(1, 20):
+        controller.step(k * DT, q, np.zeros(16))
+    assert np.any(controller._integral != 0.0)
+    assert controller.set_mode(Mode.HOLD)[0]
+    np.testing.assert_allclose(controller._integral, 0.0)
+    _, info = controller.step(20 * DT, q, np.zeros(16))
+    np.testing.assert_allclose(info.error, 0.0, atol=1e-12)
+    np.testing.assert_allclose(info.reference_goal[:3], info.x[:3])
+
+
+def test_reference_frames_ramp_and_no_derivative_kick():
+    gains = PidGains(np.full(6, 100.0), np.zeros(6), np.full(6, 5.0))
+    controller = started(ProposedController, bare(gains=gains))
+    x0 = controller.x_initial.copy()
+    tau_before, _ = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    result = controller.set_reference(Frame.INITIAL, [0.0, -0.01, 0.005], [0.0, 0.0, 0.3], duration=1.0)
+    assert result.accepted, result.message
+    np.testing.assert_allclose(result.reference_goal[:3], x0[:3] + [0.0, -0.01, 0.005])
+    np.testing.assert_allclose(result.reference_goal[3:], wrap_angle(x0[3:] + [0.0, 0.0, 0.3]))
+    tau_after, info = controller.step(2 * DT, SPHERE_GRASP, np.zeros(16))
+    # The ramp starts at rest: one tick later r has moved by ~h·(10 (T/T)³) and ṙ is tiny, no kick.
+    assert np.max(np.abs(tau_after - tau_before)) < 1e-3
+    assert np.max(np.abs(info.error)) < 1e-6
+    for k in range(3, 400):
+        _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.reference, result.reference_goal, atol=1e-12)
+    relative = controller.set_reference(Frame.CURRENT, [0.0, 0.0, -0.005], [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(relative.reference_goal[:3], result.reference_goal[:3] + [0, 0, -0.005])
+    absolute = controller.set_reference(Frame.ABSOLUTE, x0[:3], x0[3:])
+    np.testing.assert_allclose(absolute.reference_goal, x0)
+
+
+def test_bad_references_are_refused_and_change_nothing():
+    controller = ProposedController(ControllerConfig(max_translation=0.03, max_rotation=0.8))
+    controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert "OFF" in controller.set_reference(Frame.INITIAL, [0, 0, 0.01], [0, 0, 0]).message
+    controller.set_mode(Mode.TRACK)
+    goal = controller.goal.copy()
+    cases = [
+        ([np.nan, 0, 0], [0, 0, 0], None, None, "NaN"),
+        ([0, 0, 0.04], [0, 0, 0], None, None, "max_translation"),
+        ([0, 0, 0], [0, 0, 0.9], None, None, "max_rotation"),
+        ([0, 0, 0], [0, 0, 0], [-1, 0, 0, 0, 0, 0], None, ">= 0"),
+        ([0, 0, 0], [0, 0, 0], None, np.inf, "duration"),
+        ([0, 0, 0], [0, 0, 0], None, 1e4, "max_ramp_duration"),
+        ([0, 0], [0, 0, 0], None, None, "translation"),
+    ]
+    for translation, rotation, tolerance, duration, text in cases:
+        result = controller.set_reference(Frame.INITIAL, translation, rotation, tolerance=tolerance, duration=duration)
+        assert not result.accepted
+        assert text in result.message
+        np.testing.assert_array_equal(result.reference_goal, goal)
+        np.testing.assert_array_equal(controller.goal, goal)
+    assert not controller.set_reference(9, [0, 0, 0], [0, 0, 0]).accepted
+    beta_far = controller.set_reference(Frame.ABSOLUTE, controller.x_initial[:3], [0.0, 1.45, 0.0])
+    assert not beta_far.accepted
+
+
+def test_tolerances_zero_keep_current_and_positive_replace():
+    controller = started(ProposedController, ControllerConfig(tolerance=np.full(6, 0.01)))
+    kept = controller.set_reference(Frame.CURRENT, [0, 0, 0], [0, 0, 0], tolerance=np.zeros(6))
+    np.testing.assert_allclose(kept.tolerance, 0.01)
+    new = controller.set_reference(
+        Frame.CURRENT, [0, 0, 0], [0, 0, 0], tolerance=[0.008, 0.008, 0.008, 0.06, 0.06, 0.06]
+    )
+    np.testing.assert_allclose(new.tolerance, [0.008] * 3 + [0.06] * 3)
+
+
+def test_angle_errors_are_wrapped_near_pi():
+    controller = started(ProposedController, bare())
+    x0 = controller.x_initial
+    target = x0[3:] + np.array([0.0, 0.0, 0.1])  # may cross ±π: the error must still be small
+    controller.set_reference(Frame.ABSOLUTE, x0[:3], wrap_angle(target), duration=0.001)
+    _, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.error[3:], [0.0, 0.0, -0.1], atol=1e-9)
+
+
+def test_torque_limit_holds_and_saturation_is_reported():
+    gains = PidGains(np.full(6, 1e5), np.zeros(6), np.zeros(6))
+    controller = started(ProposedController, ControllerConfig(gains=gains, torque_limit=0.65))
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.02], [0.0, 0.0, 0.0], duration=0.001)
+    q = SPHERE_GRASP.copy()
+    for k in range(1, 5):
+        tau, info = controller.step(k * DT, q, np.full(16, 3.0))
+        assert np.max(np.abs(tau)) <= 0.65
+        assert info.saturated
+        assert info.saturated_joints == np.count_nonzero(np.abs(info.tau_unsaturated) > 0.65)
+    np.testing.assert_allclose(tau, np.clip(info.tau_unsaturated, -0.65, 0.65))
+
+
+def test_integrator_anti_windup_clamps_the_integral_term():
+    gains = PidGains(np.zeros(6), np.full(6, 50.0), np.zeros(6))
+    limit = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
+    config = bare(gains=gains, integral_limit=limit, freeze_integrator_on_saturation=False)
+    controller = started(ProposedController, config)
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.02], [0.0, 0.0, 0.2], duration=0.001)
+    for k in range(1, 400):
+        _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+    assert info.integrator_frozen
+    np.testing.assert_allclose(np.abs(gains.ki * info.integrator)[[2, 5]], limit[[2, 5]])
+    assert np.all(np.abs(gains.ki * info.integrator) <= limit + 1e-12)
+
+
+def test_integrator_does_not_wind_up_while_saturated():
+    gains = PidGains(np.full(6, 1e4), np.full(6, 50.0), np.zeros(6))
+    controller = started(ProposedController, ControllerConfig(gains=gains))
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.02], [0.0, 0.0, 0.0], duration=0.001)
+    _, first = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    assert first.saturated
+    for k in range(2, 50):
+        _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.integrator, first.integrator)  # held from the first saturated tick on
+
+
+def test_tolerance_gates_integrator_and_dither():
+    gains = PidGains(np.zeros(6), np.full(6, 10.0), np.zeros(6))
+    config = bare(gains=gains, dither_enabled=True, tolerance=np.full(6, 0.01))
+    controller = started(ProposedController, config)
+    _, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    assert info.all_in_tolerance
+    assert info.integrator_frozen
+    assert not info.dither_active
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.03], [0.0, 0.0, 0.0], duration=0.001)
+    _, info = controller.step(2 * DT, SPHERE_GRASP, np.zeros(16))
+    assert not info.all_in_tolerance
+    assert info.dither_active
+    assert info.integrator[2] != 0.0
+
+
+def test_dither_is_the_papers_table_on_the_used_joints():
+    controller = started(ProposedController, bare(dither_enabled=True))
+    times = np.arange(1, 40) * DT
+    for t in times:
+        tau, info = controller.step(t, SPHERE_GRASP, np.zeros(16))
+        expected = PAPER_DITHER_AMPLITUDE * np.sin(2 * np.pi * 150.0 * t) + PAPER_DITHER_OFFSET
+        np.testing.assert_allclose(tau[USED_JOINTS], expected[USED_JOINTS], atol=1e-12)
+        np.testing.assert_allclose(tau[RING], 0.0)
+        assert info.dither_active
+
+
+def test_bad_measurements_raise_and_change_nothing():
+    gains = PidGains(np.zeros(6), np.full(6, 10.0), np.zeros(6))
+    controller = started(ProposedController, bare(gains=gains))
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.01], [0.0, 0.0, 0.0], duration=0.001)
+    controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    state = (controller._time, controller._t_last, controller._integral.copy())
+    bad_q = SPHERE_GRASP.copy()
+    bad_q[4] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        controller.step(2 * DT, bad_q, np.zeros(16))
+    with pytest.raises(ValueError, match="shape"):
+        controller.step(2 * DT, SPHERE_GRASP[:12], np.zeros(12))
+    with pytest.raises(ValueError, match="t is"):
+        controller.step(np.inf, SPHERE_GRASP, np.zeros(16))
+    assert (controller._time, controller._t_last) == state[:2]
+    np.testing.assert_array_equal(controller._integral, state[2])
+
+
+def test_time_gaps_and_jumps_do_not_integrate():
+    gains = PidGains(np.zeros(6), np.full(6, 10.0), np.zeros(6))
+    controller = started(ProposedController, bare(gains=gains, max_dt=0.05))
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.01], [0.0, 0.0, 0.0], duration=0.001)
+    _, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    before = info.integrator.copy()
+    _, info = controller.step(5.0, SPHERE_GRASP, np.zeros(16))  # a 5 s gap
+    assert info.dt == 0.0
+    np.testing.assert_allclose(info.integrator, before)
+    _, info = controller.step(1.0, SPHERE_GRASP, np.zeros(16))  # the clock went backwards
+    assert info.dt == 0.0
+    _, info = controller.step(1.0 + DT, SPHERE_GRASP, np.zeros(16))
+    assert info.dt == pytest.approx(DT)
+
+
+def test_conventional_attitude_term_has_zero_net_force():
+    config = bare(gains=PidGains(np.array([0.0, 0, 0, 0.28, 0.28, 0.28]), np.zeros(6), np.zeros(6)), joint_damping=0.0)
+    controller = started(ConventionalController, config)
+    x0 = controller.x_initial
+    controller.set_reference(Frame.INITIAL, [0, 0, 0], [0.1, -0.05, 0.2], duration=0.001)
+    tau, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    wrench = wrench_of(tip_forces(tau))
+    np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-9)
+    frame = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[USED])
+    desired = rotation_xyz(wrap_angle(x0[3:] + [0.1, -0.05, 0.2]))
+    expected = 0.14 * sum(np.cross(frame.rotation[:, c], desired[:, c]) for c in range(3))
+    np.testing.assert_allclose(info.manipulation_wrench[3:], expected, atol=1e-12)
+    # The attitude forces are the gradient of the potential: the tips' moment equals K_o Σ ρ_l × ρ_l^d.
+    np.testing.assert_allclose(wrench[3:], expected, atol=1e-9)
+    assert np.linalg.norm(expected) > 0.01
+
+
+def test_conventional_position_spring_and_gain_matching():
+    gains = PidGains(np.array([500.0, 500, 500, 0.28, 0.28, 0.28]), np.zeros(6), np.array([0.008] * 3 + [0.16] * 3))
+    controller = started(ConventionalController, bare(gains=gains))
+    assert controller.attitude_gain == pytest.approx(0.14)
+    assert controller.joint_damping == pytest.approx(0.008 * 0.1**2 / 3)
+    controller.set_reference(Frame.INITIAL, [0.0, 0.002, -0.004], [0, 0, 0], duration=0.001)
+    tau, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    wrench = wrench_of(tip_forces(tau))
+    np.testing.assert_allclose(wrench[:3], 500.0 * np.array([0.0, 0.002, -0.004]), atol=1e-9)
+    np.testing.assert_allclose(info.manipulation_wrench[:3], wrench[:3], atol=1e-9)
+    qdot = np.zeros(16)
+    qdot[USED_JOINTS] = 1.0
+    tau_moving, _ = controller.step(2 * DT, SPHERE_GRASP, qdot)
+    np.testing.assert_allclose(tau_moving[USED_JOINTS] - tau[USED_JOINTS], -controller.joint_damping, atol=1e-9)
+
+
+def test_make_controller_and_config_validation():
+    assert isinstance(make_controller("proposed"), ProposedController)
+    assert isinstance(make_controller("conventional"), ConventionalController)
+    with pytest.raises(ValueError, match="unknown controller"):
+        make_controller("pid")
+    with pytest.raises(ValueError, match="fingers"):
+        ControllerConfig(fingers=("index", "index", "thumb"))
+    with pytest.raises(ValueError, match="torque_limit"):
+        ControllerConfig(torque_limit=-1.0)
+    with pytest.raises(ValueError, match="gravity"):
+        ControllerConfig(gravity=np.array([0.0, np.nan, -9.81]))
+    four = ProposedController(ControllerConfig(fingers=("index", "middle", "thumb", "ring")))
+    tau, info = four.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert info.x.shape == (6,)
+    np.testing.assert_array_equal(tau, 0.0)
