@@ -150,8 +150,8 @@ def test_reference_frames_ramp_and_no_derivative_kick():
     tau_before, _ = controller.step(DT, SPHERE_GRASP, np.zeros(16))
     result = controller.set_reference(Frame.INITIAL, [0.0, -0.01, 0.005], [0.0, 0.0, 0.3], duration=1.0)
     assert result.accepted, result.message
-    np.testing.assert_allclose(result.reference_goal[:3], x0[:3] + [0.0, -0.01, 0.005])
-    np.testing.assert_allclose(result.reference_goal[3:], wrap_angle(x0[3:] + [0.0, 0.0, 0.3]))
+    np.testing.assert_allclose(result.reference_goal[:3], x0[:3] + np.array([0.0, -0.01, 0.005]))
+    np.testing.assert_allclose(result.reference_goal[3:], wrap_angle(x0[3:] + np.array([0.0, 0.0, 0.3])))
     tau_after, info = controller.step(2 * DT, SPHERE_GRASP, np.zeros(16))
     # The ramp starts at rest: one tick later r has moved by ~h·(10 (T/T)³) and ṙ is tiny, no kick.
     assert np.max(np.abs(tau_after - tau_before)) < 1e-3
@@ -160,7 +160,7 @@ def test_reference_frames_ramp_and_no_derivative_kick():
         _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
     np.testing.assert_allclose(info.reference, result.reference_goal, atol=1e-12)
     relative = controller.set_reference(Frame.CURRENT, [0.0, 0.0, -0.005], [0.0, 0.0, 0.0])
-    np.testing.assert_allclose(relative.reference_goal[:3], result.reference_goal[:3] + [0, 0, -0.005])
+    np.testing.assert_allclose(relative.reference_goal[:3], result.reference_goal[:3] + np.array([0, 0, -0.005]))
     absolute = controller.set_reference(Frame.ABSOLUTE, x0[:3], x0[3:])
     np.testing.assert_allclose(absolute.reference_goal, x0)
 
@@ -315,7 +315,7 @@ def test_conventional_attitude_term_has_zero_net_force():
     wrench = wrench_of(tip_forces(tau))
     np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-9)
     frame = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[USED])
-    desired = rotation_xyz(wrap_angle(x0[3:] + [0.1, -0.05, 0.2]))
+    desired = rotation_xyz(wrap_angle(x0[3:] + np.array([0.1, -0.05, 0.2])))
     expected = 0.14 * sum(np.cross(frame.rotation[:, c], desired[:, c]) for c in range(3))
     np.testing.assert_allclose(info.manipulation_wrench[3:], expected, atol=1e-12)
     # The attitude forces are the gradient of the potential: the tips' moment equals K_o Σ ρ_l × ρ_l^d.
