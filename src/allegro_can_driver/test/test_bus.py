@@ -1,0 +1,21 @@
+import pytest
+
+from allegro_can_driver.bus import open_bus
+
+
+def test_udp_multicast_is_never_opened():
+    with pytest.raises(ValueError, match="not allowed"):
+        open_bus("udp_multicast", "239.0.0.1")
+
+
+def test_an_empty_channel_is_refused():
+    with pytest.raises(ValueError, match="channel"):
+        open_bus("virtual", "")
+
+
+def test_virtual_bus_opens_without_own_messages():
+    bus = open_bus("virtual", "bus-test")
+    try:
+        assert bus.receive_own_messages is False
+    finally:
+        bus.shutdown()

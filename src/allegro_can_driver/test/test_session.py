@@ -1,0 +1,399 @@
+"""The hand session against the emulated hand over python-can's virtual bus (real frames, real time)."""
+
+from __future__ import annotations
+
+import errno
+import threading
+import time
+import uuid
+
+import can
+import numpy as np
+import pytest
+from can.interfaces.virtual import VirtualBus
+
+from allegro_can_driver.emulator import EmulatedHand
+from allegro_can_driver.protocol import codec
+from allegro_can_driver.protocol.conversions import PWM_CLAMPS, RAD_PER_COUNT
+from allegro_can_driver.protocol.ids import MessageId, split_id
+from allegro_can_driver.session import HandSession, SecondSenderError, SessionConfig, SessionError, SessionState
+
+
+class Sniffer:
+    """A passive third bus on the channel: every frame, in send order, with its send time."""
+
+    def __init__(self, channel: str) -> None:
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.frames: list[can.Message] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self.bus.recv(timeout=0.02)
+            if msg is not None:
+                self.frames.append(msg)
+
+    def ids(self) -> list[int]:
+        return [split_id(m.arbitration_id)[0] for m in list(self.frames)]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def channel():
+    return f"test-{uuid.uuid4().hex[:10]}"
+
+
+@pytest.fixture
+def hand(channel):
+    bus = can.Bus(interface="virtual", channel=channel)
+    emulated = EmulatedHand(bus)
+    emulated.start()
+    yield emulated
+    emulated.stop()
+    bus.shutdown()
+
+
+@pytest.fixture
+def sniffer(channel):
+    sniff = Sniffer(channel)
+    yield sniff
+    sniff.close()
+
+
+@pytest.fixture
+def make_session(channel):
+    sessions = []
+
+    def make(**overrides):
+        session = HandSession(lambda: can.Bus(interface="virtual", channel=channel), SessionConfig(**overrides))
+        sessions.append(session)
+        return session
+
+    yield make
+    for session in sessions:
+        session.close()
+
+
+def run_for(session, seconds, command=None):
+    samples = []
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        sample = session.poll(0.02)
+        if sample is not None:
+            samples.append(sample)
+            if command is not None:
+                session.set_command(command)
+    return samples
+
+
+def wait_until(predicate, timeout, session=None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        if session is not None:
+            session.poll(0.01)
+        else:
+            time.sleep(0.005)
+    return predicate()
+
+
+# ---- start-up and shutdown ---------------------------------------------------------------------------
+def test_start_up_sequence_order_and_hand_info(hand, sniffer, make_session):
+    session = make_session(temperature_period_ms=30)
+    session.start()
+    assert session.state is SessionState.STREAMING
+    assert session.hand.serial == "EMU00001"
+    assert session.hand.hardware_version == 0x0400
+    assert session.hand.right_hand is True
+    run_for(session, 0.2)
+    assert session.hand.joint_temperatures == [32] * 16
+    host = [
+        i
+        for i in sniffer.ids()
+        if i
+        in (
+            MessageId.SERVO_OFF,
+            MessageId.INFORMATION,
+            MessageId.SERIAL,
+            MessageId.SET_PERIODIC_READ,
+            MessageId.SERVO_ON,
+        )
+    ]
+    # servo off, then information and serial requests (their answers share the ids), then streaming, then servo on
+    first = [host[0], *sorted(set(host[1:3]))]
+    assert first == [MessageId.SERVO_OFF, MessageId.INFORMATION, MessageId.SERIAL]
+    assert host.index(MessageId.SET_PERIODIC_READ) < host.index(MessageId.SERVO_ON)
+    assert MessageId.CONFIG not in sniffer.ids()
+    assert hand.servo_on
+    assert hand.periods_ms[0] == 3
+
+
+def test_stop_sends_zero_torque_servo_off_and_streaming_off(hand, sniffer, make_session):
+    session = make_session()
+    session.start()
+    run_for(session, 0.1, command=np.full(16, 0.1))
+    assert wait_until(lambda: hand.pwm.any(), 1.0, session)
+    session.stop()
+    assert wait_until(lambda: not hand.servo_on and hand.periods_ms == [0, 0, 0, 0], 1.0)
+    time.sleep(0.05)  # let the sniffer catch up
+    frames = [(split_id(m.arbitration_id)[0], bytes(m.data)) for m in sniffer.frames]
+    host = [t for t in frames if t[0] in (*codec.TORQUE_MESSAGE_IDS, MessageId.SERVO_OFF, MessageId.SET_PERIODIC_READ)]
+    assert host[-7][1] != bytes(8)  # the last command before stop was not zero ...
+    assert host[-6:-2] == [(MessageId.SET_TORQUE_0 + f, bytes(8)) for f in range(4)]  # ... then zero torque
+    assert host[-2:] == [(MessageId.SERVO_OFF, b""), (MessageId.SET_PERIODIC_READ, bytes(6))]
+    assert hand.pwm.tolist() == [0] * 16
+    assert session.state is SessionState.IDLE
+
+
+def test_no_hand_is_a_clear_start_up_error(channel, make_session):
+    session = make_session(startup_timeout=0.2)
+    with pytest.raises(SessionError, match="did not answer"):
+        session.start()
+
+
+# ---- streaming: the hand is the clock ----------------------------------------------------------------
+def test_one_sample_and_four_torque_frames_per_position_set(hand, sniffer, make_session):
+    session = make_session()
+    session.start()
+    samples = run_for(session, 1.0, command=np.zeros(16))
+    session.stop()
+    time.sleep(0.05)
+    assert session.stats.position_sets == len(samples)
+    # every set the hand sent became exactly one sample (allow the set in flight at stop)
+    assert hand.stats.position_sets_sent - len(samples) in (0, 1, 2)
+    assert session.stats.torque_frames_sent == 4 * len(samples) + 4  # + the zero frames of stop()
+    assert session.stats.incomplete_sets == 0
+    assert [s.cycle for s in samples] == list(range(1, len(samples) + 1))
+    # the hand's period, judged by the median of the last-frame send times (robust to machine stalls)
+    stamps = [m.timestamp for m in sniffer.frames if split_id(m.arbitration_id)[0] == MessageId.POSITION_3]
+    assert np.median(np.diff(stamps)) == pytest.approx(0.003, abs=0.0005)
+    sample = samples[-1]
+    np.testing.assert_allclose(sample.position, hand.q, atol=RAD_PER_COUNT)
+    assert sample.position.shape == sample.velocity.shape == sample.effort.shape == (16,)
+
+
+def test_every_torque_burst_follows_a_complete_position_set(hand, sniffer, make_session):
+    session = make_session()
+    session.start()
+    run_for(session, 0.3, command=np.full(16, 0.01))
+    ids = sniffer.ids()
+    start = ids.index(MessageId.SERVO_ON)
+    pending: set[int] = set()
+    bursts = 0
+    for mid in ids[start:]:
+        if MessageId.POSITION_0 <= mid <= MessageId.POSITION_3:
+            pending.add(mid)
+        elif mid == MessageId.SET_TORQUE_0:
+            assert len(pending) == 4, "torque sent before all four finger frames of the cycle"
+            pending = set()
+            bursts += 1
+    assert bursts > 50
+
+
+def test_velocity_follows_the_emulated_motion(hand, make_session):
+    session = make_session()
+    session.start()
+    command = np.zeros(16)
+    command[1] = 0.02  # index proximal: steady 0.4 rad/s in the emulator (τ/b)
+    hand.q[1] = 0.0
+    samples = run_for(session, 0.6, command=command)
+    moving = [s.velocity[1] for s in samples[-60:]]
+    assert np.median(moving) == pytest.approx(command[1] / hand.model.damping, rel=0.15)
+    assert abs(np.median([s.velocity[0] for s in samples[-60:]])) < 1e-6
+
+
+# ---- clamps and commands ---------------------------------------------------------------------------
+@pytest.mark.parametrize("scale", [1200.0, 1e5])
+def test_pwm_clamps_hold_whatever_is_commanded(hand, make_session, scale):
+    session = make_session(pwm_per_nm=scale, max_torque_nm=1000.0)
+    session.start()
+    applied = session.set_command(np.full(16, 1e6))
+    np.testing.assert_array_equal(np.rint(applied * scale), PWM_CLAMPS)
+    run_for(session, 0.1, command=np.full(16, 1e6))
+    assert hand.pwm.tolist() == PWM_CLAMPS.tolist()
+    run_for(session, 0.1, command=np.full(16, -1e6))
+    assert hand.pwm.tolist() == (-PWM_CLAMPS).tolist()
+
+
+def test_newton_metre_limit_and_echoed_effort(hand, make_session):
+    session = make_session(max_torque_nm=0.1)
+    session.start()
+    command = np.linspace(-0.5, 0.5, 16)
+    samples = run_for(session, 0.2, command=command)
+    expected = np.clip(command, -0.1, 0.1)
+    expected_pwm = np.clip(np.rint(expected * 1200), -PWM_CLAMPS, PWM_CLAMPS)
+    assert hand.pwm.tolist() == expected_pwm.tolist()
+    np.testing.assert_allclose(samples[-1].effort, expected_pwm / 1200.0)
+
+
+def test_bad_commands_change_nothing(hand, make_session):
+    session = make_session()
+    session.start()
+    good = np.full(16, 0.05)
+    session.set_command(good)
+    for bad in (np.full(16, np.nan), np.full(15, 0.0), np.full(16, np.inf)):
+        with pytest.raises(ValueError, match="finite|16"):
+            session.set_command(bad)
+    samples = run_for(session, 0.03)
+    np.testing.assert_allclose(samples[-1].effort, np.rint(good * 1200) / 1200)
+
+
+def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
+    session = make_session(command_timeout=0.03)
+    session.start()
+    run_for(session, 0.1, command=np.full(16, 0.1))
+    assert hand.pwm.any()
+    zero_before = session.stats.zero_torque_cycles
+    samples = run_for(session, 0.15)  # no new commands
+    assert wait_until(lambda: not hand.pwm.any(), 0.5, session)
+    assert session.stats.zero_torque_cycles > zero_before
+    assert not samples[-1].effort.any()
+    assert session.command_age() > 0.03
+
+
+# ---- reconnect ------------------------------------------------------------------------------------------
+def test_reconnect_after_the_hand_drops_out_and_resets(hand, make_session):
+    session = make_session(position_timeout=0.05, reconnect_period=0.1)
+    session.start()
+    run_for(session, 0.1, command=np.full(16, 0.05))
+    hand.unplug()
+    assert wait_until(lambda: session.state is SessionState.RECONNECTING, 1.0, session)
+    assert session.stats.position_losses == 1
+    assert session.command_age() == float("inf")  # commands from before the loss are dropped
+    hand.power_cycle()  # the hand comes back reset: nothing streams until the start-up is re-run
+    hand.plug()
+    assert wait_until(lambda: session.state is SessionState.STREAMING, 2.0, session)
+    assert session.stats.reconnects == 1
+    assert session.stats.reconnect_attempts >= 1
+    assert hand.stats.periodic_read_received >= 2
+    assert hand.servo_on
+    samples = run_for(session, 0.1)
+    assert len(samples) > 5
+    assert not samples[-1].effort.any()  # zero until a fresh command arrives
+
+
+def test_reconnect_reopens_a_broken_bus(hand, channel, make_session):
+    session = make_session(position_timeout=0.05, reconnect_period=0.05)
+    session.start()
+    old_bus = session.bus
+    old_bus.shutdown()  # the socket dies under the session (interface down, adapter unplugged)
+    assert wait_until(lambda: session.stats.receive_errors > 0, 1.0, session)
+    assert wait_until(lambda: session.state is SessionState.STREAMING and session.bus is not old_bus, 2.0, session)
+    assert len(run_for(session, 0.1)) > 5
+
+
+# ---- another sender ------------------------------------------------------------------------------------
+def _other_sender(channel, stop):
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        while not stop.is_set():
+            bus.send(codec.encode_set_torque(0, [10, 10, 10, 10]))
+            time.sleep(0.003)
+    finally:
+        bus.shutdown()
+
+
+def test_refuses_to_start_when_another_sender_is_on_the_bus(hand, channel, make_session):
+    stop = threading.Event()
+    other = threading.Thread(target=_other_sender, args=(channel, stop), daemon=True)
+    other.start()
+    try:
+        session = make_session()
+        with pytest.raises(SecondSenderError, match="another sender"):
+            session.start()
+        assert session.state is SessionState.FAULT
+        assert session.stats.torque_frames_sent == 0
+        assert hand.stats.servo_off_received == 0  # it did not touch the hand the other program drives
+    finally:
+        stop.set()
+        other.join()
+
+
+def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_session):
+    session = make_session()
+    session.start()
+    run_for(session, 0.1, command=np.full(16, 0.05))
+    stop = threading.Event()
+    other = threading.Thread(target=_other_sender, args=(channel, stop), daemon=True)
+    other.start()
+    try:
+        assert wait_until(lambda: session.state is SessionState.FAULT, 1.0, session)
+        sent = session.stats.torque_frames_sent
+        samples = run_for(session, 0.1, command=np.full(16, 0.05))
+        assert samples == []
+        assert session.stats.torque_frames_sent == sent
+        assert session.stats.second_sender_frames > 0
+        assert "another sender" in session.fault
+        with pytest.raises(SecondSenderError):
+            session.start_streaming()
+    finally:
+        stop.set()
+        other.join()
+
+
+# ---- bus errors ---------------------------------------------------------------------------------------
+class TinyTxQueueBus(VirtualBus):
+    """A virtual bus whose transmit queue overflows like SocketCAN's with txqueuelen 10."""
+
+    def __init__(self, channel: str, every: int) -> None:
+        super().__init__(channel=channel)
+        self.every = every
+        self.sends = 0
+
+    def send(self, msg, timeout=None):
+        self.sends += 1
+        if self.sends % self.every == 0:
+            raise can.CanOperationError("Failed to transmit: No buffer space available", errno.ENOBUFS)
+        super().send(msg, timeout)
+
+
+def test_enobufs_is_counted_and_the_session_carries_on(hand, channel):
+    bus = TinyTxQueueBus(channel, every=7)
+    session = HandSession(bus, SessionConfig())
+    try:
+        session.start()
+        samples = run_for(session, 0.3, command=np.full(16, 0.02))
+        assert len(samples) > 30
+        assert session.stats.enobufs > 0
+        assert session.stats.send_errors == session.stats.enobufs
+        assert "No buffer space" in session.stats.last_error
+        assert session.state is SessionState.STREAMING
+    finally:
+        session.close()
+        bus.shutdown()
+
+
+def test_error_frames_and_malformed_frames_are_counted_not_fatal(hand, channel, make_session):
+    session = make_session()
+    session.start()
+    noise = can.Bus(interface="virtual", channel=channel)
+    try:
+        noise.send(can.Message(arbitration_id=0x20000004, is_error_frame=True, is_extended_id=True, dlc=8))
+        noise.send(can.Message(arbitration_id=0x080, data=b"\x00\x01", is_extended_id=False))
+        noise.send(can.Message(arbitration_id=0x3FC, data=b"", is_extended_id=False))
+        noise.send(can.Message(arbitration_id=0x12345, data=b"", is_extended_id=True))
+        samples = run_for(session, 0.2)
+    finally:
+        noise.shutdown()
+    assert session.stats.error_frames == 1
+    assert session.stats.rejected["wrong_length"] == 1
+    assert session.stats.rejected["unknown_id"] == 1
+    assert session.stats.rejected["extended_id"] == 1
+    assert len(samples) > 20
+    assert session.state is SessionState.STREAMING
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match="status_period_ms"):
+        SessionConfig(status_period_ms=100).validate()
+    with pytest.raises(ValueError, match="command_timeout"):
+        SessionConfig(command_timeout=0.0).validate()
+    with pytest.raises(ValueError, match="device id"):
+        SessionConfig(device_id=5).validate()

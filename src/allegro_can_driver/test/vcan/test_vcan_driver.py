@@ -1,0 +1,527 @@
+"""The driver's session and the emulated hand on a real SocketCAN interface, in separate processes.
+
+As on a lab PC: the emulated hand (the package's ``emulator`` executable) runs in its own process
+with its own python-can ``socketcan`` bus, the driver's :class:`HandSession` runs in the test
+process on another, and the real ``candump -L`` records the interface. Every frame is checked as
+candump shows it (ID, DLC, bytes); the expected bytes are written out from the V4 protocol facts
+(allegro-v4.md), not computed with the codec under test.
+
+Needs SocketCAN and an interface that is up (BLINDGRASP_VCAN_INTERFACE, default vcan0) and candump
+(Debian package can-utils): `./blindgrasp test-vcan` provides both in a qemu guest. Without them
+the tests skip, unless BLINDGRASP_VCAN_REQUIRED=1 (the runner sets it), where that is a failure.
+Run as a script with ``--torque-sender``, this file is the second torque sender of one test.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import queue
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.vcan
+
+INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
+REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
+ROOT = Path(__file__).resolve().parents[4]
+PROBE_ID = 0x7FF  # recorder start-up probe: device 3 of message 0x1FF, ignored by device 0
+
+# Wire frames from allegro-v4.md, device 0, as `candump -L` prints them.
+SERVO_ON = "100#"
+SERVO_OFF = "104#"
+INFO_REQUEST = "200#R7"  # RTR with the DLC of the answer
+SERIAL_REQUEST = "220#R8"
+PERIODIC_3MS_TEMP_1S = "204#03000000E803"  # uint16 LE: position 3 ms, IMU off, temperature 1000 ms
+PERIODIC_OFF = "204#000000000000"
+POSITION_IDS = ("080", "084", "088", "08C")
+TORQUE_IDS = ("180", "184", "188", "18C")
+ZERO_TORQUE = "0000000000000000"
+# The emulator's defaults: hw 0x0400, fw 0x0100, right hand, palm 32 °C, status 0; serial EMU00001.
+INFO_ANSWER = "200#00040001002000"
+SERIAL_ANSWER = "220#454D553030303031"
+
+
+def socketcan_problem(interface: str) -> str | None:
+    """Why ``interface`` cannot carry frames here, or None when it can."""
+    try:
+        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except (AttributeError, OSError) as exc:
+        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs these tests in a qemu guest"
+    with sock:
+        try:
+            sock.bind((interface,))
+        except OSError as exc:
+            hint = (
+                "on a lab PC: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
+            )
+            return f"no usable {interface} ({exc}); {hint}"
+    flags = Path("/sys/class/net") / interface / "flags"
+    if flags.exists() and not int(flags.read_text(), 16) & 0x1:
+        return f"{interface} is down: sudo ip link set {interface} up"
+    if shutil.which("candump") is None:
+        return "candump is not installed (Debian package can-utils)"
+    return None
+
+
+def _need(problem: str | None) -> None:
+    if problem is None:
+        return
+    if REQUIRED:
+        pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
+    pytest.skip(problem)
+
+
+@pytest.fixture(scope="module")
+def interface() -> str:
+    _need(socketcan_problem(INTERFACE))
+    return INTERFACE
+
+
+# ---- processes ----------------------------------------------------------------------------------
+class Lines:
+    """A child process with its stdout lines read on a thread (kept, and queued for waiting)."""
+
+    def __init__(self, cmd: list[str], env: dict[str, str] | None = None) -> None:
+        self.cmd = cmd
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env, start_new_session=True
+        )
+        self.queue: queue.Queue[str] = queue.Queue()
+        self.all: list[str] = []
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in self.proc.stdout:
+            line = raw.rstrip("\n")
+            self.all.append(line)
+            self.queue.put(line)
+
+    def wait_for(self, predicate: Callable[[str], bool], timeout: float) -> str | None:
+        deadline = time.monotonic() + timeout
+        while (remaining := deadline - time.monotonic()) > 0:
+            try:
+                line = self.queue.get(timeout=min(remaining, 0.2))
+            except queue.Empty:
+                if self.proc.poll() is not None and self.queue.empty():
+                    return None
+                continue
+            if predicate(line):
+                return line
+        return None
+
+    def stop(self, sig: int = signal.SIGTERM) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._thread.join(timeout=5)
+        return self.proc.returncode
+
+
+def _emulator_cmd(interface: str) -> list[str]:
+    exe = ROOT / "install" / "allegro_can_driver" / "lib" / "allegro_can_driver" / "emulator"
+    base = [str(exe)] if exe.exists() else [sys.executable, "-m", "allegro_can_driver.emulator"]
+    return [*base, "--interface", "socketcan", "--channel", interface]
+
+
+def start_emulator(interface: str) -> Lines:
+    """The emulated hand in its own process; returns once its bus is open."""
+    hand = Lines(_emulator_cmd(interface))
+    if hand.wait_for(lambda line: line.startswith("emulated Allegro V4"), timeout=90) is None:
+        hand.stop()
+        pytest.fail("the emulator did not start:\n" + "\n".join(hand.all))
+    return hand
+
+
+class HandProcess:
+    """The emulated hand's process, which a test can power off and on again (a new process)."""
+
+    def __init__(self, interface: str) -> None:
+        self.interface = interface
+        self.process: Lines | None = start_emulator(interface)
+
+    def power_off(self) -> None:
+        if self.process is not None:
+            self.process.stop(signal.SIGINT)
+            self.process = None
+
+    def power_on(self) -> None:
+        assert self.process is None
+        self.process = start_emulator(self.interface)
+
+
+@pytest.fixture(scope="module")
+def hand(interface: str) -> Iterator[HandProcess]:
+    """One emulated hand for the module's tests (each session re-runs the start-up sequence)."""
+    emulator = HandProcess(interface)
+    yield emulator
+    emulator.power_off()
+
+
+@dataclass(frozen=True)
+class WireFrame:
+    """One frame as `candump -L` printed it."""
+
+    time: float
+    text: str
+
+    @property
+    def ident(self) -> str:
+        return self.text.split("#", 1)[0]
+
+    @property
+    def payload(self) -> str:
+        return self.text.split("#", 1)[1]
+
+
+class Candump:
+    """The real candump recording the interface from before the test's first frame."""
+
+    def __init__(self, interface: str) -> None:
+        import can
+
+        self.interface = interface
+        self.lines = Lines([shutil.which("candump") or "candump", "-L", interface])
+        # candump gives no sign of being ready: probe until it shows a probe frame.
+        with can.Bus(interface="socketcan", channel=interface) as probe:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                probe.send(can.Message(arbitration_id=PROBE_ID, is_extended_id=False, data=b"\x01"))
+                if self.lines.wait_for(lambda line: f" {PROBE_ID:03X}#" in line, timeout=0.2):
+                    return
+        raise AssertionError(f"candump -L {interface} showed nothing in 30 s")
+
+    def frames(self, settle: float = 0.3) -> list[WireFrame]:
+        """Every frame so far but the probes (after ``settle`` s for the last lines to come in)."""
+        time.sleep(settle)
+        out = []
+        for line in list(self.lines.all):
+            stamp, device, text = line.split()
+            assert device == self.interface, line
+            if not text.startswith(f"{PROBE_ID:03X}#"):
+                out.append(WireFrame(float(stamp.strip("()")), text))
+        return out
+
+    def stop(self) -> None:
+        self.lines.stop()
+
+
+@pytest.fixture
+def wire(interface: str) -> Iterator[Candump]:
+    dump = Candump(interface)
+    yield dump
+    dump.stop()
+
+
+@pytest.fixture
+def session_factory(interface: str) -> Iterator[Callable[..., object]]:
+    """Sessions on their own python-can socketcan bus; closed (zero torque, servo off) at teardown."""
+    from allegro_can_driver.bus import open_bus
+    from allegro_can_driver.session import HandSession, SessionConfig
+
+    made: list[HandSession] = []
+
+    def make(**config: object) -> HandSession:
+        # Generous bring-up timeouts: Python under emulation starts and answers slowly.
+        values: dict[str, object] = {"startup_timeout": 5.0, "second_sender_listen": 0.1, **config}
+        session = HandSession(lambda: open_bus("socketcan", interface), SessionConfig(**values))
+        made.append(session)
+        return session
+
+    yield make
+    for session in made:
+        session.close()
+
+
+def run_cycles(session: object, count: int, timeout: float, on_sample: Callable[[object], None] | None = None) -> list:
+    """Poll until ``count`` samples arrived or ``timeout`` s passed; returns the samples."""
+    samples = []
+    deadline = time.monotonic() + timeout
+    while len(samples) < count and time.monotonic() < deadline:
+        sample = session.poll(0.05)  # type: ignore[attr-defined]
+        if sample is not None:
+            samples.append(sample)
+            if on_sample is not None:
+                on_sample(sample)
+    return samples
+
+
+def _index(frames: list[WireFrame], text: str, start: int = 0) -> int:
+    for i in range(start, len(frames)):
+        if frames[i].text == text:
+            return i
+    raise AssertionError(f"{text} not on the wire after frame {start}: {[f.text for f in frames[start : start + 40]]}")
+
+
+def _torque_groups(frames: list[WireFrame]) -> list[tuple[str, str, str, str]]:
+    """The torque frames' payloads, checked to come in finger order 0..3, one group per cycle."""
+    torque = [f for f in frames if f.ident in TORQUE_IDS]
+    assert len(torque) % 4 == 0, [f.text for f in torque[-8:]]
+    groups = []
+    for i in range(0, len(torque), 4):
+        group = torque[i : i + 4]
+        assert tuple(f.ident for f in group) == TORQUE_IDS, [f.text for f in group]
+        groups.append(tuple(f.payload for f in group))
+    return groups
+
+
+def _int16le(values: tuple[int, ...]) -> str:
+    return "".join((v & 0xFFFF).to_bytes(2, "little").hex().upper() for v in values)
+
+
+# ---- the suite -------------------------------------------------------------------------------------
+def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, session_factory, record_property):
+    session = session_factory()
+    session.start()
+    samples = run_cycles(session, 400, timeout=30)
+    session.stop()
+    frames = wire.frames()
+    assert hand.process is not None
+    texts = [f.text for f in frames]
+    assert len(samples) == 400, f"{len(samples)} position sets in 30 s; session stats {session.stats}"
+
+    # Start-up: servo off, information and serial requests, their answers, streaming on, servo on.
+    off = _index(frames, SERVO_OFF)
+    info_req = _index(frames, INFO_REQUEST, off)
+    serial_req = _index(frames, SERIAL_REQUEST, info_req)
+    info = _index(frames, INFO_ANSWER, info_req)
+    serial = _index(frames, SERIAL_ANSWER, serial_req)
+    periodic = _index(frames, PERIODIC_3MS_TEMP_1S, max(info, serial))
+    servo_on = _index(frames, SERVO_ON, periodic)
+    first_position = next(i for i, f in enumerate(frames) if f.ident in POSITION_IDS)
+    assert first_position > periodic, "the hand streamed before it was asked to"
+    assert session.hand.serial == "EMU00001"
+    assert session.hand.hardware_version == 0x0400
+    assert session.hand.right_hand is True
+    assert SERVO_ON not in texts[:servo_on]
+
+    # Streaming: position frames of fingers 0..3 in turn, DLC 8; one group of 4 torque frames per set.
+    positions = [f for f in frames[periodic:] if f.ident in POSITION_IDS]
+    sets = len(positions) // 4
+    assert sets >= 400
+    for i in range(0, 4 * sets, 4):
+        assert tuple(f.ident for f in positions[i : i + 4]) == POSITION_IDS
+        assert all(len(f.payload) == 16 for f in positions[i : i + 4])
+    groups = _torque_groups(frames)
+    assert len(groups) >= 400
+    assert set(groups) == {(ZERO_TORQUE,) * 4}, "no command was set: zero torque only"
+
+    # 333 Hz: the mean rate over the run, from candump's kernel timestamps of finger 0's frames.
+    finger0 = [f.time for f in positions if f.ident == "080"]
+    rate = (len(finger0) - 1) / (finger0[-1] - finger0[0])
+    record_property("position_set_rate_hz", round(rate, 1))
+    print(f"position sets at {rate:.1f} Hz over {finger0[-1] - finger0[0]:.2f} s (emulated hand)")
+    assert 200.0 < rate < 400.0, f"position sets at {rate:.1f} Hz; the periodic read asked for 3 ms"
+
+    # Shutdown: zero torque, servo off and streaming off, in that order; the stream then ends.
+    last = len(frames) - 1 - texts[::-1].index(PERIODIC_OFF)
+    off_again = len(frames) - 1 - texts[::-1].index(SERVO_OFF)
+    assert off_again < last
+    assert [f.payload for f in frames[:off_again] if f.ident in TORQUE_IDS][-4:] == [ZERO_TORQUE] * 4
+    after = [f for f in frames[last + 1 :] if f.ident in POSITION_IDS]
+    assert len(after) <= 8, f"{len(after)} position frames after streaming was switched off"
+
+
+def test_torque_frames_carry_the_clamped_pwm(hand, wire, session_factory):
+    session = session_factory(max_torque_nm=0.65, pwm_per_nm=1200.0)
+    session.start()
+    run_cycles(session, 20, timeout=20)
+    start_q = session.poll(1.0)
+    assert start_q is not None
+    # Beyond every limit: +1 N·m on index and middle, −1 N·m on ring and thumb.
+    over = [1.0] * 8 + [-1.0] * 8
+    late = run_cycles(session, 150, timeout=30, on_sample=lambda _s: session.set_command(over))
+    # Small commands go through exactly: 0.01·(k+1) N·m → 12·(k+1) PWM.
+    small = [0.01 * (k + 1) for k in range(16)]
+    run_cycles(session, 30, timeout=20, on_sample=lambda _s: session.set_command(small))
+    with pytest.raises(ValueError, match="finite"):
+        session.set_command([float("nan")] * 16)
+    # The rejected command changes nothing: the next cycles still carry the small command.
+    run_cycles(session, 5, timeout=5)
+    session.stop()
+    groups = _torque_groups(wire.frames())
+
+    # Per-joint PWM clamps (index/middle/ring 375, 675, 450, 285; thumb 525, 405, 270, 270), int16 LE.
+    clamped = (_int16le((375, 675, 450, 285)),) * 2 + (
+        _int16le((-375, -675, -450, -285)),
+        _int16le((-525, -405, -270, -270)),
+    )
+    assert clamped == ("7701A302C2011D01", "7701A302C2011D01", "89FE5DFD3EFEE3FE", "F3FD6BFEF2FEF2FE")
+    exact = tuple(_int16le(tuple(12 * (4 * f + j + 1) for j in range(4))) for f in range(4))
+    assert groups.count(clamped) >= 100, f"{groups.count(clamped)} clamped groups of {len(groups)}"
+    assert groups.count(exact) >= 25
+    assert max(i for i, g in enumerate(groups) if g == clamped) < min(i for i, g in enumerate(groups) if g == exact)
+    last_exact = max(i for i, g in enumerate(groups) if g == exact)
+    assert all(g in (exact, (ZERO_TORQUE,) * 4) for g in groups[last_exact:])
+    assert set(groups) <= {clamped, exact, (ZERO_TORQUE,) * 4}, "a torque frame with unexpected bytes"
+
+    # The emulated hand (another process) felt them: index/middle flexed, ring/thumb extended.
+    end_q = late[-1].position
+    assert all(end_q[j] > start_q.position[j] for j in range(8))
+    assert all(end_q[j] < start_q.position[j] for j in range(8, 16))
+
+
+def test_watchdog_zeroes_torque_when_commands_stop(hand, wire, session_factory):
+    session = session_factory(command_timeout=0.05)
+    session.start()
+    run_cycles(session, 10, timeout=20)
+    command = [0.1] * 16  # 120 PWM on every joint, inside every clamp
+    session.set_command(command)
+    samples = run_cycles(session, 300, timeout=30)
+    session.stop()
+    groups = _torque_groups(wire.frames())
+    active = (_int16le((120,) * 4),) * 4
+    assert active == ("7800780078007800",) * 4
+    sent = [i for i, g in enumerate(groups) if g == active]
+    assert sent, "the command never reached the wire"
+    # Only the command's own window carries torque; every cycle after it is zero.
+    assert sent == list(range(sent[0], sent[-1] + 1))
+    assert all(g == (ZERO_TORQUE,) * 4 for g in groups[sent[-1] + 1 :])
+    assert len(sent) < 200, f"{len(sent)} cycles of torque from a single command (timeout 0.05 s)"
+    assert session.stats.zero_torque_cycles >= len(samples) - len(sent)
+    assert all(s.effort.max() == 0.0 for s in samples[len(sent) + 5 :])
+
+
+def _torque_sender(interface: str, seconds: float) -> int:
+    """Second sender: a set-torque frame for finger 0 every 10 ms for ``seconds``."""
+    import can
+
+    with can.Bus(interface="socketcan", channel=interface) as bus:
+        print("sending", flush=True)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            bus.send(can.Message(arbitration_id=0x180, is_extended_id=False, data=bytes(8)))
+            time.sleep(0.01)
+    return 0
+
+
+def test_a_second_torque_sender_is_detected(hand, wire, session_factory):
+    from allegro_can_driver.session import SecondSenderError, SessionState
+
+    session = session_factory()
+    session.start()
+    assert len(run_cycles(session, 20, timeout=20)) == 20
+    other = Lines([sys.executable, __file__, "--torque-sender", wire.interface, "20"])
+    try:
+        assert other.wait_for(lambda line: line == "sending", timeout=60), "\n".join(other.all)
+        deadline = time.monotonic() + 20
+        while session.state is not SessionState.FAULT and time.monotonic() < deadline:
+            session.poll(0.05)
+        assert session.state is SessionState.FAULT, session.stats
+        assert "0x180" in session.fault
+        assert "another sender" in session.fault
+        sent = session.stats.torque_frames_sent
+        run_cycles(session, 50, timeout=2)
+        assert session.stats.torque_frames_sent == sent, "torque sent after another sender was seen"
+        # A new session refuses to start while the other sender is on the bus.
+        late = session_factory(second_sender_listen=0.5)
+        with pytest.raises(SecondSenderError, match="another sender"):
+            late.start()
+    finally:
+        other.stop()
+        session.stop()  # in FAULT this only switches the hand's streaming off
+
+
+def test_hand_power_cycle_is_recovered_by_rerunning_the_startup(hand, wire, session_factory):
+    from allegro_can_driver.session import SessionState
+
+    session = session_factory(position_timeout=0.2, reconnect_period=0.5)
+    session.start()
+    assert len(run_cycles(session, 50, timeout=20)) == 50
+    hand.power_off()  # the hand's process ends: no more position frames
+    deadline = time.monotonic() + 10
+    while session.state is not SessionState.RECONNECTING and time.monotonic() < deadline:
+        session.poll(0.05)
+    assert session.state is SessionState.RECONNECTING
+    assert session.stats.position_losses == 1
+    lost_at = time.time()
+    hand.power_on()  # a fresh hand: servo off, streaming off until asked again
+    samples = run_cycles(session, 50, timeout=30)
+    session.stop()
+    assert len(samples) == 50, session.stats
+    assert session.stats.reconnects == 1
+    frames = wire.frames()
+    rerun = [f for f in frames if f.time > lost_at]
+    texts = [f.text for f in rerun]
+    # The start-up sequence was sent again to the new hand, which then streamed.
+    assert PERIODIC_3MS_TEMP_1S in texts
+    assert SERVO_ON in texts[texts.index(PERIODIC_3MS_TEMP_1S) :]
+    assert any(f.ident in POSITION_IDS for f in rerun[texts.index(PERIODIC_3MS_TEMP_1S) :])
+
+
+def _set_link(interface: str, state: str) -> None:
+    subprocess.run(["ip", "link", "set", interface, state], check=True, capture_output=True)
+
+
+def test_bus_errors_and_the_interface_going_down_are_reported(hand, interface, session_factory):
+    import can
+
+    from allegro_can_driver.session import SessionState
+
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        _need("taking the interface down needs root and ip(8)")
+    session = session_factory(position_timeout=0.2, reconnect_period=0.3)
+    session.start()
+    assert len(run_cycles(session, 20, timeout=20)) == 20
+    # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it.
+    with can.Bus(interface="socketcan", channel=interface) as injector:
+        injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
+    run_cycles(session, 20, timeout=10)
+    assert session.stats.error_frames == 1
+    assert session.state is SessionState.STREAMING
+    try:
+        _set_link(interface, "down")
+        deadline = time.monotonic() + 10
+        while session.state is not SessionState.RECONNECTING and time.monotonic() < deadline:
+            session.poll(0.05)
+        assert session.state is SessionState.RECONNECTING
+        time.sleep(0.5)
+        run_cycles(session, 1, timeout=1.0)
+        failures = session.stats.receive_errors + session.stats.send_errors
+        assert failures >= 1, session.stats
+        assert "Network is down" in session.stats.last_error or "No such device" in session.stats.last_error, (
+            session.stats.last_error
+        )
+    finally:
+        _set_link(interface, "up")
+    samples = run_cycles(session, 30, timeout=30)
+    assert len(samples) == 30, session.stats
+    assert session.state is SessionState.STREAMING
+    assert session.stats.reconnects >= 1
+    session.stop()
+
+
+def test_a_missing_interface_is_reported_with_its_name(interface, caplog):
+    from allegro_can_driver.bus import open_bus
+    from allegro_can_driver.session import HandSession
+
+    absent = "vcan97"
+    assert not (Path("/sys/class/net") / absent).exists()
+    session = HandSession(lambda: open_bus("socketcan", absent))
+    with caplog.at_level(logging.ERROR, logger="can"), pytest.raises(OSError, match="No such device") as raised:
+        session.open()
+    assert raised.value.errno == errno.ENODEV
+    assert any(absent in record.getMessage() for record in caplog.records), caplog.text
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--torque-sender":
+        sys.exit(_torque_sender(sys.argv[2], float(sys.argv[3])))
+    sys.exit(f"usage: {sys.argv[0]} --torque-sender INTERFACE SECONDS")
