@@ -58,7 +58,7 @@ def test_silent_until_asked_and_answers_requests(pair):
 
 
 def test_obeys_the_periodic_read_setting(pair):
-    hand, host = pair
+    _hand, host = pair
     host.send(codec.encode_set_periodic_read(10, 0, 50, 20, length=8))
     frames = collect(host, 0.5)
     sets = sum(isinstance(f, codec.Position) and f.finger == 3 for f in frames)

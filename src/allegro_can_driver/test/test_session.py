@@ -139,7 +139,7 @@ def test_stop_sends_zero_torque_servo_off_and_streaming_off(hand, sniffer, make_
     session = make_session()
     session.start()
     run_for(session, 0.1, command=np.full(16, 0.1))
-    assert wait_until(lambda: hand.pwm.any(), 1.0, session)
+    assert wait_until(hand.pwm.any, 1.0, session)
     session.stop()
     assert wait_until(lambda: not hand.servo_on and hand.periods_ms == [0, 0, 0, 0], 1.0)
     time.sleep(0.05)  # let the sniffer catch up
@@ -239,7 +239,7 @@ def test_bad_commands_change_nothing(hand, make_session):
     good = np.full(16, 0.05)
     session.set_command(good)
     for bad in (np.full(16, np.nan), np.full(15, 0.0), np.full(16, np.inf)):
-        with pytest.raises(ValueError, match="finite|16"):
+        with pytest.raises(ValueError, match=r"finite|16"):
             session.set_command(bad)
     samples = run_for(session, 0.03)
     np.testing.assert_allclose(samples[-1].effort, np.rint(good * 1200) / 1200)
