@@ -1,0 +1,56 @@
+"""One short real trial end to end: simulator and controller processes, bag, metrics, figures."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[3]
+TRIAL = ROOT / "install" / "blindgrasp_trials" / "lib" / "blindgrasp_trials" / "trial"
+
+
+def test_short_lockstep_trial_end_to_end(ros_env, ros_domain, tmp_path: Path) -> None:
+    out = tmp_path / "trial"
+    cmd = [str(TRIAL), "sphere", "--mass", "0.2", "--reference", "0", "0", "0", "0", "0", "0.1",
+           "--ramp", "0.5", "--duration", "1.5", "--out", str(out), "--domain", str(ros_domain), "--no-progress"]  # fmt: skip
+    result = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600, check=False)
+    logs = "\n".join(p.read_text(errors="replace")[-3000:] for p in sorted(out.glob("*.log")))
+    assert result.returncode in (0, 3), result.stdout + result.stderr + logs
+
+    # The bag: rosbag2 MCAP, metadata version 9, trial metadata in custom_data.
+    info = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9
+    assert info["storage_identifier"] == "mcap"
+    spec = json.loads(info["custom_data"]["blindgrasp.spec"])
+    assert spec["scenario"] == "sphere"
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    for topic in (
+        "/joint_states",
+        "/effort_commands",
+        "/controller_state",
+        "/object_state",
+        "/contact_state",
+        "/clock",
+    ):
+        assert counts[topic] > 0, counts
+    # At 333 Hz, 1.5 s after the command plus the start-up hold: at least 500 control cycles.
+    assert counts["/controller_state"] >= 500, counts
+
+    # Readable by a plain rosbags AnyReader (types rebuilt from the bag).
+    with AnyReader([out / "bag"]) as reader:
+        conn = next(c for c in reader.connections if c.topic == "/controller_state")
+        _, _, raw = next(iter(reader.messages(connections=[conn])))
+        assert reader.deserialize(raw, conn.msgtype).controller == "proposed"
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("virtual_frame", "object", "torque", "dropped", "min_contacts", "tolerance", "goal"):
+        assert key in metrics
+    assert metrics["virtual_frame"]["duration"] == pytest.approx(1.5, abs=0.05)
+    assert metrics["torque"]["peak"] <= 0.65 + 1e-9
+    assert (out / "errors.png").is_file()
+    assert (out / "torques.png").is_file()
+    assert "verdict" in result.stdout
