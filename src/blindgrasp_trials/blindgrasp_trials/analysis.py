@@ -119,8 +119,8 @@ def _fmt(value: float | None, scale: float = 1.0, width: int = 8, prec: int = 2)
 
 
 def _row(label: str, values: Sequence[float | None]) -> str:
-    cells = [_fmt(v, 1000.0 if i < 3 else 1.0, 8, 2 if i < 3 else 3) for i, v in enumerate(values)]
-    return f"  {label:<22}" + "".join(cells)
+    cells = [_fmt(v, 1000.0 if i < 3 else 1.0, 10, 2 if i < 3 else 3) for i, v in enumerate(values)]
+    return f"  {label:<28}" + "".join(cells)
 
 
 def summary_text(metrics: dict[str, Any]) -> str:
@@ -142,7 +142,7 @@ def summary_text(metrics: dict[str, Any]) -> str:
         "Δr = (" + ", ".join(f"{v:.3g}" for v in metrics["delta"]) + ")   tolerance = ("
         + ", ".join(f"{v:.3g}" for v in metrics["tolerance"]) + f")   t0 = {metrics['reference_time']:.3f} s"
     )  # fmt: skip
-    lines.append(f"  {'error':<22}" + "".join(f"{a + (' mm' if i < 3 else ' rad'):>8}" for i, a in enumerate(AXES)))
+    lines.append(f"  {'error':<28}" + "".join(f"{a + (' mm' if i < 3 else ' rad'):>10}" for i, a in enumerate(AXES)))
     judged = [("virtual frame", metrics["virtual_frame"])]
     if metrics.get("object"):
         judged.append(("object", metrics["object"]))
