@@ -73,7 +73,7 @@ def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
 
 
 def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
-    """ROS parameters of the controller node for this trial."""
+    """ROS parameters of the controller node for this trial (names of blindgrasp_controller/params.py)."""
     params: dict[str, Any] = {
         "controller": spec.controller,
         "gain_profile": spec.gain_profile,
@@ -81,8 +81,11 @@ def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
         "dither_enabled": spec.dither,
         "ramp_duration": spec.ramp_time,
         "tolerance": list(spec.tolerance),
+        "startup_mode": "OFF",  # the runner enters HOLD itself, while the simulator is paused
     }
     if spec.epsilon is not None:
+        # The ε rule with the paper's simulation M̄, K1, K2 (the controller's custom_epsilon defaults).
+        params["gain_profile"] = "custom_epsilon"
         params["epsilon"] = spec.epsilon
     params.update(spec.controller_params)
     return params

@@ -24,6 +24,9 @@ TRANSLATION_DEMO_TOLERANCE = (0.004, 0.004, 0.004, 0.12, 0.12, 0.12)
 PAPER_SIM_DELTA = (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
 PAPER_SIM_TOLERANCE = (0.05 * math.hypot(0.01, 0.02),) * 3 + (0.02,) * 3
 DEFAULT_TOLERANCE = ROTATION_DEMO_TOLERANCE
+# The paper's simulation is the plain law: no tolerance gating of the integrator (that is a
+# hardware measure), no dither, no weight feed-forward.
+PAPER_SIM_CONTROLLER: dict[str, Any] = {"tolerance_gating": False}
 
 
 def _six(name: str, value: tuple[float, ...]) -> tuple[float, ...]:
@@ -131,6 +134,7 @@ def _paper_sim() -> Suite:
                     tolerance=PAPER_SIM_TOLERANCE,
                     ramp_time=1.0,  # ours: steps saturate the joints in pybullet (controller.md)
                     label=f"{mass:.2f} kg {controller}",
+                    controller_params=dict(PAPER_SIM_CONTROLLER),
                 )
             )
     return Suite(
@@ -159,6 +163,7 @@ def _epsilon_sweep() -> Suite:
             tolerance=PAPER_SIM_TOLERANCE,
             ramp_time=1.0,
             label=f"ε = {eps:g}",
+            controller_params=dict(PAPER_SIM_CONTROLLER),
         )
         for eps in EPSILON_SWEEP
     )
