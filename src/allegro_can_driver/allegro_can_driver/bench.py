@@ -37,6 +37,9 @@ def _sniff(bus: can.BusABC, out: list[tuple[float, int]], stop: threading.Event)
 def frame_to_torque_latencies(frames: list[tuple[float, int]]) -> list[float]:
     """Seconds from each cycle's last position frame (finger 3) to the fourth torque frame after it."""
     latencies: list[float] = []
+    # By send time: the virtual bus fills its receivers' queues one after the other, so the sniffer
+    # can get a torque frame before its copy of the position frame that caused it.
+    frames = sorted(frames)
     last_position: float | None = None
     torques = 0
     for stamp, can_id in frames:

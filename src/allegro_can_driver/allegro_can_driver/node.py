@@ -160,17 +160,19 @@ class AllegroDriver(Node):
             if values["emulate_hand"]:
                 self._emulator_bus = open_bus("virtual", values["channel"])
                 self.emulator = EmulatedHand(
-                    self._emulator_bus, config.device_id, JointModel(pwm_per_nm=config.pwm_per_nm)
+                    self._emulator_bus, config.device_id, model=JointModel(pwm_per_nm=config.pwm_per_nm)
                 )
                 self.emulator.start()
             interface, channel, bitrate = values["interface"], values["channel"], int(values["bitrate"])
             self.session = HandSession(lambda: open_bus(interface, channel, bitrate), config)
             self.session.open()
-        except (SecondSenderError, ValueError, OSError, RuntimeError, ImportError) as exc:
-            self.get_logger().error(f"configure failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - any failure to open the hardware is a failed transition
+            # rclpy would swallow an exception from a transition callback silently: log it.
+            self.get_logger().error(f"configure failed: {type(exc).__name__}: {exc}")
             self._release()
             return TransitionCallbackReturn.FAILURE
         hand = self.session.hand
+        self._diag_prev = (time.monotonic(), 0, 0, 0)  # a new session's counters start at zero
         self.get_logger().info(
             f"hand on {values['interface']}:{values['channel']} device {config.device_id}: serial {hand.serial}, "
             f"hw 0x{hand.hardware_version or 0:04X}, fw 0x{hand.firmware_version or 0:04X}, "
@@ -215,6 +217,16 @@ class AllegroDriver(Node):
         """Zero torque and close; the node goes back to unconfigured."""
         self.shutdown_hardware()
         return TransitionCallbackReturn.SUCCESS
+
+    def autostart(self) -> bool:
+        """Configure then activate; False (logged) when either transition fails."""
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error("autostart: configure failed; the node stays unconfigured")
+            return False
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error("autostart: activate failed; the node stays inactive")
+            return False
+        return True
 
     def shutdown_hardware(self) -> None:
         """Zero torque, servo off, streaming off, bus closed (safe to call in any state, repeatedly)."""
@@ -341,6 +353,7 @@ class AllegroDriver(Node):
                 "incomplete_sets",
                 "torque_frames_sent",
                 "zero_torque_cycles",
+                "late_sets",
                 "enobufs",
                 "send_errors",
                 "receive_errors",
@@ -384,8 +397,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = AllegroDriver()
         if node.get_parameter("autostart").value:
-            node.trigger_configure()
-            node.trigger_activate()
+            node.autostart()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok():

@@ -49,6 +49,7 @@ from allegro_can_driver.velocity import VelocityEstimator
 
 _ALL_FINGERS = (1 << NUM_FINGERS) - 1
 _DRAIN_LIMIT = 100_000
+_EPOCH_SLACK = 60.0  # s; frame timestamps further than this from time.time() are not epoch-based
 
 
 class SessionState(StrEnum):
@@ -148,6 +149,7 @@ class SessionStats:
     incomplete_sets: int = 0
     torque_frames_sent: int = 0
     zero_torque_cycles: int = 0  # cycles sent as zero because the command was missing or stale
+    late_sets: int = 0  # sets read more than two periods after they arrived (host stall): no torque sent
     enobufs: int = 0
     send_errors: int = 0  # all failed sends, ENOBUFS included
     receive_errors: int = 0
@@ -196,6 +198,10 @@ class HandSession:
         self._last_attempt = -math.inf
         self._last_info_request = 0.0
         self._bus_broken = False
+        self._bus_idle = True
+        self._applied = np.zeros(NUM_JOINTS)
+        self._last_frame_stamp = 0.0
+        self._late_after = 2.0 * self.config.position_period_ms / 1000.0
         self.processing_times: deque[float] = deque(maxlen=4000)
         self._lock = threading.Lock()  # serialises sends from poll() and stop()
 
@@ -337,15 +343,19 @@ class HandSession:
             self.stats.receive_errors += 1
             self.stats.last_error = f"receive: {exc}"
             self._bus_broken = True
+            self._bus_idle = True  # nothing is coming from a broken bus
             time.sleep(0.005)  # a broken socket fails at once; do not spin
             return None
         if msg is None:
+            self._bus_idle = True
             return None
+        self._bus_idle = False
         return self._handle(msg)
 
     def _handle(self, msg: can.Message) -> JointSample | None:
         started = time.perf_counter()
         self.stats.frames_received += 1
+        self._last_frame_stamp = msg.timestamp
         if msg.is_error_frame:
             self.stats.error_frames += 1
             return None
@@ -392,14 +402,24 @@ class HandSession:
             self.state = SessionState.STREAMING
         if self.state is not SessionState.STREAMING:
             return None
+        wall = time.time()
+        if abs(wall - stamp) > _EPOCH_SLACK:
+            stamp = wall  # this interface's timestamps are not on the epoch clock: use the host's
         command = self._command
         if command is not None and now - command[2] <= self.config.command_timeout:
             frames, effort = command[0], command[1]
         else:
             frames, effort = self._zero_frames, np.zeros(NUM_JOINTS)
             self.stats.zero_torque_cycles += 1
-        for torque in frames:
-            self._send(torque)
+        if wall - stamp > self._late_after:
+            # Catching up on a backlog after a host stall: a burst of torque frames for old sets would
+            # only flood the bus (ENOBUFS); the newest set gets the torque.
+            self.stats.late_sets += 1
+            effort = self._applied  # the hand keeps the torque it last received
+        else:
+            for torque in frames:
+                self._send(torque)
+            self._applied = effort
         processing = time.perf_counter() - started
         self.processing_times.append(processing)
         self.stats.position_sets += 1
@@ -420,8 +440,11 @@ class HandSession:
 
     # ---- watchdogs and reconnect ----------------------------------------------------------------------
     def _watchdogs(self, now: float) -> None:
+        # A host stall leaves frames queued in the socket: that is not a lost hand. Only judge the
+        # position watchdog once caught up (bus idle, or the last frame read is recent).
+        caught_up = self._bus_idle or time.time() - self._last_frame_stamp < self._late_after
         if self.state is SessionState.STREAMING:
-            if now - self._last_set_time > self.config.position_timeout:
+            if caught_up and now - self._last_set_time > self.config.position_timeout:
                 self.stats.position_losses += 1
                 self.stats.last_error = f"no position set for {now - self._last_set_time:.3f} s"
                 self.state = SessionState.RECONNECTING

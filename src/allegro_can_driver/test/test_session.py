@@ -36,7 +36,9 @@ class Sniffer:
                 self.frames.append(msg)
 
     def ids(self) -> list[int]:
-        return [split_id(m.arbitration_id)[0] for m in list(self.frames)]
+        # Sorted by send time: the virtual bus puts a frame into each receiver's queue in turn, so a
+        # receiver can answer before the sniffer's copy of the frame it answered has arrived.
+        return [split_id(m.arbitration_id)[0] for m in sorted(self.frames, key=lambda m: m.timestamp)]
 
     def close(self) -> None:
         self._stop.set()
@@ -90,6 +92,17 @@ def run_for(session, seconds, command=None):
             if command is not None:
                 session.set_command(command)
     return samples
+
+
+def command_until(session, command, predicate, timeout=2.0):
+    """Run the cycle, re-sending the command at every sample, until predicate() holds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if session.poll(0.02) is not None:
+            session.set_command(command)
+        if predicate():
+            return True
+    return predicate()
 
 
 def wait_until(predicate, timeout, session=None):
@@ -216,20 +229,19 @@ def test_pwm_clamps_hold_whatever_is_commanded(hand, make_session, scale):
     session.start()
     applied = session.set_command(np.full(16, 1e6))
     np.testing.assert_array_equal(np.rint(applied * scale), PWM_CLAMPS)
-    run_for(session, 0.1, command=np.full(16, 1e6))
-    assert hand.pwm.tolist() == PWM_CLAMPS.tolist()
-    run_for(session, 0.1, command=np.full(16, -1e6))
-    assert hand.pwm.tolist() == (-PWM_CLAMPS).tolist()
+    assert command_until(session, np.full(16, 1e6), lambda: hand.pwm.tolist() == PWM_CLAMPS.tolist())
+    assert command_until(session, np.full(16, -1e6), lambda: hand.pwm.tolist() == (-PWM_CLAMPS).tolist())
+    assert hand.pwm.max() <= PWM_CLAMPS.max()
 
 
 def test_newton_metre_limit_and_echoed_effort(hand, make_session):
     session = make_session(max_torque_nm=0.1)
     session.start()
     command = np.linspace(-0.5, 0.5, 16)
-    samples = run_for(session, 0.2, command=command)
     expected = np.clip(command, -0.1, 0.1)
     expected_pwm = np.clip(np.rint(expected * 1200), -PWM_CLAMPS, PWM_CLAMPS)
-    assert hand.pwm.tolist() == expected_pwm.tolist()
+    assert command_until(session, command, lambda: hand.pwm.tolist() == expected_pwm.tolist())
+    samples = run_for(session, 0.05, command=command)
     np.testing.assert_allclose(samples[-1].effort, expected_pwm / 1200.0)
 
 
@@ -248,8 +260,7 @@ def test_bad_commands_change_nothing(hand, make_session):
 def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
     session = make_session(command_timeout=0.03)
     session.start()
-    run_for(session, 0.1, command=np.full(16, 0.1))
-    assert hand.pwm.any()
+    assert command_until(session, np.full(16, 0.1), hand.pwm.any)
     zero_before = session.stats.zero_torque_cycles
     samples = run_for(session, 0.15)  # no new commands
     assert wait_until(lambda: not hand.pwm.any(), 0.5, session)

@@ -1,0 +1,203 @@
+"""The driver node in its own process (virtual bus, emulator in-process), talked to over real topics."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from allegro_can_driver.protocol.conversions import PWM_CLAMPS
+from allegro_description import JOINT_NAMES
+
+pytestmark = pytest.mark.integration
+NODE = "allegro_can_driver"
+
+
+def driver_params(**extra):
+    params = {"interface": "virtual", "channel": f"node-{uuid.uuid4().hex[:8]}", "emulate_hand": True}
+    params.update(extra)
+    return params
+
+
+class Probe:
+    """Subscribes joint_states and /diagnostics, publishes effort_commands like the controller does."""
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        self.node = node
+        self.states = []
+        self.diagnostics = []
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, "joint_states", self.states.append, qos)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, qos)
+        self.pub = node.create_publisher(JointState, "effort_commands", qos)
+        self.JointState = JointState
+
+    def _on_diag(self, msg):
+        for status in msg.status:
+            if status.name.startswith("allegro_can_driver"):
+                self.diagnostics.append({kv.key: kv.value for kv in status.values} | {"_message": status.message})
+
+    def command(self, efforts, names=JOINT_NAMES):
+        msg = self.JointState(name=list(names), effort=[float(e) for e in efforts])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
+
+
+def spin_commanding(probe, spin, predicate, timeout, efforts=None, names=JOINT_NAMES):
+    """Spin, publishing a command at every received joint state (as the controller does)."""
+    seen = [len(probe.states)]
+
+    def step():
+        if efforts is not None and len(probe.states) > seen[0]:
+            seen[0] = len(probe.states)
+            probe.command(efforts, names)
+        return predicate()
+
+    return spin(probe.node, step, timeout)
+
+
+def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, spin):
+    proc = ros_process("allegro_can_driver", "driver", params=driver_params(autostart=True, command_timeout=0.05))
+    probe = Probe(rclpy_node)
+    assert spin(rclpy_node, lambda: len(probe.states) >= 50, timeout=30), proc.output()
+
+    msg = probe.states[-1]
+    assert list(msg.name) == list(JOINT_NAMES)
+    assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 16
+    assert not any(msg.effort)  # no command yet: zero torque is sent and echoed
+    stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in probe.states[-40:]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    assert abs(stamps[-1] - time.time()) < 5.0
+
+    # A command in reversed name order, one joint far over every limit: echoed in driver order, clamped.
+    efforts = np.linspace(-0.2, 0.2, 16)
+    efforts[13] = 50.0
+    expected = np.rint(np.clip(efforts, -0.65, 0.65) * 1200)
+    expected = np.clip(expected, -PWM_CLAMPS, PWM_CLAMPS) / 1200
+    order = list(reversed(range(16)))
+    names = [JOINT_NAMES[i] for i in order]
+
+    def echoed():
+        return bool(probe.states) and np.allclose(probe.states[-1].effort, expected)
+
+    assert spin_commanding(probe, spin, echoed, 15, efforts[order], names), proc.output()
+    assert probe.states[-1].effort[13] == pytest.approx(405 / 1200)
+
+    # Bad commands are rejected and counted (spaced out: the subscription keeps only the newest sample).
+    bad = [
+        (list(JOINT_NAMES[:15]), [0.3] * 15),
+        ([*JOINT_NAMES[:15], "joint_16.0"], [0.3] * 16),
+        (list(JOINT_NAMES), [float("nan")] + [0.3] * 15),
+    ]
+    for bad_names, bad_efforts in bad:
+        probe.command(bad_efforts, bad_names)
+        spin(rclpy_node, lambda: False, timeout=0.1)
+    probe.diagnostics.clear()
+
+    def rejected_all():
+        return bool(probe.diagnostics) and int(probe.diagnostics[-1]["commands_rejected"]) == 3
+
+    assert spin_commanding(probe, spin, rejected_all, 10, efforts[order], names), proc.output()
+    assert not any(np.allclose(s.effort[:12], 0.3) for s in probe.states)
+    assert spin_commanding(probe, spin, echoed, 5, efforts[order], names), proc.output()
+    assert echoed()
+    diag = probe.diagnostics[-1]
+    assert diag["session_state"] == "streaming"
+    assert diag["serial"] == "EMU00001"
+    assert float(diag["position_set_rate_hz"]) > 0
+    assert diag["joint_temperatures_c"].split(",")[0] == "32"
+    assert "last_command_reject" in diag
+
+    # Commands stop: after command_timeout the driver sends and echoes zero.
+    assert spin(rclpy_node, lambda: bool(probe.states) and not any(probe.states[-1].effort), timeout=5), proc.output()
+    assert proc.alive()
+    assert proc.stop() == 0
+
+
+def test_lifecycle_transitions_gate_streaming_and_commands(ros_process, rclpy_node, spin):
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    proc = ros_process("allegro_can_driver", "driver", params=driver_params())
+    probe = Probe(rclpy_node)
+    change = rclpy_node.create_client(ChangeState, f"/{NODE}/change_state")
+    get = rclpy_node.create_client(GetState, f"/{NODE}/get_state")
+    assert spin(rclpy_node, lambda: change.service_is_ready() and get.service_is_ready(), timeout=30), proc.output()
+
+    def transition(tid):
+        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        assert spin(rclpy_node, future.done, timeout=10), proc.output()
+        return future.result().success
+
+    def state():
+        future = get.call_async(GetState.Request())
+        assert spin(rclpy_node, future.done, timeout=10)
+        return future.result().current_state.label
+
+    assert state() == "unconfigured"
+    assert transition(Transition.TRANSITION_CONFIGURE)
+    assert state() == "inactive"
+    spin(rclpy_node, lambda: False, timeout=0.5)
+    assert probe.states == []  # configured, not streaming
+    probe.command([0.1] * 16)
+    assert spin(rclpy_node, lambda: bool(probe.diagnostics), timeout=5)
+    assert probe.diagnostics[-1]["commands_accepted"] == "0"  # ignored while inactive
+
+    assert transition(Transition.TRANSITION_ACTIVATE)
+    assert spin_commanding(
+        probe, spin, lambda: bool(probe.states) and np.allclose(probe.states[-1].effort, 0.1), 10, [0.1] * 16
+    ), proc.output()
+
+    assert transition(Transition.TRANSITION_DEACTIVATE)
+    spin(rclpy_node, lambda: False, timeout=0.3)
+    count = len(probe.states)
+    spin(rclpy_node, lambda: False, timeout=0.5)
+    assert len(probe.states) == count  # streaming stopped
+    probe.diagnostics.clear()
+    assert spin(rclpy_node, lambda: bool(probe.diagnostics), timeout=5)
+    assert probe.diagnostics[-1]["session_state"] == "idle"
+    assert probe.diagnostics[-1]["lifecycle_active"] == "False"
+
+    assert transition(Transition.TRANSITION_ACTIVATE)  # and back: the start-up is re-run
+    assert spin(rclpy_node, lambda: len(probe.states) > count + 20, timeout=10), proc.output()
+    assert transition(Transition.TRANSITION_DEACTIVATE)
+    assert transition(Transition.TRANSITION_CLEANUP)
+    assert state() == "unconfigured"
+    assert proc.stop() == 0
+
+
+def test_parameters_are_validated(ros_process, rclpy_node, spin):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    proc = ros_process("allegro_can_driver", "driver", params=driver_params(autostart=True))
+    client = AsyncParameterClient(rclpy_node, NODE)
+    assert spin(rclpy_node, client.services_are_ready, timeout=30), proc.output()
+
+    def set_param(name, value):
+        future = client.set_parameters([Parameter(name, value=value)])
+        assert spin(rclpy_node, future.done, timeout=10)
+        return future.result().results[0]
+
+    refused = set_param("max_torque", -1.0)
+    assert not refused.successful
+    assert "max_torque" in refused.reason
+    assert not set_param("interface", "udp_multicast").successful
+    assert not set_param("torque_scale", "big").successful
+    assert set_param("max_torque", 0.2).successful
+
+
+def test_bad_start_up_parameters_stop_the_process_with_a_reason(ros_process):
+    proc = ros_process("allegro_can_driver", "driver", params={"interface": "udp_multicast", "channel": "x"})
+    deadline = time.monotonic() + 30
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not proc.alive()
+    assert proc.proc.returncode != 0
+    assert "not allowed" in proc.output()
