@@ -166,7 +166,7 @@ class AllegroDriver(Node):
             interface, channel, bitrate = values["interface"], values["channel"], int(values["bitrate"])
             self.session = HandSession(lambda: open_bus(interface, channel, bitrate), config)
             self.session.open()
-        except Exception as exc:  # noqa: BLE001 - any failure to open the hardware is a failed transition
+        except Exception as exc:  # any failure to open the hardware is a failed transition
             # rclpy would swallow an exception from a transition callback silently: log it.
             self.get_logger().error(f"configure failed: {type(exc).__name__}: {exc}")
             self._release()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 import uuid
 
@@ -49,7 +50,7 @@ class Probe:
         self.pub.publish(msg)
 
 
-def spin_commanding(probe, spin, predicate, timeout, efforts=None, names=JOINT_NAMES):
+def spin_commanding(probe, spin, predicate, timeout, efforts=None, *, names=JOINT_NAMES):
     """Spin, publishing a command at every received joint state (as the controller does)."""
     seen = [len(probe.states)]
 
@@ -72,7 +73,7 @@ def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, 
     assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 16
     assert not any(msg.effort)  # no command yet: zero torque is sent and echoed
     stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in probe.states[-40:]]
-    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(stamps))
     assert abs(stamps[-1] - time.time()) < 5.0
 
     # A command in reversed name order, one joint far over every limit: echoed in driver order, clamped.
@@ -86,7 +87,7 @@ def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, 
     def echoed():
         return bool(probe.states) and np.allclose(probe.states[-1].effort, expected)
 
-    assert spin_commanding(probe, spin, echoed, 15, efforts[order], names), proc.output()
+    assert spin_commanding(probe, spin, echoed, 15, efforts[order], names=names), proc.output()
     assert probe.states[-1].effort[13] == pytest.approx(405 / 1200)
 
     # Bad commands are rejected and counted (spaced out: the subscription keeps only the newest sample).
@@ -103,9 +104,9 @@ def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, 
     def rejected_all():
         return bool(probe.diagnostics) and int(probe.diagnostics[-1]["commands_rejected"]) == 3
 
-    assert spin_commanding(probe, spin, rejected_all, 10, efforts[order], names), proc.output()
+    assert spin_commanding(probe, spin, rejected_all, 10, efforts[order], names=names), proc.output()
     assert not any(np.allclose(s.effort[:12], 0.3) for s in probe.states)
-    assert spin_commanding(probe, spin, echoed, 5, efforts[order], names), proc.output()
+    assert spin_commanding(probe, spin, echoed, 5, efforts[order], names=names), proc.output()
     assert echoed()
     diag = probe.diagnostics[-1]
     assert diag["session_state"] == "streaming"
