@@ -1,0 +1,365 @@
+"""The 333 Hz controller node: joint states in, named effort commands and controller state out.
+
+Clocked by the incoming joint states (the hand or the simulator is the clock): one command per
+valid ``joint_states`` message, stamped with that message's stamp; the stamps are the controller's
+time base. A watchdog timer publishes zero effort when no valid joint state arrived for
+``joint_state_timeout``. The law itself lives in :mod:`blindgrasp_controller.law` (no rclpy).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import signal
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
+from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
+from blindgrasp_controller.params import MODEL_PARAMS, PARAMS, STARTUP_MODES, config_from, model_from
+from blindgrasp_msgs.msg import ControllerState
+from blindgrasp_msgs.srv import SetControllerMode, SetReference
+
+CONTROL_SUB_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
+PUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+NOMINAL_PERIOD = 0.003  # [s], the hand's 333 Hz
+_INDEX_OF_NAME = {name: i for i, name in enumerate(JOINT_NAMES)}
+_ZERO_EFFORT = [0.0] * NUM_JOINTS
+
+
+class InputError(ValueError):
+    """A joint state that cannot be used."""
+
+
+def joint_state_arrays(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+    """(q, qdot) in driver order from a JointState; InputError on any defect."""
+    names = msg.name
+    if len(names) != NUM_JOINTS:
+        raise InputError(f"joint state has {len(names)} names, expected {NUM_JOINTS}")
+    if len(msg.position) != NUM_JOINTS or len(msg.velocity) != NUM_JOINTS:
+        raise InputError(
+            f"joint state has {len(msg.position)} positions and {len(msg.velocity)} velocities, expected {NUM_JOINTS}"
+        )
+    q = np.asarray(msg.position, dtype=float)
+    qdot = np.asarray(msg.velocity, dtype=float)
+    if tuple(names) != JOINT_NAMES:
+        try:
+            order = [_INDEX_OF_NAME[name] for name in names]
+        except KeyError as exc:
+            raise InputError(f"unknown joint name {exc.args[0]!r}") from None
+        if len(set(order)) != NUM_JOINTS:
+            raise InputError("repeated joint names")
+        q_sorted, qdot_sorted = np.empty(NUM_JOINTS), np.empty(NUM_JOINTS)
+        q_sorted[order], qdot_sorted[order] = q, qdot
+        q, qdot = q_sorted, qdot_sorted
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+        raise InputError("joint state contains NaN or inf")
+    return q, qdot
+
+
+class _Stats:
+    """Recent loop periods and compute times (wall clock) for /diagnostics."""
+
+    def __init__(self, size: int = 2000) -> None:
+        self.periods: deque[float] = deque(maxlen=size)
+        self.compute: deque[float] = deque(maxlen=size)
+        self.saturated: deque[bool] = deque(maxlen=size)
+
+    @staticmethod
+    def percentiles(values: deque[float]) -> tuple[float, float, float]:
+        if not values:
+            return (float("nan"),) * 3
+        arr = np.fromiter(values, dtype=float)
+        p50, p99 = np.percentile(arr, [50, 99])
+        return float(p50), float(p99), float(arr.max())
+
+
+class ControllerNode(Node):
+    """Thin ROS wrapper around a :class:`VirtualFrameController`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("controller", **kwargs)
+        for name, param in PARAMS.items():
+            descriptor = ParameterDescriptor(description=param.description, read_only=False)
+            self.declare_parameter(name, param.default, descriptor)
+        self._values = {name: self.get_parameter(name).value for name in PARAMS}
+        config = config_from(self._values)  # invalid start-up parameters end the node with the reason
+        self._controller: VirtualFrameController = make_controller(
+            self._values["controller"], config, model_from(self._values)
+        )
+        self._startup_mode = STARTUP_MODES[self._values["startup_mode"]]
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._effort_pub = self.create_publisher(JointState, "effort_commands", PUB_QOS)
+        self._state_pub = self.create_publisher(ControllerState, "controller_state", PUB_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUB_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state, CONTROL_SUB_QOS)
+        self.create_service(SetControllerMode, "set_mode", self._on_set_mode)
+        self.create_service(SetReference, "set_reference", self._on_set_reference)
+        self._watchdog = self.create_timer(self._values["watchdog_period"], self._on_watchdog)
+        self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._on_diagnostics)
+
+        self._cycle = 0
+        self._rejected = 0
+        self._stale_zero_commands = 0
+        self._last_rx: Time | None = None  # node-clock receive time of the last valid joint state
+        self._last_rx_wall: float | None = None
+        self._stale = True
+        self._stats = _Stats()
+        self._last_info: StepInfo | None = None
+        self.get_logger().info(
+            f"controller={self._controller.name} gain_profile={self._values['gain_profile']} "
+            f"fingers={list(config.fingers)} kp={config.gains.kp.tolist()} ki={config.gains.ki.tolist()} "
+            f"kd={config.gains.kd.tolist()} startup_mode={self._values['startup_mode']}"
+        )
+
+    # ----------------------------------------------------------------------------- control loop
+    def _on_joint_state(self, msg: JointState) -> None:
+        start = time.perf_counter()
+        try:
+            q, qdot = joint_state_arrays(msg)
+        except InputError as exc:
+            self._reject(str(exc))
+            return
+        stamp = msg.header.stamp
+        t = stamp.sec + 1e-9 * stamp.nanosec
+        try:
+            tau, info = self._controller.step(t, q, qdot)
+        except ValueError as exc:  # e.g. degenerate fingertip geometry
+            self._reject(f"controller refused the joint state: {exc}")
+            return
+        if self._cycle == 0 and self._startup_mode != Mode.OFF:
+            ok, message = self._controller.set_mode(self._startup_mode)
+            self.get_logger().info(f"startup mode: {message}")
+            if not ok:
+                self.get_logger().error(f"startup mode refused: {message}")
+        command = JointState()
+        command.header.stamp = stamp
+        command.header.frame_id = msg.header.frame_id
+        command.name = list(JOINT_NAMES)
+        command.effort = tau.tolist()
+        compute = time.perf_counter() - start
+        self._effort_pub.publish(command)
+
+        now_wall = time.perf_counter()
+        period = 0.0 if self._last_rx_wall is None else now_wall - self._last_rx_wall
+        self._last_rx_wall = now_wall
+        self._last_rx = self.get_clock().now()
+        if self._stale and self._cycle > 0:
+            self.get_logger().info("joint states resumed")
+        self._stale = False
+        self._cycle += 1
+        if period > 0.0:
+            self._stats.periods.append(period)
+        self._stats.compute.append(compute)
+        self._stats.saturated.append(info.saturated)
+        self._last_info = info
+        self._state_pub.publish(self._state_message(msg, info, period, compute))
+
+    def _reject(self, reason: str) -> None:
+        self._rejected += 1
+        self.get_logger().warning(
+            f"rejected joint state ({self._rejected} so far): {reason}", throttle_duration_sec=1.0
+        )
+
+    def _state_message(self, msg: JointState, info: StepInfo, period: float, compute: float) -> ControllerState:
+        state = ControllerState()
+        state.header.stamp = msg.header.stamp
+        state.header.frame_id = msg.header.frame_id
+        state.controller = self._controller.name
+        state.mode = int(info.mode)
+        state.cycle = self._cycle
+        state.x = info.x
+        state.x_dot = info.x_dot
+        state.x_initial = info.x_initial
+        state.reference = info.reference
+        state.reference_goal = info.reference_goal
+        state.error = info.error
+        state.error_rate = info.error_rate
+        state.manipulation_wrench = info.manipulation_wrench
+        state.integrator = info.integrator
+        state.tolerance = info.tolerance
+        state.in_tolerance = [bool(v) for v in info.in_tolerance]
+        state.all_in_tolerance = info.all_in_tolerance
+        state.integrator_frozen = info.integrator_frozen
+        state.dither_active = info.dither_active
+        state.saturated = info.saturated
+        state.saturated_joints = info.saturated_joints
+        state.internal_force_gain = float(self._controller.config.internal_force_gain)
+        state.loop_period = period
+        state.compute_time = compute
+        return state
+
+    def _on_watchdog(self) -> None:
+        timeout = self._values["joint_state_timeout"]
+        now = self.get_clock().now()
+        stale = self._last_rx is None or (now - self._last_rx).nanoseconds * 1e-9 > timeout
+        if not stale:
+            return
+        if not self._stale and self._last_rx is not None:
+            self.get_logger().warning(f"no valid joint state for {timeout} s: publishing zero effort")
+        self._stale = True
+        command = JointState()
+        command.header.stamp = now.to_msg()
+        command.name = list(JOINT_NAMES)
+        command.effort = list(_ZERO_EFFORT)
+        self._stale_zero_commands += 1
+        self._effort_pub.publish(command)
+
+    # ----------------------------------------------------------------------------- services
+    def _on_set_mode(
+        self, request: SetControllerMode.Request, response: SetControllerMode.Response
+    ) -> SetControllerMode.Response:
+        ok, message = self._controller.set_mode(request.mode, reset_integrator=request.reset_integrator)
+        response.success = ok
+        response.message = message
+        response.mode = int(self._controller.mode)
+        self._log_result(ok, f"set_mode: {message}")
+        return response
+
+    def _on_set_reference(
+        self, request: SetReference.Request, response: SetReference.Response
+    ) -> SetReference.Response:
+        result = self._controller.set_reference(
+            request.frame,
+            np.asarray(request.translation, dtype=float),
+            np.asarray(request.rotation, dtype=float),
+            tolerance=np.asarray(request.tolerance, dtype=float),
+            duration=float(request.duration),
+        )
+        response.accepted = result.accepted
+        response.message = result.message
+        response.reference_goal = result.reference_goal
+        response.tolerance = result.tolerance
+        self._log_result(
+            result.accepted, f"set_reference: {result.message} goal={np.round(result.reference_goal, 4).tolist()}"
+        )
+        return response
+
+    def _log_result(self, ok: bool, message: str) -> None:
+        # rclpy forbids one call site logging at two severities: two call sites.
+        if ok:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
+
+    # ----------------------------------------------------------------------------- parameters
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = dict(self._values)
+        for param in params:
+            if param.name in PARAMS:
+                values[param.name] = param.value
+        changed = {p.name for p in params if p.name in PARAMS}
+        not_runtime = {name for name in changed if not PARAMS[name].runtime}
+        if not_runtime:
+            return SetParametersResult(successful=False, reason=f"{sorted(not_runtime)} can only be set at start-up")
+        try:
+            config = config_from(values)
+            model = model_from(values) if changed & set(MODEL_PARAMS) else None
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if model is not None and self._controller.mode != Mode.OFF:
+            return SetParametersResult(successful=False, reason="switch the controller OFF before changing its model")
+        if model is not None:
+            self._controller = make_controller(values["controller"], config, model)
+        else:
+            self._controller.config = config
+            if "tolerance" in changed:
+                self._controller.tolerance = config.tolerance.copy()
+        self._values = values
+        return SetParametersResult(successful=True)
+
+    # ----------------------------------------------------------------------------- diagnostics
+    def _on_diagnostics(self) -> None:
+        p50, p99, pmax = _Stats.percentiles(self._stats.periods)
+        c50, c99, cmax = _Stats.percentiles(self._stats.compute)
+        missed = sum(1 for p in self._stats.periods if p > 1.5 * NOMINAL_PERIOD)
+        saturated = float(np.mean(self._stats.saturated)) if self._stats.saturated else 0.0
+        status = DiagnosticStatus(name=f"{self.get_name()}: control loop", hardware_id="allegro_hand_v4")
+        if self._stale:
+            status.level, status.message = DiagnosticStatus.WARN, "no valid joint states: commanding zero effort"
+        elif self._last_info is not None and self._last_info.singular:
+            status.level, status.message = DiagnosticStatus.ERROR, "virtual frame singular: manipulation off"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, f"running, mode {self._controller.mode.name}"
+        values = {
+            "controller": self._controller.name,
+            "mode": self._controller.mode.name,
+            "cycles": str(self._cycle),
+            "rejected_joint_states": str(self._rejected),
+            "stale_zero_commands": str(self._stale_zero_commands),
+            "period_p50_ms": f"{1e3 * p50:.3f}",
+            "period_p99_ms": f"{1e3 * p99:.3f}",
+            "period_max_ms": f"{1e3 * pmax:.3f}",
+            "periods_over_4.5ms": str(missed),
+            "compute_p50_us": f"{1e6 * c50:.1f}",
+            "compute_p99_us": f"{1e6 * c99:.1f}",
+            "compute_max_us": f"{1e6 * cmax:.1f}",
+            "saturated_fraction": f"{saturated:.4f}",
+            "window_cycles": str(len(self._stats.compute)),
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+        self._stats = _Stats()
+
+    def publish_zero(self) -> None:
+        """Command zero effort once (used on shutdown)."""
+        command = JointState()
+        command.header.stamp = self.get_clock().now().to_msg()
+        command.name = list(JOINT_NAMES)
+        command.effort = list(_ZERO_EFFORT)
+        self._effort_pub.publish(command)
+
+
+def _make_executor(kind: str) -> Any:
+    if kind == "events":
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def _sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run blindgrasp_controller controller``."""
+    # Own SIGINT handling, so that a final zero command goes out before the context shuts down.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _sigterm)
+    node: ControllerNode | None = None
+    try:
+        node = ControllerNode()
+        executor = _make_executor(node.get_parameter("executor").value)
+        executor.add_node(node)
+        gc.collect()
+        gc.freeze()  # start-up objects out of the collector's way: fewer pauses at 333 Hz
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)  # EventsExecutor needs a timeout (it hangs without)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            with contextlib.suppress(Exception):  # best effort on the way out
+                node.publish_zero()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,203 @@
+"""The node's parameters as plain data: names, defaults, descriptions, and the config they build.
+
+Kept free of rclpy so that the mapping from parameters to a controller is unit-tested directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from allegro_description.joints import FINGERS
+from blindgrasp_controller.hand_model import HandModel
+from blindgrasp_controller.law.controller import (
+    CONTROLLERS,
+    DEFAULT_PARK_KD,
+    DEFAULT_PARK_KP,
+    DEFAULT_PARK_POSITION,
+    PAPER_DITHER_AMPLITUDE,
+    PAPER_DITHER_OFFSET,
+    ControllerConfig,
+    Mode,
+)
+from blindgrasp_controller.law.gains import (
+    PAPER_SIM_EPSILON,
+    PAPER_SIM_K1,
+    PAPER_SIM_K2,
+    PAPER_SIM_M_BAR,
+    PROFILES,
+    PidGains,
+    epsilon_rule,
+)
+
+GAIN_PROFILES = (*PROFILES, "custom", "custom_epsilon")
+STARTUP_MODES = {"OFF": Mode.OFF, "HOLD": Mode.HOLD, "TRACK": Mode.TRACK}
+EXECUTORS = ("events", "single_threaded")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: default (its type is the parameter's type) and description."""
+
+    default: Any
+    description: str
+    runtime: bool = True  # may change while the controller is not OFF
+
+
+_ONES6 = [1.0] * 6
+PARAMS: dict[str, Param] = {
+    "controller": Param("proposed", "control law: proposed (Shaw-Cortez et al.) | conventional (Tahara 2010)", False),
+    "gain_profile": Param(
+        "paper_hardware", "paper_hardware | paper_simulation | custom (kp/ki/kd) | custom_epsilon (m_bar/k1/k2/epsilon)"
+    ),
+    "kp": Param([500.0, 500.0, 500.0, 0.28, 0.28, 0.28], "custom K_p per axis [N/m x3, N m/rad x3]"),
+    "ki": Param([50.0, 50.0, 50.0, 0.6, 0.6, 0.6], "custom K_i per axis [N/(m s) x3, N m/(rad s) x3]"),
+    "kd": Param([0.008, 0.008, 0.008, 0.16, 0.16, 0.16], "custom K_d per axis [N s/m x3, N m s/rad x3]"),
+    "m_bar": Param(PAPER_SIM_M_BAR.tolist(), "custom_epsilon: M_bar diagonal [kg x3, kg m^2 x3]"),
+    "k1": Param([PAPER_SIM_K1] * 6, "custom_epsilon: K1 diagonal [1/s^2]"),
+    "k2": Param([PAPER_SIM_K2] * 6, "custom_epsilon: K2 diagonal [1/s]"),
+    "epsilon": Param(PAPER_SIM_EPSILON, "custom_epsilon: singular perturbation parameter epsilon [s]"),
+    "kp_scale": Param(_ONES6, "per-axis factor on the selected profile's K_p"),
+    "ki_scale": Param(_ONES6, "per-axis factor on the selected profile's K_i"),
+    "kd_scale": Param(_ONES6, "per-axis factor on the selected profile's K_d (e.g. 0.1 for pybullet at 333 Hz)"),
+    "internal_force_gain": Param(80.0, "k_f of the squeeze u_f [N/m]"),
+    "fingers": Param(["index", "middle", "thumb"], "fingers in contact; the first three define the frame", False),
+    "startup_mode": Param("OFF", "mode taken on the first valid joint state: OFF | HOLD | TRACK", False),
+    "nominal_object_mass": Param(0.1, "m_hat_o of the object-weight feed-forward, proposed law only [kg]"),
+    "gravity": Param([0.0, 0.0, -9.81], "gravity vector in the palm frame [m/s^2]"),
+    "hand_gravity_compensation": Param(True, "add the model's hand gravity torques (both laws)"),
+    "dither_enabled": Param(False, "static-friction dither d_j = a_j sin(2 pi f t) + b_j on the used joints"),
+    "dither_frequency": Param(150.0, "dither frequency f [Hz]"),
+    "dither_amplitude": Param(PAPER_DITHER_AMPLITUDE.tolist(), "dither a_j per joint, driver order [N m]"),
+    "dither_offset": Param(PAPER_DITHER_OFFSET.tolist(), "dither b_j per joint, driver order [N m]"),
+    "tolerance": Param([0.0] * 6, "default set-point tolerance [m x3, rad x3]; 0 = no band"),
+    "tolerance_gating": Param(True, "freeze the integrator and stop the dither inside the tolerance"),
+    "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on |K_i int e| [N x3, N m x3]"),
+    "freeze_integrator_on_saturation": Param(True, "do not grow the integral while a joint torque is clipped"),
+    "torque_limit": Param(0.65, "per-joint torque limit applied last [N m]"),
+    "torque_limits": Param([0.0], "optional 16 per-joint limits [N m] (overrides torque_limit when 16 given)"),
+    "park_position": Param(DEFAULT_PARK_POSITION[:4].tolist(), "posture of each unused finger, joints 0..3 [rad]"),
+    "park_kp": Param(DEFAULT_PARK_KP[:4].tolist(), "joint stiffness of an unused finger [N m/rad]"),
+    "park_kd": Param(DEFAULT_PARK_KD[:4].tolist(), "joint damping of an unused finger [N m s/rad]"),
+    "ramp_duration": Param(2.0, "default reference ramp duration [s]"),
+    "max_ramp_duration": Param(60.0, "longest accepted ramp [s]"),
+    "max_translation": Param(0.05, "largest accepted |p_goal - p_a(0)| [m]"),
+    "max_rotation": Param(1.0, "largest accepted per-axis |gamma_goal - gamma_a(0)| [rad]"),
+    "max_abs_beta": Param(1.3, "largest accepted |beta| of a goal (Euler singularity at pi/2) [rad]"),
+    "min_cos_beta": Param(0.1, "below this cos(beta) the manipulation wrench is switched off"),
+    "max_dt": Param(0.05, "sample gaps longer than this do not advance the controller clock [s]"),
+    "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
+    "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
+    "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
+    "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),
+    "model_link_masses": Param([0.0], "controller model: 20 values, 4 links + tip per finger [kg]"),
+    "joint_state_timeout": Param(0.05, "joint states older than this: publish zero effort [s]"),
+    "watchdog_period": Param(0.01, "period of the stale-input check [s]"),
+    "diagnostics_period": Param(1.0, "period of /diagnostics [s]"),
+    "executor": Param("events", "events (rclpy.experimental.EventsExecutor) | single_threaded", False),
+}
+MODEL_PARAMS = ("model_tip_offsets", "model_tip_points", "model_link_masses")
+
+
+def _vector(values: Mapping[str, Any], name: str, size: int) -> np.ndarray:
+    arr = np.asarray(values[name], dtype=float)
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have {size} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+def gains_from(values: Mapping[str, Any]) -> PidGains:
+    """The PID gains a parameter set selects."""
+    profile = values["gain_profile"]
+    if profile in PROFILES:
+        base = PROFILES[profile]
+    elif profile == "custom":
+        base = PidGains(_vector(values, "kp", 6), _vector(values, "ki", 6), _vector(values, "kd", 6))
+    elif profile == "custom_epsilon":
+        base = epsilon_rule(
+            _vector(values, "m_bar", 6), _vector(values, "k1", 6), _vector(values, "k2", 6), float(values["epsilon"])
+        )
+    else:
+        raise ValueError(f"gain_profile {profile!r} is not one of {GAIN_PROFILES}")
+    return base.scaled(_vector(values, "kp_scale", 6), _vector(values, "ki_scale", 6), _vector(values, "kd_scale", 6))
+
+
+def model_from(values: Mapping[str, Any]) -> HandModel:
+    """The controller's hand model: vendor geometry unless overridden."""
+    kwargs: dict[str, np.ndarray] = {}
+    for name, key, shape in (
+        ("model_tip_offsets", "tip_offsets", (4, 3)),
+        ("model_tip_points", "tip_points", (4, 3)),
+        ("model_link_masses", "link_masses", (4, 5)),
+    ):
+        raw = np.asarray(values[name], dtype=float)
+        if raw.size <= 1:
+            continue  # not given
+        if raw.size != int(np.prod(shape)):
+            raise ValueError(f"{name} must have {int(np.prod(shape))} values, got {raw.size}")
+        kwargs[key] = raw.reshape(shape)
+    return HandModel(**kwargs)
+
+
+def config_from(values: Mapping[str, Any]) -> ControllerConfig:
+    """A validated ControllerConfig from parameter values (raises ValueError with the reason)."""
+    if values["controller"] not in CONTROLLERS:
+        raise ValueError(f"controller {values['controller']!r} is not one of {sorted(CONTROLLERS)}")
+    if values["startup_mode"] not in STARTUP_MODES:
+        raise ValueError(f"startup_mode {values['startup_mode']!r} is not one of {sorted(STARTUP_MODES)}")
+    if values["executor"] not in EXECUTORS:
+        raise ValueError(f"executor {values['executor']!r} is not one of {EXECUTORS}")
+    for name in ("joint_state_timeout", "watchdog_period", "diagnostics_period"):
+        if not np.isfinite(values[name]) or values[name] <= 0.0:
+            raise ValueError(f"{name} must be > 0")
+    fingers = tuple(values["fingers"])
+    unused = [f for f in FINGERS if f not in fingers]
+    park = {key: np.zeros(16) for key in ("park_position", "park_kp", "park_kd")}
+    for key, arr in park.items():
+        four = _vector(values, key, 4)
+        for f in unused:
+            start = 4 * FINGERS.index(f)
+            arr[start : start + 4] = four
+    limits = np.asarray(values["torque_limits"], dtype=float)
+    torque_limit = limits if limits.size == 16 else float(values["torque_limit"])
+    if limits.size not in (0, 1, 16):
+        raise ValueError(f"torque_limits must have 16 values (or be empty), got {limits.size}")
+    return ControllerConfig(
+        gains=gains_from(values),
+        fingers=fingers,
+        internal_force_gain=float(values["internal_force_gain"]),
+        integral_limit=_vector(values, "integral_limit", 6),
+        freeze_integrator_on_saturation=bool(values["freeze_integrator_on_saturation"]),
+        tolerance=_vector(values, "tolerance", 6),
+        tolerance_gating=bool(values["tolerance_gating"]),
+        hand_gravity_compensation=bool(values["hand_gravity_compensation"]),
+        gravity=_vector(values, "gravity", 3),
+        nominal_object_mass=float(values["nominal_object_mass"]),
+        dither_enabled=bool(values["dither_enabled"]),
+        dither_frequency=float(values["dither_frequency"]),
+        dither_amplitude=_vector(values, "dither_amplitude", 16),
+        dither_offset=_vector(values, "dither_offset", 16),
+        torque_limit=torque_limit,  # type: ignore[arg-type]
+        park_position=park["park_position"],
+        park_kp=park["park_kp"],
+        park_kd=park["park_kd"],
+        ramp_duration=float(values["ramp_duration"]),
+        max_ramp_duration=float(values["max_ramp_duration"]),
+        max_translation=float(values["max_translation"]),
+        max_rotation=float(values["max_rotation"]),
+        max_abs_beta=float(values["max_abs_beta"]),
+        min_cos_beta=float(values["min_cos_beta"]),
+        max_dt=float(values["max_dt"]),
+        joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
+        attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
+    )
+
+
+def defaults() -> dict[str, Any]:
+    """Parameter name -> default value."""
+    return {name: param.default for name, param in PARAMS.items()}

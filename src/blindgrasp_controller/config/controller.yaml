@@ -1,0 +1,51 @@
+# Parameters of the blindgrasp controller node (node name `controller`).
+# Two ready gain profiles (gain_profile):
+#   paper_hardware    K_p = (500, 500, 500, 0.28, 0.28, 0.28), K_i = (50 x3, 0.6 x3), K_d = (0.008 x3, 0.16 x3)
+#   paper_simulation  the epsilon rule with M_bar = diag(1, 1, 1, .01, .01, .01), K1 = I, K2 = 2.5 I, epsilon = 0.008:
+#                     K_p = 313.5 / 3.135, K_i = 125 / 1.25, K_d = 127.5 / 1.275 (translation / rotation)
+# and custom (kp/ki/kd below) or custom_epsilon (m_bar/k1/k2/epsilon). kp_scale/ki_scale/kd_scale multiply any
+# profile per axis: the paper's simulation K_d is unstable when sampled at 333 Hz with real contacts; a pybullet run
+# will want e.g. kd_scale: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1].
+controller:
+  ros__parameters:
+    controller: proposed            # proposed | conventional
+    gain_profile: paper_hardware    # paper_hardware | paper_simulation | custom | custom_epsilon
+    kp: [500.0, 500.0, 500.0, 0.28, 0.28, 0.28]
+    ki: [50.0, 50.0, 50.0, 0.6, 0.6, 0.6]
+    kd: [0.008, 0.008, 0.008, 0.16, 0.16, 0.16]
+    m_bar: [1.0, 1.0, 1.0, 0.01, 0.01, 0.01]
+    k1: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    k2: [2.5, 2.5, 2.5, 2.5, 2.5, 2.5]
+    epsilon: 0.008
+    kp_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    ki_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    kd_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    internal_force_gain: 80.0       # k_f [N/m], the paper's value for both laws
+    fingers: [index, middle, thumb]
+    startup_mode: "OFF"             # OFF | HOLD | TRACK (quoted: YAML would read OFF as false)
+    nominal_object_mass: 0.1        # m_hat_o [kg], the paper's deliberately wrong nominal mass
+    gravity: [0.0, 0.0, -9.81]      # palm frame [m/s^2]; palm +z up
+    hand_gravity_compensation: true
+    dither_enabled: false           # the paper's hardware runs used it: set true on the real hand
+    dither_frequency: 150.0
+    tolerance: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # default tolerance band; 0 = none (requests can set it)
+    tolerance_gating: true
+    integral_limit: [5.0, 5.0, 5.0, 0.3, 0.3, 0.3]
+    freeze_integrator_on_saturation: true
+    torque_limit: 0.65              # [N m], applied last to every joint
+    park_position: [0.0, 1.2, 1.2, 1.0]   # unused (ring) finger posture [rad]
+    park_kp: [0.3, 0.3, 0.3, 0.3]
+    park_kd: [0.003, 0.003, 0.003, 0.003]
+    ramp_duration: 2.0
+    max_ramp_duration: 60.0
+    max_translation: 0.05
+    max_rotation: 1.0
+    max_abs_beta: 1.3
+    min_cos_beta: 0.1
+    max_dt: 0.05
+    joint_damping: -1.0             # conventional: < 0 = K_d * 0.1^2 / n
+    attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
+    joint_state_timeout: 0.05
+    watchdog_period: 0.01
+    diagnostics_period: 1.0
+    executor: events

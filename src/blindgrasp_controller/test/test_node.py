@@ -1,0 +1,236 @@
+"""The controller node in its own process, driven over real topics and services by this test."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from allegro_description.joints import JOINT_NAMES
+from blindgrasp_controller.grasps import SPHERE_GRASP
+from blindgrasp_controller.law import Frame, Mode, make_controller
+from blindgrasp_controller.params import config_from, defaults
+
+pytestmark = pytest.mark.integration
+DT = 0.003
+KP = [500.0, 500.0, 500.0, 0.28, 0.28, 0.28]
+KD = [0.008, 0.008, 0.008, 0.16, 0.16, 0.16]
+# No integral action: with a fixed pose the command is then a function of the pose and the goal only.
+NODE_PARAMS = {
+    "gain_profile": "custom",
+    "kp": str(KP),
+    "ki": str([0.0] * 6),
+    "kd": str(KD),
+    "joint_state_timeout": 0.1,
+    "diagnostics_period": 0.5,
+}
+
+
+class HandStandIn:
+    """Publishes joint states of one pose with stamps 3 ms apart (like the simulator), at ~200 Hz wall."""
+
+    def __init__(self, node) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        from blindgrasp_msgs.msg import ControllerState
+
+        self.node = node
+        self.tick = 0
+        self.enabled = True
+        self.position = SPHERE_GRASP.tolist()
+        self.velocity = [0.0] * 16
+        self.names = list(JOINT_NAMES)
+        self.efforts: list = []
+        self.states: list = []
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub = node.create_publisher(JointState, "joint_states", qos)
+        node.create_subscription(JointState, "effort_commands", self.efforts.append, qos)
+        node.create_subscription(ControllerState, "controller_state", self.states.append, qos)
+        self._msg_type = JointState
+        node.create_timer(0.005, self._publish)
+
+    def commands(self) -> list:
+        """Efforts computed from our joint states (stamps ~100 s), not the watchdog's (wall-clock stamps)."""
+        return [m for m in self.efforts if m.header.stamp.sec < 10**6]
+
+    def stamp_seconds(self, tick: int) -> float:
+        return 100.0 + tick * DT
+
+    def _publish(self) -> None:
+        if not self.enabled:
+            return
+        self.tick += 1
+        msg = self._msg_type()
+        seconds = self.stamp_seconds(self.tick)
+        msg.header.stamp.sec = int(seconds)
+        msg.header.stamp.nanosec = round((seconds - int(seconds)) * 1e9)
+        msg.name = self.names
+        msg.position = self.position
+        msg.velocity = self.velocity
+        msg.effort = [0.0] * len(self.names)
+        self._pub.publish(msg)
+
+
+def call(node, spin, client, request, proc=None):
+    log = proc.output() if proc is not None else ""
+    assert spin(node, client.service_is_ready, timeout=20), f"service not available\n{log}"
+    future = client.call_async(request)
+    assert spin(node, future.done, timeout=10), f"service call timed out\n{proc.output() if proc else ''}"
+    return future.result()
+
+
+def library_command(mode_calls: list, goal_request: dict | None = None) -> np.ndarray:
+    """What the library computes for the fixed pose after the same mode/reference calls."""
+    values = defaults()
+    values.update(gain_profile="custom", kp=KP, ki=[0.0] * 6, kd=KD)
+    controller = make_controller("proposed", config_from(values))
+    t = 0.0
+    controller.step(t, SPHERE_GRASP, np.zeros(16))
+    for mode in mode_calls:
+        assert controller.set_mode(mode)[0]
+    if goal_request is not None:
+        assert controller.set_reference(**goal_request).accepted
+    for _ in range(10):
+        t += DT
+        tau, _ = controller.step(t, SPHERE_GRASP, np.zeros(16))
+    return tau
+
+
+def test_node_commands_match_the_library_and_fail_safe(ros_process, rclpy_node, spin):
+    from blindgrasp_msgs.srv import SetControllerMode, SetReference
+
+    proc = ros_process("blindgrasp_controller", "controller", params=NODE_PARAMS)
+    hand = HandStandIn(rclpy_node)
+    mode_client = rclpy_node.create_client(SetControllerMode, "set_mode")
+    ref_client = rclpy_node.create_client(SetReference, "set_reference")
+    assert spin(rclpy_node, lambda: len(hand.states) > 5, timeout=30), proc.output()
+
+    # OFF: it answers every joint state with zero effort, stamped with the joint state's stamp.
+    off = hand.commands()[-1]
+    assert list(off.name) == list(JOINT_NAMES)
+    np.testing.assert_array_equal(off.effort, 0.0)
+    assert hand.states[-1].mode == Mode.OFF
+    stamps = {(s.header.stamp.sec, s.header.stamp.nanosec) for s in hand.states}
+    assert (off.header.stamp.sec, off.header.stamp.nanosec) in stamps
+
+    response = call(rclpy_node, spin, mode_client, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_TRACK))
+    assert response.success, response.message
+    assert response.mode == Mode.TRACK
+    expected = library_command([Mode.TRACK])
+    count = len(hand.commands())
+    assert spin(rclpy_node, lambda: len(hand.commands()) > count + 10, timeout=10)
+    command = hand.commands()[-1]
+    assert list(command.name) == list(JOINT_NAMES)
+    effort = np.array(command.effort)
+    assert np.all(np.isfinite(effort))
+    assert np.max(np.abs(effort)) <= 0.65
+    assert np.max(np.abs(effort)) > 0.01  # squeeze, gravity and weight compensation: not zero
+    np.testing.assert_allclose(effort, expected, atol=1e-9)
+    state = hand.states[-1]
+    assert state.mode == Mode.TRACK
+    assert state.controller == "proposed"
+    np.testing.assert_allclose(state.x, state.x_initial, atol=1e-12)
+    assert state.compute_time > 0.0
+
+    # A reference: accepted with its goal; after the (short) ramp the command is the library's again.
+    request = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL, duration=0.01)
+    request.translation = [0.0, -0.004, 0.003]
+    request.rotation = [0.0, 0.0, 0.05]
+    request.tolerance = [0.004, 0.004, 0.004, 0.06, 0.06, 0.06]
+    reply = call(rclpy_node, spin, ref_client, request)
+    assert reply.accepted, reply.message
+    goal = {
+        "frame": Frame.INITIAL,
+        "translation": [0.0, -0.004, 0.003],
+        "rotation": [0.0, 0.0, 0.05],
+        "tolerance": list(request.tolerance),
+        "duration": 0.01,
+    }
+    expected = library_command([Mode.TRACK], goal)
+    count = len(hand.commands())
+    assert spin(rclpy_node, lambda: len(hand.commands()) > count + 20, timeout=10)
+    np.testing.assert_allclose(hand.commands()[-1].effort, expected, atol=1e-9)
+    np.testing.assert_allclose(hand.states[-1].reference_goal, reply.reference_goal, atol=1e-12)
+    assert hand.states[-1].saturated == bool(np.any(np.abs(expected) >= 0.65))
+
+    bad = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL)
+    bad.translation = [math.nan, 0.0, 0.0]
+    refused = call(rclpy_node, spin, ref_client, bad, proc)
+    assert not refused.accepted
+    assert "NaN" in refused.message
+    np.testing.assert_allclose(refused.reference_goal, reply.reference_goal)
+    far = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL)
+    far.translation = [0.0, 0.0, 0.2]
+    assert "max_translation" in call(rclpy_node, spin, ref_client, far).message
+
+    # NaN joint states: rejected, no command from them; after the timeout zero effort.
+    hand.position = [math.nan] * 16
+    count = len(hand.efforts)
+
+    def zero_after(start: int) -> bool:
+        return len(hand.efforts) > start and not np.any(hand.efforts[-1].effort)
+
+    assert spin(rclpy_node, lambda: zero_after(count), timeout=10), proc.output()
+    for msg in hand.efforts[count:]:
+        assert np.all(np.isfinite(msg.effort))
+    assert "NaN" in proc.output()
+
+    # Valid again: commands resume; wrong lengths are rejected too.
+    hand.position = SPHERE_GRASP.tolist()
+    assert spin(rclpy_node, lambda: np.any(hand.efforts[-1].effort), timeout=10)
+    hand.names = list(JOINT_NAMES[:12])
+    hand.position = SPHERE_GRASP[:12].tolist()
+    hand.velocity = [0.0] * 12
+    count = len(hand.efforts)
+    assert spin(rclpy_node, lambda: zero_after(count), timeout=10)
+    assert spin(rclpy_node, lambda: "12 names" in proc.output(), timeout=5)  # logged at most once a second
+
+    # Stale: no joint states at all -> zero effort from the watchdog.
+    hand.names, hand.position, hand.velocity = list(JOINT_NAMES), SPHERE_GRASP.tolist(), [0.0] * 16
+    assert spin(rclpy_node, lambda: np.any(hand.efforts[-1].effort), timeout=10)
+    hand.enabled = False
+    count = len(hand.efforts)
+    assert spin(rclpy_node, lambda: zero_after(count), timeout=10)
+    assert proc.alive()
+
+
+def test_node_publishes_diagnostics_and_refuses_bad_parameters(ros_process, rclpy_node, spin):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    proc = ros_process("blindgrasp_controller", "controller", params=NODE_PARAMS)
+    hand = HandStandIn(rclpy_node)
+    diagnostics: list = []
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+
+    def loop_status():
+        for array in diagnostics[1:]:
+            for status in array.status:
+                values = {kv.key: kv.value for kv in status.values}
+                if int(values.get("cycles", "0")) > 20:
+                    return values
+        return None
+
+    assert spin(rclpy_node, lambda: loop_status() is not None, timeout=30), proc.output()
+    values = loop_status()
+    assert float(values["compute_p50_us"]) > 0.0
+    assert float(values["period_p50_ms"]) > 0.0
+    assert values["mode"] == "OFF"
+    assert hand.efforts
+
+    client = rclpy_node.create_client(SetParameters, "controller/set_parameters")
+
+    def set_param(name: str, value: ParameterValue):
+        return call(rclpy_node, spin, client, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+
+    nan_gain = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[math.nan] * 6)
+    assert not set_param("kp", nan_gain).results[0].successful
+    wrong = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="bang_bang")
+    result = set_param("gain_profile", wrong).results[0]
+    assert not result.successful
+    assert "gain_profile" in result.reason
+    ok = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.05)
+    assert set_param("nominal_object_mass", ok).results[0].successful
