@@ -1,0 +1,98 @@
+"""Closed loop over ROS topics: the driver (emulated hand in-process) and the controller in two processes."""
+
+from __future__ import annotations
+
+import importlib.util
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from allegro_can_driver.protocol.conversions import PWM_CLAMPS
+from allegro_description import JOINT_NAMES
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[3]
+CONTROLLER = ROOT / "install" / "blindgrasp_controller" / "lib" / "blindgrasp_controller" / "controller"
+
+
+def _controller_missing() -> str | None:
+    if not CONTROLLER.exists():
+        return f"the controller is not installed ({CONTROLLER} missing): build blindgrasp_controller first"
+    if importlib.util.find_spec("blindgrasp_controller.node") is None:
+        return "blindgrasp_controller.node is not importable yet (the controller package is incomplete)"
+    return None
+
+
+def _applied(effort: np.ndarray) -> np.ndarray:
+    """What the driver sends for a command with its default parameters (0.65 N·m, 1200 PWM/N·m, clamps)."""
+    pwm = np.clip(np.rint(np.clip(effort, -0.65, 0.65) * 1200.0), -PWM_CLAMPS, PWM_CLAMPS)
+    return pwm / 1200.0
+
+
+@pytest.mark.skipif(_controller_missing() is not None, reason=str(_controller_missing()))
+def test_controller_closes_the_loop_through_the_driver(ros_process, rclpy_node, spin):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    driver = ros_process(
+        "allegro_can_driver",
+        "driver",
+        params={
+            "interface": "virtual",
+            "channel": f"loop-{uuid.uuid4().hex[:8]}",
+            "emulate_hand": True,
+            "autostart": True,
+        },
+    )
+    controller = ros_process("blindgrasp_controller", "controller", params={"startup_mode": "HOLD"})
+    states, commands, diagnostics = [], [], []
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    rclpy_node.create_subscription(JointState, "joint_states", states.append, qos)
+    rclpy_node.create_subscription(JointState, "effort_commands", commands.append, qos)
+
+    def on_diag(msg):
+        diagnostics.extend(
+            {kv.key: kv.value for kv in s.values} for s in msg.status if s.name.startswith("allegro_can_driver")
+        )
+
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos)
+
+    def logs():
+        return f"driver:\n{driver.output()}\ncontroller:\n{controller.output()}"
+
+    assert spin(rclpy_node, lambda: len(commands) >= 600, timeout=60), logs()
+
+    # The controller is clocked by the driver: its commands carry the stamps of the driver's joint states.
+    state_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec): i for i, m in enumerate(states)}
+    matched = [state_stamps.get((c.header.stamp.sec, c.header.stamp.nanosec)) for c in commands[-300:]]
+    assert sum(m is not None for m in matched) > 200, logs()
+    assert all(sorted(c.name) == sorted(JOINT_NAMES) for c in commands[-300:])
+
+    # The driver applies them: a joint state's echoed effort is what a command computed from one of the
+    # few joint states before it maps to after the N·m limit and the PWM clamps.
+    by_state: dict[int, np.ndarray] = {}
+    for command in commands:
+        index = state_stamps.get((command.header.stamp.sec, command.header.stamp.nanosec))
+        if index is not None:
+            by_state[index] = np.asarray(command.effort)
+    checked = applied = 0
+    for i in range(len(states) - 300, len(states)):
+        echo = np.asarray(states[i].effort)
+        candidates = [by_state[j] for j in range(i - 4, i) if j in by_state]
+        if not candidates:
+            continue
+        checked += 1
+        applied += any(np.allclose(echo, _applied(c), atol=1e-9) for c in candidates)
+    assert checked > 150, logs()
+    assert applied > 0.8 * checked, (applied, checked)
+    assert any(np.any(np.asarray(s.effort) != 0.0) for s in states[-300:])  # HOLD really commands torque
+
+    diagnostics.clear()
+    assert spin(rclpy_node, lambda: bool(diagnostics), timeout=5)
+    assert int(diagnostics[-1]["commands_accepted"]) > 500
+    assert diagnostics[-1]["commands_rejected"] == "0"
+    assert driver.alive()
+    assert controller.alive()
