@@ -1,0 +1,1 @@
+"""pybullet simulation of the right Allegro Hand V4 holding an object, on the driver's topics."""

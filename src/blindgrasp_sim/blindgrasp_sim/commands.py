@@ -1,0 +1,82 @@
+"""Effort-command intake of the simulator (pure: no rclpy): validation, hold and timeout.
+
+The contract (docs/architecture.md): a command names all 16 joints once, in any order, with finite
+efforts [N·m]. Anything else is rejected and changes nothing. The last good command is applied
+for at most ``timeout`` seconds of simulated time after it arrived, then zero effort.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
+
+_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
+
+
+class CommandError(ValueError):
+    """An effort command that breaks the contract; the message says why."""
+
+
+def parse_effort_command(names: Sequence[str], efforts: Sequence[float]) -> np.ndarray:
+    """Named efforts -> (16,) array in driver order; CommandError on any contract violation."""
+    if len(names) != NUM_JOINTS:
+        raise CommandError(f"expected {NUM_JOINTS} joint names, got {len(names)}")
+    if len(efforts) != len(names):
+        raise CommandError(f"{len(names)} names but {len(efforts)} efforts")
+    out = np.empty(NUM_JOINTS)
+    seen: set[int] = set()
+    for name, value in zip(names, efforts, strict=True):
+        index = _INDEX.get(name)
+        if index is None:
+            raise CommandError(f"unknown joint name {name!r}")
+        if index in seen:
+            raise CommandError(f"joint {name!r} named twice")
+        if not math.isfinite(value):
+            raise CommandError(f"non-finite effort {value} for {name}")
+        seen.add(index)
+        out[index] = value
+    return out
+
+
+class CommandHold:
+    """The command in force: the last good one while younger than ``timeout``, else zero."""
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self._effort = np.zeros(NUM_JOINTS)
+        self._received_at: float | None = None
+        self.accepted = 0
+        self.rejected = 0
+        self.last_error = ""
+
+    def offer(self, names: Sequence[str], efforts: Sequence[float], now: float) -> bool:
+        """Take a command received at simulated time ``now`` [s]; False (and counted) if rejected."""
+        try:
+            effort = parse_effort_command(names, efforts)
+        except CommandError as exc:
+            self.rejected += 1
+            self.last_error = str(exc)
+            return False
+        self._effort = effort
+        self._received_at = now
+        self.accepted += 1
+        return True
+
+    def age(self, now: float) -> float:
+        """Seconds since the last good command, inf if none yet."""
+        return math.inf if self._received_at is None else now - self._received_at
+
+    def effort(self, now: float) -> np.ndarray:
+        """(16,) effort to apply at simulated time ``now``: the held command or zero once stale."""
+        if self.age(now) > self.timeout + 1e-12:
+            return np.zeros(NUM_JOINTS)
+        return self._effort.copy()
+
+    def clear(self) -> None:
+        """Forget the held command (after a reset)."""
+        self._effort = np.zeros(NUM_JOINTS)
+        self._received_at = None

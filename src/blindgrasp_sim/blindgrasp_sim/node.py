@@ -1,0 +1,431 @@
+"""The simulator node: the physics world on the driver's topics (see README.md and docs/architecture.md).
+
+Owns no physics itself: it converts between messages and the arrays of :mod:`blindgrasp_sim.physics`,
+runs the lockstep or paced loop, and serves reset / wrench / pause / step.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+
+from allegro_description.joints import JOINT_NAMES
+from blindgrasp_msgs.msg import ContactState, FingertipContact, ObjectState
+from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
+from blindgrasp_sim.commands import CommandHold
+from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, PhysicsSettings, World, get_scenario
+
+MODES = ("lockstep", "paced")
+TICK = CONTROL_PERIOD_NS * 1e-9
+PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+# Set at start-up only: they define the world.
+STARTUP_ONLY = (
+    "gravity",
+    "physics_step",
+    "viscous_friction",
+    "coulomb_friction",
+    "torque_limit",
+    "tip_friction",
+)
+
+
+def to_time(ns: int) -> Time:
+    """Nanoseconds -> builtin_interfaces/Time (exact)."""
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(stamp: Time) -> int:
+    """builtin_interfaces/Time -> nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class SimNode(Node):
+    """pybullet Allegro hand + object; publishes at every control tick, takes effort commands."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("blindgrasp_sim", **kwargs)
+        self._declare_parameters()
+        self.mode: str = self.get_parameter("mode").value
+        settings = PhysicsSettings(
+            physics_step=self.get_parameter("physics_step").value,
+            substeps=round(TICK / self.get_parameter("physics_step").value),
+            gravity=tuple(self.get_parameter("gravity").value),
+            viscous_friction=self.get_parameter("viscous_friction").value,
+            coulomb_friction=self.get_parameter("coulomb_friction").value,
+            torque_limit=self.get_parameter("torque_limit").value,
+            tip_friction=self.get_parameter("tip_friction").value,
+        )
+        self.world = World(settings)
+        self.commands = CommandHold(self.get_parameter("command_timeout").value)
+        self.lockstep_timeout: float = self.get_parameter("lockstep_timeout").value
+        self.paused: bool = self.get_parameter("start_paused").value
+        self._time_offset_ns = 0  # simulated time never jumps back: resets continue the clock
+        self._answered = False
+        self.lockstep_timeouts = 0
+        self._next_wall = time.monotonic()
+        self._diag_ticks = 0
+        self._diag_wall = time.monotonic()
+        self._rtf = 0.0
+
+        self.joint_pub = self.create_publisher(JointState, "joint_states", PUBLISHER_QOS)
+        self.clock_pub = self.create_publisher(Clock, "/clock", PUBLISHER_QOS)
+        self.object_pub = self.create_publisher(ObjectState, "object_state", PUBLISHER_QOS)
+        self.contact_pub = self.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
+        # The effort subscription lives on a node of its own with its own executor, so the loop can
+        # wait for the tick's command anywhere, also inside the step service's callback.
+        self._cmd_node = Node(f"{self.get_name()}_commands", namespace=self.get_namespace(), context=self.context)
+        self._cmd_node.create_subscription(JointState, "effort_commands", self._on_command, COMMAND_QOS)
+        self._cmd_executor = SingleThreadedExecutor(context=self.context)
+        self._cmd_executor.add_node(self._cmd_node)
+        self._executor: SingleThreadedExecutor | None = None
+        self.create_service(ResetScenario, "reset_scenario", self._on_reset)
+        self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
+        self.create_service(SetBool, "pause", self._on_pause)
+        self.create_service(StepSimulation, "step", self._on_step)
+        self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        scenario = get_scenario(self.get_parameter("scenario").value).with_overrides(
+            mass=_positive_or_none(self.get_parameter("mass").value),
+            friction=_positive_or_none(self.get_parameter("friction").value),
+            hold_time=_non_negative_or_none(self.get_parameter("hold_time").value),
+        )
+        plan = self.world.reset(scenario)
+        self.get_logger().info(
+            f"scenario {scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, pinch tilt "
+            f"{plan.tilt:+.2f} rad, held {scenario.hold_time:.2f} s; mode {self.mode}"
+            + (", paused" if self.paused else "")
+        )
+        self.publish_state()
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> None:
+        names: list[str] = []
+
+        def declare(name: str, default: Any, description: str) -> None:
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+            names.append(name)
+
+        declare(
+            "mode", "lockstep", "lockstep: time advances when the command for the tick arrived; paced: 333 Hz wall time"
+        )
+        declare("scenario", "sphere", f"start-up scenario: {', '.join(SCENARIOS)}")
+        declare("mass", 0.0, "object mass [kg]; <= 0 keeps the scenario's")
+        declare("friction", 0.0, "object lateral friction coefficient; <= 0 keeps the scenario's")
+        declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
+        declare(
+            "lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one"
+        )
+        declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
+        declare("start_paused", False, "start paused (advance with the step service)")
+        declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
+        declare("physics_step", 0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)")
+        declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
+        declare("viscous_friction", 0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)")
+        declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
+        declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
+        declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
+        problems = [self._check(self.get_parameter(name)) for name in names]
+        problems = [text for text in problems if text]
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    def _check(self, param: Parameter) -> str:
+        name, value = param.name, param.value
+        if name == "mode" and value not in MODES:
+            return f"mode must be one of {MODES}, got {value!r}"
+        if name == "scenario" and value not in SCENARIOS:
+            return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
+        if name in ("lockstep_timeout", "command_timeout", "diagnostics_period") and not (
+            isinstance(value, float) and math.isfinite(value) and value > 0.0
+        ):
+            return f"{name} must be a finite number > 0, got {value!r}"
+        if name == "physics_step" and not (0.0 < value <= 0.001 and abs(TICK / value - round(TICK / value)) < 1e-6):
+            return f"physics_step must be <= 0.001 s and divide the 3 ms tick, got {value}"
+        if name == "gravity" and (len(value) != 3 or not all(math.isfinite(v) for v in value)):
+            return "gravity needs 3 finite values"
+        if name in ("viscous_friction", "coulomb_friction") and not (math.isfinite(value) and value >= 0.0):
+            return f"{name} must be finite and >= 0"
+        if name in ("torque_limit", "tip_friction") and not (math.isfinite(value) and value > 0.0):
+            return f"{name} must be finite and > 0"
+        if name in ("mass", "friction", "hold_time") and not math.isfinite(value):
+            return f"{name} must be finite"
+        return ""
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name in STARTUP_ONLY:
+                return SetParametersResult(successful=False, reason=f"{param.name} is set at start-up only")
+            problem = self._check(param)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+        for param in params:
+            if param.name == "mode":
+                self.mode = param.value
+            elif param.name == "lockstep_timeout":
+                self.lockstep_timeout = param.value
+            elif param.name == "command_timeout":
+                self.commands.timeout = param.value
+        return SetParametersResult(successful=True)
+
+    # -- time and publishing ---------------------------------------------------------------------
+
+    @property
+    def stamp_ns(self) -> int:
+        """Simulated time of the current tick [ns] (continues across resets)."""
+        return self._time_offset_ns + self.world.time_ns
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time of the current tick [s]."""
+        return self.stamp_ns * 1e-9
+
+    def publish_state(self) -> None:
+        """joint_states, then /clock, object_state and contact_state for the current tick."""
+        stamp = to_time(self.stamp_ns)
+        q, qd, effort = self.world.joint_state()
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = list(JOINT_NAMES)
+        js.position = q.tolist()
+        js.velocity = qd.tolist()
+        js.effort = effort.tolist()
+        self._answered = False
+        self.joint_pub.publish(js)
+        self.clock_pub.publish(Clock(clock=stamp))
+
+        o = self.world.object_state()
+        obj = ObjectState()
+        obj.header.stamp = stamp
+        obj.header.frame_id = "palm_link"
+        obj.pose.position.x, obj.pose.position.y, obj.pose.position.z = map(float, o.position)
+        (
+            obj.pose.orientation.x,
+            obj.pose.orientation.y,
+            obj.pose.orientation.z,
+            obj.pose.orientation.w,
+        ) = map(float, o.orientation)
+        obj.twist.linear.x, obj.twist.linear.y, obj.twist.linear.z = map(float, o.linear_velocity)
+        obj.twist.angular.x, obj.twist.angular.y, obj.twist.angular.z = map(float, o.angular_velocity)
+        obj.held = o.held
+        obj.dropped = o.dropped
+        obj.drop_time = o.drop_time + self._time_offset_ns * 1e-9 if o.dropped else -1.0
+        obj.contacts = o.contacts
+        self.object_pub.publish(obj)
+
+        contacts = ContactState()
+        contacts.header.stamp = stamp
+        contacts.header.frame_id = "palm_link"
+        for c in self.world.contacts():
+            tip = FingertipContact(finger=c.finger, in_contact=c.in_contact)
+            tip.normal_force = c.normal_force
+            tip.slip_speed = c.slip_speed
+            tip.position.x, tip.position.y, tip.position.z = map(float, c.position)
+            contacts.fingertips.append(tip)
+        self.contact_pub.publish(contacts)
+
+    def advance(self) -> None:
+        """Apply the command in force for one tick, then publish the new state."""
+        effort = self.commands.effort(self.sim_time)
+        self.world.step(effort)
+        self._diag_ticks += 1
+        self.publish_state()
+
+    # -- callbacks -------------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        if not self.commands.offer(msg.name, msg.effort, self.sim_time):
+            self.get_logger().warn(f"effort command rejected: {self.commands.last_error}", throttle_duration_sec=1.0)
+            return
+        if from_time(msg.header.stamp) == self.stamp_ns:
+            self._answered = True
+
+    def _on_reset(self, request: ResetScenario.Request, response: ResetScenario.Response) -> ResetScenario.Response:
+        name = request.scenario or (self.world.scenario.name if self.world.scenario else "sphere")
+        try:
+            base = get_scenario(name)
+            values = (request.mass, request.friction, request.hold_time)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError("mass, friction and hold_time must be finite")
+            scenario = base.with_overrides(
+                mass=_positive_or_none(request.mass),
+                friction=_positive_or_none(request.friction),
+                hold_time=_positive_or_none(request.hold_time),
+            )
+            next_ns = self.stamp_ns + CONTROL_PERIOD_NS
+            plan = self.world.reset(scenario)
+        except (ValueError, RuntimeError) as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        self._time_offset_ns = next_ns
+        self.commands.clear()
+        self.publish_state()
+        response.success = True
+        response.message = (
+            f"{scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, friction "
+            f"{scenario.object.friction:.2f}, held until t = {self.sim_time + scenario.hold_time:.3f} s, "
+            f"pinch tilt {plan.tilt:+.2f} rad"
+        )
+        self.get_logger().info(f"reset: {response.message}")
+        return response
+
+    def _on_wrench(self, request: ApplyWrench.Request, response: ApplyWrench.Response) -> ApplyWrench.Response:
+        f, t = request.wrench.force, request.wrench.torque
+        try:
+            self.world.apply_wrench(np.array([f.x, f.y, f.z]), np.array([t.x, t.y, t.z]), request.duration)
+        except (ValueError, RuntimeError) as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        response.success = True
+        response.message = f"wrench applied from t = {self.sim_time:.3f} s for {request.duration:.3f} s"
+        return response
+
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = f"{'paused' if self.paused else 'running'} at t = {self.sim_time:.3f} s"
+        return response
+
+    def _on_step(self, request: StepSimulation.Request, response: StepSimulation.Response) -> StepSimulation.Response:
+        if not self.paused:
+            response.success = False
+            response.message = "step needs a paused simulator (call pause with data: true first)"
+            response.sim_time = self.sim_time
+            return response
+        for _ in range(request.ticks):
+            self.tick(serve=False)
+        response.success = True
+        response.message = f"stepped {request.ticks} ticks"
+        response.sim_time = self.sim_time
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        elapsed = now - self._diag_wall
+        self._rtf = self._diag_ticks * TICK / elapsed if elapsed > 0 else 0.0
+        self._diag_ticks, self._diag_wall = 0, now
+        o = self.world.object_state()
+        status = DiagnosticStatus(name="blindgrasp_sim", hardware_id="pybullet")
+        age = self.commands.age(self.sim_time)
+        stale = age > self.commands.timeout
+        status.level = DiagnosticStatus.WARN if (stale and not self.paused) or o.dropped else DiagnosticStatus.OK
+        status.message = "object dropped" if o.dropped else ("no fresh command" if stale else "running")
+        values = {
+            "mode": self.mode,
+            "paused": str(self.paused),
+            "scenario": self.world.scenario.name if self.world.scenario else "",
+            "sim_time": f"{self.sim_time:.3f}",
+            "real_time_factor": f"{self._rtf:.2f}",
+            "command_age": f"{age:.4f}",
+            "commands_accepted": str(self.commands.accepted),
+            "commands_rejected": str(self.commands.rejected),
+            "lockstep_timeouts": str(self.lockstep_timeouts),
+            "object_held": str(o.held),
+            "object_dropped": str(o.dropped),
+            "contacts": str(o.contacts),
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    # -- loop ------------------------------------------------------------------------------------
+
+    def _wait(self, deadline: float, for_answer: bool, serve: bool) -> bool:
+        """Spin until the tick's command came (for_answer) or the wall deadline; True if answered."""
+        while rclpy.ok(context=self.context):
+            if for_answer and self._answered:
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return False
+            # Short slices when services must be served too; the command wakes the wait at once.
+            self._cmd_executor.spin_once(timeout_sec=min(remaining, 0.002) if serve else remaining)
+            if serve and self._executor is not None:
+                self._executor.spin_once(timeout_sec=0.0)
+        return False
+
+    def tick(self, serve: bool = True) -> None:
+        """Wait as the mode says (lockstep: for the answer; paced: for the wall period), then advance.
+
+        serve: also serve services and timers while waiting (not from inside a service callback).
+        """
+        if self.mode == "lockstep":
+            if not self._wait(time.monotonic() + self.lockstep_timeout, True, serve):
+                self.lockstep_timeouts += 1
+        else:
+            self._next_wall += TICK
+            now = time.monotonic()
+            if self._next_wall < now - 0.1:
+                self._next_wall = now  # far behind (a stall): do not try to catch up
+            self._wait(self._next_wall, False, serve)
+        self.advance()
+
+    def run(self, executor: SingleThreadedExecutor) -> None:
+        """The simulation loop: one tick per iteration, services and timers served in between."""
+        self._executor = executor
+        gc.freeze()  # start-up garbage is never collected again: no GC pauses in the loop
+        while rclpy.ok(context=self.context):
+            if self.paused:
+                self._cmd_executor.spin_once(timeout_sec=0.0)
+                executor.spin_once(timeout_sec=0.02)
+                self._next_wall = time.monotonic()
+                continue
+            self.tick()
+            executor.spin_once(timeout_sec=0.0)
+
+    def destroy_node(self) -> None:
+        """Close the physics client and the command node with the node."""
+        self.world.close()
+        self._cmd_executor.shutdown()
+        self._cmd_node.destroy_node()
+        super().destroy_node()
+
+
+def _positive_or_none(value: float) -> float | None:
+    return value if value > 0.0 else None
+
+
+def _non_negative_or_none(value: float) -> float | None:
+    return value if value >= 0.0 else None
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run blindgrasp_sim sim``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

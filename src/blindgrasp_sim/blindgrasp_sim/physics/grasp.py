@@ -1,0 +1,237 @@
+"""Grasp formation from the object and the hand: contact points on the surface, then IK.
+
+The grasp frame G = [u v w] (palm frame) has u pointing from the index/middle pair to the thumb,
+v from the middle toward the index finger (palm +y) and w = u × v. A pinch tilt φ turns u in the
+palm x-z plane: u = (sin φ, 0, -cos φ). The controller's virtual frame has ρz ≈ -w =
+-(cos φ, 0, sin φ), so |φ| well away from 0 keeps ρz away from the palm's ±x, the singularity of
+its XYZ Euler angles (β = asin(ρz_x)).
+
+For a tilt, the object is oriented in G, and three rays through the object's grasp point cast along
++u (index at +s/2 v, middle at -s/2 v) and -u (thumb) give the surface points and normals; the
+tip-sphere centres go to surface + r_tip·normal. One damped-least-squares solve over the 12 joint
+angles of index, middle and thumb and the 3 coordinates of the object position puts all three tips
+there at once: the hand's own reach decides where the object sits. Nothing is fitted to an object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from allegro_description.geometry import LINK_WIDTH
+from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
+from blindgrasp_sim.physics.kinematics import (
+    finger_jacobian,
+    finger_limits,
+    fingertip_position,
+    link_sample_points,
+    rpy_matrix,
+    solve_fingertip_ik,
+)
+from blindgrasp_sim.physics.objects import ObjectSpec, distance_gradient, signed_distance
+from blindgrasp_sim.physics.urdf import PALM_BOX_CENTRE, PALM_BOX_SIZE
+
+GRASP_FINGERS = ("index", "middle", "thumb")
+# Natural postures: the null-space target of the IK and its starting point.
+FINGER_REST = np.array([0.0, 0.7, 0.6, 0.5])
+THUMB_REST = np.array([1.2, 0.4, 0.5, 0.5])
+# The unused ring finger: straight up along palm +z, out of the way of an object held in front of
+# the palm (palm +x), and holding it there needs almost no torque under gravity along -z.
+RING_PARKED = np.array([0.0, 0.0, 0.0, 0.0])
+# Distance a link box's centre line keeps from the object: half the box's cross-section diagonal
+# (LINK_WIDTH / sqrt(2) = 13.9 mm) plus 1.5 mm; palm-face sample points keep 3 mm.
+LINK_CLEARANCE = LINK_WIDTH / np.sqrt(2.0) + 0.0015
+PALM_CLEARANCE = 0.003
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    """How to grasp an object: candidate pinch tilts, object orientation in G, grasp point, spread."""
+
+    # Candidate pinch tilts [rad]; negative: thumb nearer the palm than the finger pair.
+    tilts: tuple[float, ...] = (-1.0, -0.9, -0.8, -0.7, -0.6, -0.5, 0.5, 0.6, 0.7, 0.8, 1.0)
+    object_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)  # object axes in the grasp frame G
+    grasp_point: tuple[float, float, float] = (0.0, 0.0, 0.0)  # object frame, between the contacts [m]
+    finger_spread: float = 0.04  # index-middle contact distance along v [m]
+    squeeze_depth: float = 0.008  # how far inside the surface the joint-PD targets lie [m]
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A formed grasp: joint angles with the tips on the surface and the object pose (palm frame)."""
+
+    tilt: float
+    q_contact: np.ndarray  # (16,) tips on the object surface [rad]
+    q_squeeze: np.ndarray  # (16,) tips squeeze_depth inside the surface: a joint-PD target [rad]
+    object_position: np.ndarray  # (3,) geometric centre of the object [m]
+    object_rotation: np.ndarray  # (3, 3) object frame in the palm frame
+    contact_points: np.ndarray  # (3, 3) surface points, index, middle, thumb [m]
+    contact_normals: np.ndarray  # (3, 3) outward surface normals
+    residual: float  # largest tip-centre error of the IK [m]
+    limit_margin: float  # smallest distance of a grasp joint from its limits [rad]
+
+    @property
+    def ring_parked(self) -> np.ndarray:
+        """The parked ring finger posture [rad]."""
+        return self.q_contact[list(FINGER_JOINTS["ring"])]
+
+
+def grasp_frame(tilt: float) -> np.ndarray:
+    """3x3 [u v w] for a pinch tilt φ [rad]."""
+    u = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    v = np.array([0.0, 1.0, 0.0])
+    return np.column_stack([u, v, np.cross(u, v)])
+
+
+def contact_targets(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float) -> tuple[np.ndarray, ...]:
+    """Object rotation and, relative to the object centre (palm axes), surface points and normals.
+
+    Returns (R_obj, points (3,3), normals (3,3)) for index, middle, thumb.
+    """
+    G = grasp_frame(tilt)
+    R_rel = rpy_matrix(spec.object_rpy)
+    R_obj = G @ R_rel
+    u_o, v_o = R_rel.T @ np.array([1.0, 0.0, 0.0]), R_rel.T @ np.array([0.0, 1.0, 0.0])  # G axes in object frame
+    g = np.asarray(spec.grasp_point, dtype=float)
+    reach = 2.0 * float(np.max(obj.half_extents)) + 0.1
+    extent_v = float(np.abs(v_o) @ obj.half_extents)
+    spread = min(spec.finger_spread, 1.2 * extent_v)
+    rays = (
+        (g + spread / 2 * v_o - reach * u_o, u_o),  # index, from the fingers' side
+        (g - spread / 2 * v_o - reach * u_o, u_o),  # middle
+        (g + reach * u_o, -u_o),  # thumb, from the far side
+    )
+    points, normals = [], []
+    for origin, direction in rays:
+        hit = obj.ray_hit(origin, direction)
+        if hit is None:
+            raise ValueError(f"no surface point for a contact ray of the {obj.shape}; grasp point or spread too large")
+        points.append(R_obj @ hit[0])
+        normals.append(R_obj @ hit[1])
+    del tip_radius  # the tip radius enters in solve_grasp
+    return R_obj, np.array(points), np.array(normals)
+
+
+def _stacked_rest() -> np.ndarray:
+    return np.concatenate([FINGER_REST, FINGER_REST, THUMB_REST])
+
+
+def _fixed_obstacle_points(tip_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points the object must keep clear of whatever the grasp: palm faces and the parked ring finger.
+
+    Returns (points (N, 3), required clearance (N,)) in the palm frame.
+    """
+    cx, cy, cz = PALM_BOX_CENTRE
+    sx, sy, sz = PALM_BOX_SIZE
+    ys = np.linspace(cy - sy / 2, cy + sy / 2, 12)
+    front = [(cx + sx / 2, y, z) for y in ys for z in np.linspace(cz - sz / 2, cz + sz / 2, 10)]
+    top = [(x, y, cz + sz / 2) for y in ys for x in np.linspace(cx - sx / 2, cx + sx / 2, 4)]
+    palm = np.array(front + top)
+    ring = [pt for _, pt, _ in link_sample_points("ring", RING_PARKED, 4, tip_radius)]
+    ring_tip = fingertip_position("ring", RING_PARKED)
+    points = np.vstack([palm, np.array(ring), ring_tip[None, :]])
+    clearance = np.concatenate(
+        [np.full(len(palm), PALM_CLEARANCE), np.full(len(ring), LINK_CLEARANCE), [tip_radius + PALM_CLEARANCE]]
+    )
+    return points, clearance
+
+
+def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 400) -> GraspPlan:
+    """Place the object and the three tips together (see module docstring) for one tilt.
+
+    Besides the 9 tip equations, every link sample point closer to the object than LINK_CLEARANCE
+    (and every palm/ring point closer than its clearance) adds a row that pushes it out: a
+    damped-least-squares solve with an active set of distance constraints.
+    """
+    R_obj, points, normals = contact_targets(obj, spec, tilt, tip_radius)
+    offsets = points + tip_radius * normals  # tip centres relative to the object centre
+    limits = np.vstack([finger_limits(f) for f in GRASP_FINGERS])
+    rest = _stacked_rest()
+    fixed_points, fixed_clearance = _fixed_obstacle_points(tip_radius)
+    q = rest.copy()
+    tips = np.array([fingertip_position(f, q[4 * i : 4 * i + 4]) for i, f in enumerate(GRASP_FINGERS)])
+    c = np.mean(tips - offsets, axis=0)
+    null_gain = np.concatenate([np.full(12, 0.05), np.zeros(3)])
+    history: list[float] = []
+    for _ in range(iterations):
+        rows: list[np.ndarray] = []
+        errs: list[float] = []
+        for i, f in enumerate(GRASP_FINGERS):
+            qi = q[4 * i : 4 * i + 4]
+            tip = fingertip_position(f, qi)
+            Ji = finger_jacobian(f, qi)
+            for k in range(3):
+                row = np.zeros(15)
+                row[4 * i : 4 * i + 4] = Ji[k]
+                row[12 + k] = -1.0
+                rows.append(row)
+                errs.append(c[k] + offsets[i, k] - tip[k])
+            samples = link_sample_points(f, qi, 3, tip_radius)
+            local = np.array([R_obj.T @ (pt - c) for _, pt, _ in samples])
+            dist = signed_distance(obj, local)
+            grads = distance_gradient(obj, local) @ R_obj.T
+            for (_, _, Jp), d, n in zip(samples, dist, grads, strict=True):
+                if d < LINK_CLEARANCE:
+                    row = np.zeros(15)
+                    row[4 * i : 4 * i + 4] = n @ Jp
+                    row[12:] = -n
+                    rows.append(row)
+                    errs.append(LINK_CLEARANCE - d)
+        local = (fixed_points - c) @ R_obj
+        dist = signed_distance(obj, local)
+        grads = distance_gradient(obj, local) @ R_obj.T
+        for d, n, need in zip(dist, grads, fixed_clearance, strict=True):
+            if d < need:
+                row = np.zeros(15)
+                row[12:] = -n
+                rows.append(row)
+                errs.append(need - d)
+        J = np.array(rows)
+        err = np.array(errs)
+        worst = float(np.max(np.abs(err)))
+        if worst < 1e-6:
+            break
+        # Give up on a tilt that stopped improving: it is infeasible, and the next one is tried.
+        history.append(worst)
+        if len(history) > 60 and worst > 0.5 * history[-60] and (worst < 1e-4 or history[-60] - worst < 1e-5):
+            break
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(len(err)))
+        x = np.concatenate([q, c])
+        x_rest = np.concatenate([rest, c])
+        step = J_pinv @ err + (np.eye(15) - J_pinv @ J) @ (null_gain * (x_rest - x))
+        step *= min(1.0, 0.1 / max(float(np.max(np.abs(step[:12]))), 1e-12))
+        q = np.clip(q + step[:12], limits[:, 0], limits[:, 1])
+        c = c + step[12:]
+    tips = np.array([fingertip_position(f, q[4 * i : 4 * i + 4]) for i, f in enumerate(GRASP_FINGERS)])
+    residual = float(np.max(np.linalg.norm(c + offsets - tips, axis=1)))
+    margin = float(np.min(np.minimum(q - limits[:, 0], limits[:, 1] - q)))
+
+    q_contact = np.zeros(NUM_JOINTS)
+    q_squeeze = np.zeros(NUM_JOINTS)
+    q_contact[list(FINGER_JOINTS["ring"])] = RING_PARKED
+    q_squeeze[list(FINGER_JOINTS["ring"])] = RING_PARKED
+    for i, f in enumerate(GRASP_FINGERS):
+        idx = list(FINGER_JOINTS[f])
+        q_contact[idx] = q[4 * i : 4 * i + 4]
+        inside = c + points[i] + (tip_radius - spec.squeeze_depth) * normals[i]
+        q_squeeze[idx], _ = solve_fingertip_ik(f, inside, q[4 * i : 4 * i + 4], q[4 * i : 4 * i + 4])
+    return GraspPlan(
+        tilt=tilt,
+        q_contact=q_contact,
+        q_squeeze=q_squeeze,
+        object_position=c,
+        object_rotation=R_obj,
+        contact_points=c + points,
+        contact_normals=normals,
+        residual=residual,
+        limit_margin=margin,
+    )
+
+
+def euler_beta(tips: np.ndarray) -> float:
+    """β = asin(ρz_x) of the controller's virtual frame from (index, middle, thumb) tip positions."""
+    p1, p2, p3 = tips
+    rz = np.cross(p3 - p1, p2 - p1)
+    rz /= np.linalg.norm(rz)
+    return float(np.arcsin(np.clip(rz[0], -1.0, 1.0)))

@@ -1,0 +1,66 @@
+"""Named scenarios: the paper's set-ups (plus a cylinder) as object + grasp specifications."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from blindgrasp_sim.physics.grasp import GraspSpec
+from blindgrasp_sim.physics.objects import ObjectSpec
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """An object, how to grasp it, and how long it is held fixed before the controller has it."""
+
+    name: str
+    object: ObjectSpec
+    grasp: GraspSpec
+    hold_time: float = 0.5  # s of simulated time the object is fixed by a constraint
+
+    def with_overrides(
+        self,
+        mass: float | None = None,
+        friction: float | None = None,
+        hold_time: float | None = None,
+        size: tuple[float, ...] | None = None,
+        com_offset: tuple[float, float, float] | None = None,
+    ) -> Scenario:
+        """A copy with object/hold parameters replaced; None keeps the scenario's value."""
+        changes: dict[str, object] = {}
+        if mass is not None:
+            changes["mass"] = mass
+        if friction is not None:
+            changes["friction"] = friction
+        if size is not None:
+            changes["size"] = tuple(size)
+        if com_offset is not None:
+            changes["com_offset"] = tuple(com_offset)
+        obj = self.object.with_changes(**changes) if changes else self.object
+        hold = self.hold_time if hold_time is None else hold_time
+        if not (math.isfinite(hold) and hold >= 0.0):
+            raise ValueError(f"hold_time must be finite and >= 0, got {hold}")
+        return replace(self, object=obj, hold_time=hold)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    # The paper's simulation object: 0.20 x 0.0354 x 0.0354 m, long axis across the fingers (palm y),
+    # grasped 0.05 m off its centre of mass along the long axis (controller.md: p_o far from p_a).
+    "paper-prism": Scenario(
+        "paper-prism",
+        ObjectSpec("prism", (0.20, 0.0354, 0.0354), mass=0.10),
+        GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(0.05, 0.0, 0.0)),
+    ),
+    # The paper's hardware objects.
+    "sphere": Scenario("sphere", ObjectSpec("sphere", (0.0375,), mass=0.20), GraspSpec()),
+    "cube": Scenario("cube", ObjectSpec("cube", (0.060,), mass=0.20), GraspSpec()),
+    "cylinder": Scenario("cylinder", ObjectSpec("cylinder", (0.03, 0.10), mass=0.10), GraspSpec()),
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """The named scenario; ValueError listing the known names otherwise."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None

@@ -1,0 +1,18 @@
+# Parameters of the simulator node (ros2 run blindgrasp_sim sim --ros-args --params-file <this>).
+blindgrasp_sim:
+  ros__parameters:
+    mode: lockstep            # lockstep | paced
+    scenario: sphere          # paper-prism | sphere | cube | cylinder
+    mass: 0.0                 # kg; <= 0 keeps the scenario's
+    friction: 0.0             # object lateral friction; <= 0 keeps the scenario's
+    hold_time: -1.0           # s the object is held after a reset; < 0 keeps the scenario's (0.5)
+    lockstep_timeout: 0.5     # wall s to wait for the tick's command
+    command_timeout: 0.05     # simulated s a good command is held, then zero
+    start_paused: false
+    diagnostics_period: 1.0   # wall s
+    physics_step: 0.001       # s (start-up only)
+    gravity: [0.0, 0.0, -9.81]  # m/s², palm frame (start-up only)
+    viscous_friction: 0.001   # N·m·s/rad (start-up only)
+    coulomb_friction: 0.0     # N·m (start-up only)
+    torque_limit: 0.65        # N·m (start-up only)
+    tip_friction: 1.0         # (start-up only)

@@ -1,0 +1,150 @@
+"""The simulator node in its own process, driven over real topics by a controller stand-in here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from allegro_description.joints import JOINT_NAMES
+
+pytestmark = pytest.mark.integration
+
+
+class Answerer:
+    """Answers every joint state with a command stamped like it (what the controller does)."""
+
+    def __init__(self, node, effort=None, names=None) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        self.JointState = JointState
+        self.states: list = []
+        self.effort = np.zeros(16) if effort is None else effort
+        self.names = list(JOINT_NAMES) if names is None else names
+        self.answer = True
+        self.pub = node.create_publisher(JointState, "effort_commands", 10)
+        node.create_subscription(
+            JointState, "joint_states", self._on_state, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
+
+    def _on_state(self, msg) -> None:
+        self.states.append(msg)
+        if self.answer:
+            cmd = self.JointState()
+            cmd.header.stamp = msg.header.stamp
+            cmd.name = self.names
+            cmd.effort = [float(v) for v in (self.effort(msg) if callable(self.effort) else self.effort)]
+            self.pub.publish(cmd)
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def call(node, spin, client, request, timeout=30.0):
+    assert spin(node, client.service_is_ready, timeout=timeout), "service not available"
+    future = client.call_async(request)
+    assert spin(node, future.done, timeout=timeout), "service call did not finish"
+    return future.result()
+
+
+def test_lockstep_ticks_advance_one_per_answer(ros_process, rclpy_node, spin):
+    from rosgraph_msgs.msg import Clock
+
+    from blindgrasp_msgs.msg import ObjectState
+
+    sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 5.0})
+    answerer = Answerer(rclpy_node)
+    clocks: list = []
+    objects: list = []
+    rclpy_node.create_subscription(Clock, "/clock", clocks.append, 10)
+    rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 60, timeout=60), sim.output()
+    stamps = [stamp_ns(m) for m in answerer.states]
+    # Every tick exactly 3 ms after the previous one: none skipped, none repeated.
+    assert np.all(np.diff(stamps) == 3_000_000), np.diff(stamps)[:20]
+    msg = answerer.states[-1]
+    assert list(msg.name) == list(JOINT_NAMES)
+    assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 16
+    assert clocks
+    assert objects
+    assert objects[-1].held  # inside the start-up hold (0.5 s by default)
+    assert max(o.contacts for o in objects) >= 2  # zero effort here: the tips only rest on the object
+
+    # Stop answering: lockstep waits (here 5 s) instead of running on.
+    answerer.answer = False
+    count = len(answerer.states)
+    spin(rclpy_node, lambda: False, timeout=1.5)
+    assert len(answerer.states) <= count + 1
+
+
+def test_lockstep_timeout_goes_on_and_bad_commands_are_rejected(ros_process, rclpy_node, spin):
+    sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "cube", "lockstep_timeout": 0.02})
+    answerer = Answerer(rclpy_node, effort=np.full(16, np.nan))
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 30, timeout=60), sim.output()
+    # NaN commands are rejected: the applied effort (echoed) stays zero, time goes on by timeout.
+    assert all(not any(m.effort) for m in answerer.states[-10:])
+    answerer.names = [*JOINT_NAMES[:15], "joint_99.0"]
+    answerer.effort = np.full(16, 0.1)
+    n = len(answerer.states)
+    assert spin(rclpy_node, lambda: len(answerer.states) >= n + 20, timeout=30)
+    assert all(not any(m.effort) for m in answerer.states[-10:])
+    assert "rejected" in sim.output()
+
+
+def test_effort_is_clipped_and_applied(ros_process, rclpy_node, spin):
+    """A named command in any order is applied (echoed in joint_states.effort), clipped to 0.65 N·m."""
+    ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 5.0})
+    names = list(reversed(JOINT_NAMES))
+    effort = np.zeros(16)
+    effort[0] = 0.2  # reversed order: this is joint_15.0
+    effort[1] = 5.0  # joint_14.0: far over the limit
+    answerer = Answerer(rclpy_node, effort=effort, names=names)
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 20, timeout=60)
+    applied = np.array(answerer.states[-1].effort)
+    assert applied[15] == pytest.approx(0.2)
+    assert applied[14] == pytest.approx(0.65)
+    assert np.count_nonzero(applied) == 2
+
+
+def test_pause_step_reset_and_wrench_services(ros_process, rclpy_node, spin):
+    from std_srvs.srv import SetBool
+
+    from blindgrasp_msgs.msg import ObjectState
+    from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
+
+    sim = ros_process(
+        "blindgrasp_sim", "sim", params={"scenario": "sphere", "start_paused": True, "lockstep_timeout": 5.0}
+    )
+    answerer = Answerer(rclpy_node)
+    objects: list = []
+    rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
+    step = rclpy_node.create_client(StepSimulation, "step")
+    pause = rclpy_node.create_client(SetBool, "pause")
+    reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
+    wrench = rclpy_node.create_client(ApplyWrench, "apply_wrench")
+
+    result = call(rclpy_node, spin, step, StepSimulation.Request(ticks=10))
+    assert result.success, sim.output()
+    assert result.sim_time == pytest.approx(0.030)
+    spin(rclpy_node, lambda: False, timeout=0.5)
+    assert stamp_ns(answerer.states[-1]) == 30_000_000  # paused again after the 10 ticks
+
+    bad = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="teapot"))
+    assert not bad.success
+    assert "unknown scenario" in bad.message
+    good = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="cube", mass=0.1, hold_time=0.1))
+    assert good.success, good.message
+    assert "cube" in good.message
+
+    no = call(rclpy_node, spin, wrench, ApplyWrench.Request(duration=-1.0))
+    assert not no.success
+    req = ApplyWrench.Request(duration=0.5)
+    req.wrench.force.z = -50.0  # far more than three fingertips can hold with zero effort
+    assert call(rclpy_node, spin, wrench, req).success
+    assert call(rclpy_node, spin, pause, SetBool.Request(data=False)).success
+    # With zero effort, the pushed object is lost after the 0.1 s hold; the drop is reported.
+    assert spin(rclpy_node, lambda: bool(objects) and objects[-1].dropped, timeout=60), sim.output()
+    last = objects[-1]
+    assert last.drop_time > 0.030  # the clock continued across the reset
+    assert not last.held
