@@ -43,6 +43,17 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A × b along the last axis (broadcasting); np.cross costs ~30 µs of overhead per call."""
+    if a.ndim == 1 and b.ndim == 1:  # plain floats are ~8x faster than array ops for one pair
+        x0, x1, x2 = a.tolist()
+        y0, y1, y2 = b.tolist()
+        return np.array([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _skew_batch(v: np.ndarray) -> np.ndarray:
     out = np.zeros((*v.shape[:-1], 3, 3))
     out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
@@ -66,12 +77,12 @@ class HandKinematics:
     def tip_jacobians(self) -> np.ndarray:
         """(4, 3, 4) Jacobians of the tip points w.r.t. each finger's own four joints."""
         lever = self.tip_points[:, None, :] - self.joint_origins
-        return np.transpose(np.cross(self.joint_axes, lever), (0, 2, 1))
+        return np.transpose(cross(self.joint_axes, lever), (0, 2, 1))
 
     def spatial_jacobians(self) -> np.ndarray:
         """(4, 6, 4) Jacobians of (velocity of the fingertip frame origin, angular velocity)."""
         lever = self.tip_frames[:, None, :] - self.joint_origins
-        linear = np.transpose(np.cross(self.joint_axes, lever), (0, 2, 1))
+        linear = np.transpose(cross(self.joint_axes, lever), (0, 2, 1))
         angular = np.transpose(self.joint_axes, (0, 2, 1))
         return np.concatenate([linear, angular], axis=1)
 
@@ -181,12 +192,11 @@ class HandModel:
         """Gravity torques from an existing forward pass (saves a pass in the control loop)."""
         g = np.asarray(g, dtype=float)
         weights = self.link_masses[..., None] * g  # (4, 5, 3) force of gravity on each body
-        tau = np.empty((NUM_FINGERS, JOINTS_PER_FINGER))
-        for j in range(JOINTS_PER_FINGER):
-            lever = kin.coms[:, j:, :] - kin.joint_origins[:, j, None, :]
-            moment = np.cross(lever, weights[:, j:, :]).sum(axis=1)  # moment of the weights about joint j
-            tau[:, j] = -np.einsum("fa,fa->f", kin.joint_axes[:, j], moment)
-        return tau.reshape(NUM_JOINTS)
+        # Moment about joint j of the bodies j..4 beyond it: Σ c_k × w_k - o_j × Σ w_k (suffix sums).
+        moments = np.cumsum(cross(kin.coms, weights)[:, ::-1], axis=1)[:, ::-1][:, :JOINTS_PER_FINGER]
+        forces = np.cumsum(weights[:, ::-1], axis=1)[:, ::-1][:, :JOINTS_PER_FINGER]
+        about_joint = moments - cross(kin.joint_origins, forces)
+        return -np.einsum("fja,fja->fj", kin.joint_axes, about_joint).reshape(NUM_JOINTS)
 
 
 def _override(value: np.ndarray | None, default: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -15,6 +15,8 @@ from blindgrasp_controller.law.frame import (
     p_matrix,
     rotation_xyz,
     s_matrix,
+    s_solve,
+    s_transpose_solve,
     virtual_frame,
     wrap_angle,
 )
@@ -45,6 +47,14 @@ def test_s_matches_finite_differences_of_r():
         np.testing.assert_allclose(vee(dR @ R.T), s_matrix(gamma) @ rate, atol=1e-7)
         np.testing.assert_allclose(p_matrix(gamma)[3:, 3:], s_matrix(gamma))
         np.testing.assert_allclose(p_matrix(gamma)[:3, :3], np.eye(3))
+
+
+def test_closed_form_s_inverses():
+    for _ in range(20):
+        gamma = RNG.uniform(-1.3, 1.3, 3)
+        v = RNG.normal(size=3)
+        np.testing.assert_allclose(s_solve(gamma, v), np.linalg.solve(s_matrix(gamma), v), atol=1e-12)
+        np.testing.assert_allclose(s_transpose_solve(gamma, v), np.linalg.solve(s_matrix(gamma).T, v), atol=1e-12)
 
 
 def test_euler_round_trip_uses_asin_and_atan2():

@@ -15,13 +15,13 @@ import numpy as np
 
 from allegro_description.geometry import TORQUE_LIMIT
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
-from blindgrasp_controller.hand_model import HandKinematics, HandModel
+from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
     VirtualFrame,
     compute_frame,
     internal_force,
-    p_matrix,
     rotation_xyz,
+    s_transpose_solve,
     wrap_angle,
 )
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
@@ -364,7 +364,7 @@ class VirtualFrameController:
         qdot_used = qdot[self._used_joints]
         x = frame.x
         singular = bool(np.cos(x[4]) < self.config.min_cos_beta)
-        x_dot = np.zeros(6) if singular else frame.task_jacobian_tips() @ (J_t @ qdot_used)
+        x_dot = np.zeros(6) if singular else frame.velocity((J_t @ qdot_used).reshape(n, 3))
         self._last_q, self._last_x, self._last_singular = q, x, singular
         zero6 = np.zeros(6)
         if self.mode == Mode.OFF or self._ramp is None:
@@ -453,16 +453,20 @@ class ProposedController(VirtualFrameController):
         g = self.config.gains
         frozen = self._integrate(error, dt, gated or singular)
         u_m = -g.kp * error - g.ki * self._integral - g.kd * error_rate
-        G = frame.grasp_matrix()
-        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
-        if not singular:
-            forces = forces + np.linalg.pinv(p_matrix(frame.euler).T @ G) @ u_m
-        else:
+        if singular:
             u_m = np.zeros(6)
+        # Wrench wanted on the virtual frame: (PᵀĜ)† u_m = Ĝ† P⁻ᵀ u_m (Ĝ has full row rank, P is
+        # invertible away from cos β = 0), so P⁻ᵀ u_m and the weight feed-forward share one Ĝ†.
+        wrench = np.zeros(6)
+        if not singular:
+            wrench[:3] = u_m[:3]
+            wrench[3:] = s_transpose_solve(frame.euler, u_m[3:])
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
-            weight = np.concatenate([self.config.nominal_object_mass * self.config.gravity, np.zeros(3)])
-            forces = forces - np.linalg.pinv(G) @ weight
+            wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
+        G = frame.grasp_matrix()
+        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
+        forces = forces + G.T @ np.linalg.solve(G @ G.T, wrench)
         return J_t.T @ forces, u_m, frozen
 
     def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
@@ -530,7 +534,7 @@ class ConventionalController(VirtualFrameController):
         attitude = k_o * sum(frame.d_columns[col].T @ desired[:, col] for col in range(3))
         forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
         forces = forces + np.tile(position_force / n, n) + attitude
-        moment = k_o * sum(np.cross(frame.rotation[:, col], desired[:, col]) for col in range(3))
+        moment = k_o * cross(frame.rotation.T, desired.T).sum(axis=0)
         tau = J_t.T @ forces - self.joint_damping * qdot_used
         return tau, np.concatenate([position_force, moment]), True
 

@@ -8,10 +8,11 @@ with β = asin(ρz1) (the paper prints sqrt(1 - ρz1²), which is cos β) and at
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from blindgrasp_controller.hand_model import skew
+from blindgrasp_controller.hand_model import cross, skew
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
@@ -52,6 +53,24 @@ def s_matrix(gamma: np.ndarray) -> np.ndarray:
     return np.array([[1.0, 0.0, sb], [0.0, ca, -sa * cb], [0.0, sa, ca * cb]])
 
 
+def s_solve(gamma: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """γ̇ = S(γ)⁻¹ ω in closed form (det S = cos β; the caller keeps cos β away from 0)."""
+    a, b = float(gamma[0]), float(gamma[1])
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    wx, wy, wz = omega.tolist()
+    rate_gamma = (ca * wz - sa * wy) / cb
+    return np.array([wx - sb * rate_gamma, ca * wy + sa * wz, rate_gamma])
+
+
+def s_transpose_solve(gamma: np.ndarray, torque: np.ndarray) -> np.ndarray:
+    """Y = S(γ)⁻ᵀ u in closed form: the moment whose Euler-angle generalised force is u."""
+    a, b = float(gamma[0]), float(gamma[1])
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    u1, u2, u3 = torque.tolist()
+    w = (u3 - sb * u1) / cb  # = -sa y2 + ca y3
+    return np.array([u1, ca * u2 - sa * w, sa * u2 + ca * w])
+
+
 def p_matrix(gamma: np.ndarray) -> np.ndarray:
     """P = blockdiag(I3, S(γ)): (ṗ_a, ω_a) = P ẋ."""
     out = np.eye(6)
@@ -76,14 +95,18 @@ def internal_force(tips: np.ndarray, centroid: np.ndarray, gain: float) -> np.nd
 
 @dataclass(frozen=True)
 class VirtualFrame:
-    """The virtual frame of n tip points and its first derivatives w.r.t. the tip points."""
+    """The virtual frame of n tip points and its first derivatives w.r.t. the tip points.
+
+    The derivative matrices are computed on first use; the control loop needs only ``velocity``.
+    """
 
     tips: np.ndarray  # (n, 3) [m]
     centroid: np.ndarray  # p_a (3,) [m]
     rotation: np.ndarray  # R_pa (3, 3), columns ρx, ρy, ρz
     euler: np.ndarray  # γ_a (3,) [rad]
-    d_columns: np.ndarray  # (3, 3, 3n): d_columns[l] = ∂ρ_l/∂p_t for l = x, y, z
-    omega_map: np.ndarray  # W (3, 3n): ω_a = W ṗ_t
+    _dy_norm: float  # |p_t1 - p_t2|
+    _cz: np.ndarray  # (p_t3 - p_t1) × (p_t2 - p_t1)
+    _cz_norm: float
 
     @property
     def x(self) -> np.ndarray:
@@ -93,6 +116,49 @@ class VirtualFrame:
     def grasp_matrix(self) -> np.ndarray:
         """Ĝ (6, 3n) at these tips."""
         return grasp_matrix(self.tips, self.centroid)
+
+    def angular_velocity(self, tip_velocities: np.ndarray) -> np.ndarray:
+        """ω_a (3,) of the frame for tip velocities (n, 3) [m/s]."""
+        rho_x, rho_y, rho_z = self.rotation.T
+        v1, v2, v3 = tip_velocities[0], tip_velocities[1], tip_velocities[2]
+        p1, p2, p3 = self.tips[0], self.tips[1], self.tips[2]
+        dy = v1 - v2
+        rho_y_dot = (dy - rho_y * (rho_y @ dy)) / self._dy_norm
+        cz_dot = cross(v3 - v1, p2 - p1) + cross(p3 - p1, v2 - v1)
+        rho_z_dot = (cz_dot - rho_z * (rho_z @ cz_dot)) / self._cz_norm
+        rho_x_dot = cross(rho_y_dot, rho_z) + cross(rho_y, rho_z_dot)
+        # ω = ½ Σ_l ρ_l × ρ̇_l for the columns of a rotation matrix.
+        return 0.5 * (cross(rho_x, rho_x_dot) + cross(rho_y, rho_y_dot) + cross(rho_z, rho_z_dot))
+
+    def velocity(self, tip_velocities: np.ndarray) -> np.ndarray:
+        """ẋ = (ṗ_a, γ̇_a) (6,) for tip velocities (n, 3); γ̇ = S(γ)⁻¹ ω_a (caller checks cos β)."""
+        omega = self.angular_velocity(tip_velocities)
+        return np.concatenate([tip_velocities.mean(axis=0), s_solve(self.euler, omega)])
+
+    @cached_property
+    def d_columns(self) -> np.ndarray:
+        """(3, 3, 3n): d_columns[l] = ∂ρ_l/∂p_t for l = x, y, z (d(v/|v|) = (I - ρρᵀ) dv / |v|)."""
+        n = self.tips.shape[0]
+        _, rho_y, rho_z = self.rotation.T
+        d_dy = np.zeros((3, 3 * n))
+        d_dy[:, 0:3], d_dy[:, 3:6] = np.eye(3), -np.eye(3)
+        d_y = (np.eye(3) - np.outer(rho_y, rho_y)) @ d_dy / self._dy_norm
+        a, b = self.tips[2] - self.tips[0], self.tips[1] - self.tips[0]
+        d_cz = np.zeros((3, 3 * n))  # d(a × b) = -b × da + a × db, da = dp3 - dp1, db = dp2 - dp1
+        sb, sa = skew(b), skew(a)
+        d_cz[:, 0:3] = sb - sa
+        d_cz[:, 3:6] = sa
+        d_cz[:, 6:9] = -sb
+        d_z = (np.eye(3) - np.outer(rho_z, rho_z)) @ d_cz / self._cz_norm
+        d_x = -skew(rho_z) @ d_y + skew(rho_y) @ d_z
+        return np.stack([d_x, d_y, d_z])
+
+    @cached_property
+    def omega_map(self) -> np.ndarray:
+        """W (3, 3n) with ω_a = W ṗ_t."""
+        d_x, d_y, d_z = self.d_columns
+        rho_x, rho_y, rho_z = self.rotation.T
+        return 0.5 * (skew(rho_x) @ d_x + skew(rho_y) @ d_y + skew(rho_z) @ d_z)
 
     def task_jacobian_tips(self, min_cos_beta: float = 1e-6) -> np.ndarray:
         """∂x/∂p_t (6, 3n): centroid rows and S(γ)⁻¹ W; raises if cos β < min_cos_beta."""
@@ -110,34 +176,16 @@ def compute_frame(tips: np.ndarray) -> VirtualFrame:
     tips = np.asarray(tips, dtype=float)
     if tips.ndim != 2 or tips.shape[1] != 3 or tips.shape[0] < 3:
         raise ValueError(f"tips must have shape (n >= 3, 3), got {tips.shape}")
-    n = tips.shape[0]
     p1, p2, p3 = tips[0], tips[1], tips[2]
     dy = p1 - p2
-    ny = np.linalg.norm(dy)
-    a, b = p3 - p1, p2 - p1
-    cz = np.cross(a, b)
-    nz = np.linalg.norm(cz)
+    ny = float(np.sqrt(dy @ dy))
+    cz = cross(p3 - p1, p2 - p1)
+    nz = float(np.sqrt(cz @ cz))
     if ny < 1e-9 or nz < 1e-12:
         raise ValueError("tip points are coincident or collinear: the virtual frame is undefined")
     rho_y, rho_z = dy / ny, cz / nz
-    rho_x = np.cross(rho_y, rho_z)
-    rotation = np.column_stack([rho_x, rho_y, rho_z])
-    # Derivatives of the unit vectors w.r.t. the stacked tip points (d(v/|v|) = (I - ρρᵀ) dv / |v|).
-    m = 3 * n
-    d_dy = np.zeros((3, m))
-    d_dy[:, 0:3], d_dy[:, 3:6] = np.eye(3), -np.eye(3)
-    d_y = (np.eye(3) - np.outer(rho_y, rho_y)) @ d_dy / ny
-    d_cz = np.zeros((3, m))  # d(a × b) = da × b + a × db, a = p3 - p1, b = p2 - p1
-    sb, sa = skew(b), skew(a)
-    d_cz[:, 0:3] = sb - sa  # -(-sb) from da = -dp1, and -sa from db = -dp1
-    d_cz[:, 3:6] = sa
-    d_cz[:, 6:9] = -sb
-    d_z = (np.eye(3) - np.outer(rho_z, rho_z)) @ d_cz / nz
-    d_x = -skew(rho_z) @ d_y + skew(rho_y) @ d_z
-    d_columns = np.stack([d_x, d_y, d_z])
-    # ω = ½ Σ_l ρ_l × ρ̇_l for the columns of a rotation matrix.
-    omega_map = 0.5 * (skew(rho_x) @ d_x + skew(rho_y) @ d_y + skew(rho_z) @ d_z)
-    return VirtualFrame(tips, tips.mean(axis=0), rotation, euler_xyz(rotation), d_columns, omega_map)
+    rotation = np.column_stack([cross(rho_y, rho_z), rho_y, rho_z])
+    return VirtualFrame(tips, tips.mean(axis=0), rotation, euler_xyz(rotation), ny, cz, nz)
 
 
 def virtual_frame(tips: np.ndarray) -> np.ndarray:
