@@ -82,6 +82,9 @@ def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
         "ramp_duration": spec.ramp_time,
         "tolerance": list(spec.tolerance),
         "startup_mode": "OFF",  # the runner enters HOLD itself, while the simulator is paused
+        # Everything but the simulator runs on simulated time (ros2-conventions.md): the controller's
+        # stale-input watchdog must not fire while the runner holds the simulator paused.
+        "use_sim_time": True,
     }
     if spec.epsilon is not None:
         # The ε rule with the paper's simulation M̄, K1, K2 (the controller's custom_epsilon defaults).
@@ -208,7 +211,7 @@ class _Session:
     def __init__(self, domain: int, writer: TrialBagWriter) -> None:
         import rclpy  # noqa: PLC0415 - ROS only when a trial runs
         from rclpy.context import Context  # noqa: PLC0415
-        from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
         from std_srvs.srv import SetBool  # noqa: PLC0415
 
         from blindgrasp_msgs.srv import SetControllerMode, SetReference  # noqa: PLC0415
@@ -217,7 +220,10 @@ class _Session:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = BagRecorder(writer, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # EventsExecutor: a third of the per-message cost of SingleThreadedExecutor (toolchain.md), which
+        # matters at 6 topics x 333 Hz (or more: lockstep runs faster than real time when it can).
+        # It hangs without a timeout, so it is only ever spun with one.
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.SetBool, self.SetControllerMode, self.SetReference = SetBool, SetControllerMode, SetReference
         self.pause = self.node.create_client(SetBool, "pause")
