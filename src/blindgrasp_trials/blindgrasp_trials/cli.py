@@ -15,6 +15,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from blindgrasp_trials.suites import CONTROLLERS, GAIN_PROFILES, SUITES, TrialSpec, get_suite
 
 
@@ -76,6 +78,16 @@ def trial_parser() -> argparse.ArgumentParser:
         metavar="TOL",
         help="per-axis tolerance (default: the paper's rotation demo)",
     )
+    p.add_argument(
+        "--controller-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="extra controller parameter (YAML value), e.g. kd_scale=[1,1,1,0.1,0.1,0.1]; repeatable",
+    )
+    p.add_argument(
+        "--sim-param", action="append", default=[], metavar="NAME=VALUE", help="extra simulator parameter; repeatable"
+    )
     p.add_argument("--name", help="trial name (default: derived from the options)")
     p.add_argument("--out", type=Path, help="trial directory (default: trials/<time>-<name>)")
     p.add_argument("--domain", type=int, help="ROS_DOMAIN_ID to use (default: a free one is claimed)")
@@ -83,6 +95,16 @@ def trial_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--keep-after-drop", action="store_true", help="record the full duration even after a drop")
     return p
+
+
+def _assignments(items: Sequence[str], what: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"{what} must be NAME=VALUE, got {item!r}")
+        out[name] = yaml.safe_load(value)
+    return out
 
 
 def spec_from_args(args: argparse.Namespace) -> TrialSpec:
@@ -110,6 +132,8 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
         hold_time=args.hold_time,
         friction=args.friction,
         label=name,
+        controller_params=_assignments(args.controller_param, "--controller-param"),
+        sim_params=_assignments(args.sim_param, "--sim-param"),
         **kwargs,
     )
 

@@ -188,11 +188,23 @@ class RosProcess:
         return int(self.proc.returncode)
 
 
+def _ros_value(value: Any) -> Any:
+    """Rcl wants homogeneous arrays: a number list with any float becomes all floats."""
+    if isinstance(value, list | tuple):
+        items = [_ros_value(v) for v in value]
+        if any(isinstance(v, float) for v in items) and all(isinstance(v, int | float) for v in items):
+            return [float(v) for v in items]
+        return items
+    return value
+
+
 def _start(
     name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, env: dict[str, str], config: str
 ) -> RosProcess:
     params_path = out_dir / f"{name}_params.yaml"
-    params_path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=True))
+    params_path.write_text(
+        yaml.safe_dump({"/**": {"ros__parameters": {k: _ros_value(v) for k, v in params.items()}}}, sort_keys=True)
+    )
     cmd = [str(executable(package, exe)), "--ros-args"]
     defaults = _config_file(package, config)
     if defaults is not None:
