@@ -177,6 +177,14 @@ def summary_text(metrics: dict[str, Any]) -> str:
             f"  frame-object gap max: {1000 * max(gap[:3]):.1f} mm, {max(gap[3:]):.3f} rad"
             "  (the tips roll: the virtual frame is not the object)"
         )
+    rec = metrics.get("recording") or {}
+    if rec:
+        missing = sum(v["missing_estimate"] for v in rec.values())
+        lines.append(
+            f"  recorded: {rec.get('joint_states', {}).get('samples', 0)} joint states, "
+            f"{rec.get('controller_state', {}).get('samples', 0)} controller states, "
+            f"{missing} samples missing in gaps"
+        )
     lines.append(f"  verdict: {'reached and kept the tolerance' if metrics['success'] else 'NOT reached/kept'}")
     return "\n".join(lines)
 

@@ -244,8 +244,13 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
         tol = ctrl.tolerance[-1]
         if not np.all(tol > 0):
             raise ValueError("the recording carries no positive tolerances: pass them explicitly")
-    delta = goal - x0
+    # The commanded step: goal − x(0), x(0) the frame the controller took when it entered HOLD/TRACK
+    # (ControllerState.x_initial). It decides the overshoot direction per axis; the frame's small
+    # drift between x(0) and t0 must not count as a commanded motion.
+    x_initial = ctrl.x_initial[i0] if np.all(np.isfinite(ctrl.x_initial[i0])) else x0
+    delta = goal - x_initial
     delta[3:] = wrap_angle(delta[3:])
+    delta[np.abs(delta) < 1e-6] = 0.0
 
     t = ctrl.t[after] - t0
     err_vf = ctrl.x[after] - goal
@@ -255,6 +260,7 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
         "x_at_reference_time": [float(v) for v in x0],
         "goal": [float(v) for v in goal],
         "delta": [float(v) for v in delta],
+        "x_initial": [float(v) for v in x_initial],
         "tolerance": [float(v) for v in tol],
         "virtual_frame": tracking_metrics(t, err_vf, tol, delta, config.steady_window),
     }
@@ -313,8 +319,33 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
             result["torque"] = torque_metrics(data.joints.effort[sel], config.torque_limit, joints)
             result["torque"]["source"] = "joint_states.effort"
     result.setdefault("torque", None)
+    result["recording"] = recording_gaps(data)
     result["success"] = bool(result["virtual_frame"]["settling_time"] is not None and not result.get("dropped"))
     return result
+
+
+def recording_gaps(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, Any]:
+    """Per recorded series: samples and intervals longer than 1.5 control periods (lost samples)."""
+    out: dict[str, Any] = {}
+    series = {
+        "controller_state": data.controller.t if data.controller is not None else None,
+        "joint_states": data.joints.t if data.joints is not None else None,
+        "effort_commands": data.commands.t if data.commands is not None else None,
+        "object_state": data.object.t if data.object is not None else None,
+        "contact_state": data.contacts.t if data.contacts is not None else None,
+        "clock": data.clock,
+    }
+    for name, t in series.items():
+        if t is None or t.size < 2:
+            continue
+        dt = np.diff(t)
+        gaps = dt > 1.5 * period
+        out[name] = {
+            "samples": int(t.size),
+            "gaps": int(np.sum(gaps)),
+            "missing_estimate": int(np.sum(np.round(dt[gaps] / period) - 1)),
+        }
+    return out
 
 
 def _interp_rows(t_new: FloatArray, t: FloatArray, values: FloatArray) -> FloatArray:

@@ -242,3 +242,21 @@ def test_reference_time_is_found_without_metadata() -> None:
 def test_missing_controller_series_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="virtual-frame"):
         compute_metrics(TrialData())
+
+
+def test_lost_samples_are_counted() -> None:
+    from blindgrasp_trials.metrics import recording_gaps
+
+    data, _ = _synthetic_trial()
+    assert data.controller is not None
+    keep = np.ones(data.controller.t.size, dtype=bool)
+    keep[100:110] = False  # ten consecutive samples lost
+    keep[500] = False
+    c = data.controller
+    data.controller = ControllerSeries(
+        c.t[keep], c.x[keep], c.reference[keep], c.reference_goal[keep], c.tolerance[keep], c.saturated[keep],
+        c.mode[keep], c.x_initial[keep],
+    )  # fmt: skip
+    gaps = recording_gaps(data)
+    assert gaps["controller_state"] == {"samples": int(keep.sum()), "gaps": 2, "missing_estimate": 11}
+    assert gaps["object_state"]["gaps"] == 0
