@@ -234,3 +234,32 @@ def test_node_publishes_diagnostics_and_refuses_bad_parameters(ros_process, rclp
     assert "gain_profile" in result.reason
     ok = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.05)
     assert set_param("nominal_object_mass", ok).results[0].successful
+
+
+def test_node_runs_on_sim_time(ros_process, rclpy_node, spin):
+    """With use_sim_time the watchdog and its zero commands follow /clock, not the wall clock."""
+    from rosgraph_msgs.msg import Clock
+
+    proc = ros_process("blindgrasp_controller", "controller", params={**NODE_PARAMS, "use_sim_time": True})
+    hand = HandStandIn(rclpy_node)
+    clock_pub = rclpy_node.create_publisher(Clock, "/clock", 10)
+
+    def tick_clock() -> None:
+        msg = Clock()
+        seconds = hand.stamp_seconds(hand.tick)  # the clock follows the joint-state stamps, like the sim
+        msg.clock.sec, msg.clock.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
+        clock_pub.publish(msg)
+
+    rclpy_node.create_timer(0.005, tick_clock)
+    assert spin(rclpy_node, lambda: len(hand.commands()) > 20, timeout=30), proc.output()
+    hand.enabled = False  # joint states stop, the clock keeps running (paused hand, running sim clock)
+
+    def zero_in_sim_time() -> bool:
+        tail = hand.efforts[-1]
+        return not np.any(tail.effort) and 100.0 <= tail.header.stamp.sec + 1e-9 * tail.header.stamp.nanosec < 1e6
+
+    def advance() -> None:  # sim time keeps moving while no joint states are published
+        hand.tick += 1
+
+    rclpy_node.create_timer(0.005, advance)
+    assert spin(rclpy_node, zero_in_sim_time, timeout=15), proc.output()
