@@ -353,7 +353,7 @@ class AllegroDriver(Node):
                 "incomplete_sets",
                 "torque_frames_sent",
                 "zero_torque_cycles",
-                "late_sets",
+                "skipped_torque_sets",
                 "enobufs",
                 "send_errors",
                 "receive_errors",

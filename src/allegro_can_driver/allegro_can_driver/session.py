@@ -149,7 +149,7 @@ class SessionStats:
     incomplete_sets: int = 0
     torque_frames_sent: int = 0
     zero_torque_cycles: int = 0  # cycles sent as zero because the command was missing or stale
-    late_sets: int = 0  # sets read more than two periods after they arrived (host stall): no torque sent
+    skipped_torque_sets: int = 0  # sets read within half a period of the last torque burst (backlog): no torque
     enobufs: int = 0
     send_errors: int = 0  # all failed sends, ENOBUFS included
     receive_errors: int = 0
@@ -201,7 +201,8 @@ class HandSession:
         self._bus_idle = True
         self._applied = np.zeros(NUM_JOINTS)
         self._last_frame_stamp = 0.0
-        self._late_after = 2.0 * self.config.position_period_ms / 1000.0
+        self._min_burst_gap = 0.5 * self.config.position_period_ms / 1000.0
+        self._last_burst = -math.inf
         self.processing_times: deque[float] = deque(maxlen=4000)
         self._lock = threading.Lock()  # serialises sends from poll() and stop()
 
@@ -411,12 +412,13 @@ class HandSession:
         else:
             frames, effort = self._zero_frames, np.zeros(NUM_JOINTS)
             self.stats.zero_torque_cycles += 1
-        if wall - stamp > self._late_after:
-            # Catching up on a backlog after a host stall: a burst of torque frames for old sets would
-            # only flood the bus (ENOBUFS); the newest set gets the torque.
-            self.stats.late_sets += 1
-            effort = self._applied  # the hand keeps the torque it last received
+        if now - self._last_burst < self._min_burst_gap:
+            # Catching up on a backlog of sets after a host stall: one torque burst per half period at
+            # most, so the bus is not flooded (ENOBUFS); the hand keeps the torque it last received.
+            self.stats.skipped_torque_sets += 1
+            effort = self._applied
         else:
+            self._last_burst = now
             for torque in frames:
                 self._send(torque)
             self._applied = effort
@@ -442,7 +444,7 @@ class HandSession:
     def _watchdogs(self, now: float) -> None:
         # A host stall leaves frames queued in the socket: that is not a lost hand. Only judge the
         # position watchdog once caught up (bus idle, or the last frame read is recent).
-        caught_up = self._bus_idle or time.time() - self._last_frame_stamp < self._late_after
+        caught_up = self._bus_idle or time.time() - self._last_frame_stamp < self.config.position_timeout / 2
         if self.state is SessionState.STREAMING:
             if caught_up and now - self._last_set_time > self.config.position_timeout:
                 self.stats.position_losses += 1

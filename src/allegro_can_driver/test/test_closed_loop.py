@@ -63,7 +63,11 @@ def test_controller_closes_the_loop_through_the_driver(ros_process, rclpy_node, 
     def logs():
         return f"driver:\n{driver.output()}\ncontroller:\n{controller.output()}"
 
-    assert spin(rclpy_node, lambda: len(commands) >= 600, timeout=60), logs()
+    # Both subscriptions of this probe must be matched (discovery takes a moment per pair of processes).
+    assert spin(rclpy_node, lambda: len(states) >= 100 and len(commands) >= 100, timeout=60), logs()
+    states.clear()
+    commands.clear()
+    assert spin(rclpy_node, lambda: len(states) >= 600 and len(commands) >= 600, timeout=60), logs()
 
     # The controller is clocked by the driver: its commands carry the stamps of the driver's joint states.
     state_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec): i for i, m in enumerate(states)}

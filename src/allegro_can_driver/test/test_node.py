@@ -108,11 +108,15 @@ def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, 
     assert not any(np.allclose(s.effort[:12], 0.3) for s in probe.states)
     assert spin_commanding(probe, spin, echoed, 5, efforts[order], names=names), proc.output()
     assert echoed()
+
+    def temperatures_in():
+        return bool(probe.diagnostics) and probe.diagnostics[-1]["joint_temperatures_c"].startswith("32,")
+
+    assert spin_commanding(probe, spin, temperatures_in, 10, efforts[order], names=names), probe.diagnostics[-1]
     diag = probe.diagnostics[-1]
     assert diag["session_state"] == "streaming"
     assert diag["serial"] == "EMU00001"
     assert float(diag["position_set_rate_hz"]) > 0
-    assert diag["joint_temperatures_c"].split(",")[0] == "32"
     assert "last_command_reject" in diag
 
     # Commands stop: after command_timeout the driver sends and echoes zero.
