@@ -17,6 +17,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -31,6 +32,8 @@ from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, PhysicsSettings, World, get_scenario
 
 MODES = ("lockstep", "paced")
+SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
+SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timers
 TICK = CONTROL_PERIOD_NS * 1e-9
 PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -92,7 +95,7 @@ class SimNode(Node):
         # wait for the tick's command anywhere, also inside the step service's callback.
         self._cmd_node = Node(f"{self.get_name()}_commands", namespace=self.get_namespace(), context=self.context)
         self._cmd_node.create_subscription(JointState, "effort_commands", self._on_command, COMMAND_QOS)
-        self._cmd_executor = SingleThreadedExecutor(context=self.context)
+        self._cmd_executor = EventsExecutor(context=self.context)
         self._cmd_executor.add_node(self._cmd_node)
         self._executor: SingleThreadedExecutor | None = None
         self.create_service(ResetScenario, "reset_scenario", self._on_reset)
@@ -359,8 +362,8 @@ class SimNode(Node):
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return False
-            # Short slices when services must be served too; the command wakes the wait at once.
-            self._cmd_executor.spin_once(timeout_sec=min(remaining, 0.002) if serve else remaining)
+            # Slices when services must be served too; the command itself wakes the wait at once.
+            self._cmd_executor.spin_once(timeout_sec=min(remaining, SERVE_SLICE) if serve else remaining)
             if serve and self._executor is not None:
                 self._executor.spin_once(timeout_sec=0.0)
         return False
@@ -392,7 +395,8 @@ class SimNode(Node):
                 self._next_wall = time.monotonic()
                 continue
             self.tick()
-            executor.spin_once(timeout_sec=0.0)
+            if self.world.tick % SERVE_EVERY == 0:
+                executor.spin_once(timeout_sec=0.0)  # services, timers: every few ticks is enough
 
     def destroy_node(self) -> None:
         """Close the physics client and the command node with the node."""

@@ -30,6 +30,9 @@ from blindgrasp_sim.physics.urdf import hand_urdf
 CONTROL_PERIOD_NS = 3_000_000  # one 333 Hz control tick
 MAX_IK_RESIDUAL = 5e-4  # m a formed grasp's tip centre may miss its target
 MIN_LIMIT_MARGIN = 0.02  # rad inside the joint limits that a grasp posture should keep
+# Formed grasps by (object, grasp spec, tip radius, clearance): planning takes seconds, and a plan
+# depends on nothing else (not on gravity, friction or time step), so worlds share them.
+_PLANS: dict[tuple[object, ...], GraspPlan] = {}
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,6 @@ class World:
         self.dropped = False
         self.drop_time = -1.0
         self._contacts: list[ContactInfo] = [ContactInfo(f) for f in FINGERS]
-        self._plans: dict[tuple[object, ...], GraspPlan] = {}
         self._object_spec: ObjectSpec | None = None
         self._build(None)
 
@@ -207,9 +209,9 @@ class World:
         the one with the virtual frame farthest from the Euler singularity (smallest |β|) wins,
         preferring postures at least MIN_LIMIT_MARGIN inside the joint limits. Plans are cached.
         """
-        key = (scenario.object, scenario.grasp, self.settings.tip_radius)
-        if key in self._plans:
-            return self._plans[key]
+        key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
+        if key in _PLANS:
+            return _PLANS[key]
         feasible: list[tuple[bool, float, GraspPlan]] = []
         failures = []
         for tilt in scenario.grasp.tilts:
@@ -227,7 +229,7 @@ class World:
         if not feasible:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
         best = min(feasible, key=lambda item: (item[0], item[1]))[2]
-        self._plans[key] = best
+        _PLANS[key] = best
         return best
 
     def _place(self, scenario: Scenario, plan: GraspPlan) -> None:

@@ -1,0 +1,176 @@
+"""``./blindgrasp bench sim``: lockstep real-time factor with the hand and the paper's prism.
+
+Two figures:
+1. world: the physics world stepped as the lockstep node steps it (3 x 1 ms physics steps per tick,
+   contact and drop evaluation every tick) with a controller computation per tick in the same
+   process: the stack's proposed law (blindgrasp_controller) when it is installed, else a joint
+   PD with gravity compensation. No ROS.
+2. nodes: the simulator node in its own process, lockstep, and an answering node here that
+   computes the same per-tick command from each joint state and publishes it with the state's
+   stamp: the real two-process loop over DDS (localhost discovery).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from blindgrasp_sim.physics import World, get_scenario
+
+TICK = 0.003
+
+
+def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray, np.ndarray], np.ndarray]]]:
+    """(description, make) where make() returns a per-tick command function (t, q, q̇) -> effort."""
+    try:
+        from blindgrasp_controller.law import Mode, make_controller  # noqa: PLC0415 - optional package
+    except ImportError:
+        make_controller = None
+    if make_controller is not None:
+
+        def make_law() -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+            law = make_controller("proposed")
+            started = [False]
+
+            def command(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+                effort, _ = law.step(t, q, qd)
+                if not started[0]:
+                    started[0] = law.set_mode(int(Mode.HOLD))[0]
+                return effort
+
+            return command
+
+        return "the proposed law of blindgrasp_controller (HOLD)", make_law
+
+    def make_pd() -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        from blindgrasp_sim.physics.kinematics import fingertip_positions  # noqa: PLC0415
+
+        target: list[np.ndarray] = []
+
+        def command(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            del t
+            if not target:
+                target.append(q.copy())
+            fingertip_positions(q)  # the controller's kinematics, as the real law would
+            return 2.0 * (target[0] - q) - 0.002 * qd
+
+        return command
+
+    return "a joint PD (blindgrasp_controller not installed)", make_pd
+
+
+def bench_world(duration: float, scenario_name: str) -> tuple[float, str]:
+    """Real-time factor of the in-process lockstep loop and a short outcome."""
+    description, make = controller_factory()
+    command = make()
+    with World() as world:
+        world.reset(get_scenario(scenario_name))
+        ticks = round(duration / TICK)
+        start = time.perf_counter()
+        for _ in range(ticks):
+            q, qd, _ = world.joint_state()
+            world.step(command(world.time, q, qd))
+            world.object_state()  # what the node publishes every tick
+        elapsed = time.perf_counter() - start
+        state = world.object_state()
+    outcome = f"dropped at {state.drop_time:.3f} s" if state.dropped else f"held, {state.contacts} contacts"
+    return duration / elapsed, f"{description}; object {outcome}"
+
+
+def bench_nodes(duration: float, scenario_name: str) -> tuple[float, str]:
+    """Real-time factor of the sim node (separate process) answered by a node here."""
+    import rclpy  # noqa: PLC0415 - only this figure needs ROS
+    from rclpy.context import Context  # noqa: PLC0415
+    from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+    from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: PLC0415
+    from sensor_msgs.msg import JointState  # noqa: PLC0415
+
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    domain = int(env.get("ROS_DOMAIN_ID", "0")) or random.randint(1, 100)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+    description, make = controller_factory()
+    command = make()
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "blindgrasp_sim.node", "--ros-args", "-p", f"scenario:={scenario_name}"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("blindgrasp_sim_bench", context=context)
+    stamps: list[tuple[float, float]] = []  # (wall, sim)
+    pub = node.create_publisher(JointState, "effort_commands", 10)
+
+    def on_state(msg: JointState) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        stamps.append((time.perf_counter(), t))
+        out = JointState()
+        out.header.stamp = msg.header.stamp
+        out.name = list(msg.name)
+        out.effort = command(t, np.asarray(msg.position), np.asarray(msg.velocity)).tolist()
+        pub.publish(out)
+
+    node.create_subscription(
+        JointState, "joint_states", on_state, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(stamps) < 50 and time.monotonic() < deadline and sim.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+        if len(stamps) < 50:
+            raise RuntimeError("the simulator node did not start streaming")
+        first = len(stamps)
+        while stamps[-1][1] - stamps[first - 1][1] < duration and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        (w0, s0), (w1, s1) = stamps[first - 1], stamps[-1]
+        return (s1 - s0) / (w1 - w0), f"{description}; {len(stamps) - first} ticks, domain {domain}"
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        sim.send_signal(2)
+        try:
+            sim.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            sim.kill()
+            sim.wait()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the lockstep real-time factors."""
+    parser = argparse.ArgumentParser(
+        prog="bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds per figure")
+    parser.add_argument("--scenario", default="paper-prism")
+    parser.add_argument("--only", choices=("world", "nodes"), help="print one figure only")
+    args = parser.parse_args(argv)
+    if args.only in (None, "world"):
+        rtf, note = bench_world(args.duration, args.scenario)
+        print(
+            f"lockstep, world + controller in one process, {args.scenario}, {args.duration:.1f} s: real-time factor {rtf:.2f}"
+        )
+        print(f"  ({note})")
+    if args.only in (None, "nodes"):
+        rtf, note = bench_nodes(args.duration, args.scenario)
+        print(
+            f"lockstep, sim node + answering node (two processes), {args.scenario}, {args.duration:.1f} s: real-time factor {rtf:.2f}"
+        )
+        print(f"  ({note})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

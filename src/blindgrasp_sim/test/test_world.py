@@ -1,0 +1,193 @@
+"""The physics world per scenario: grasp formation, a 2 s hold under a joint PD, drop on opening."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
+from blindgrasp_sim.physics import SCENARIOS, PhysicsSettings, World, get_scenario
+from blindgrasp_sim.physics.grasp import GRASP_FINGERS, grasp_frame
+from blindgrasp_sim.physics.kinematics import fingertip_positions, solve_fingertip_ik
+from blindgrasp_sim.physics.objects import signed_distance
+
+KP, KD = 2.0, 0.002  # N·m/rad, N·m·s/rad: stable at 3 ms with these link inertias
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World()
+    yield w
+    w.close()
+
+
+def pd(world, target):
+    q, qd, _ = world.joint_state()
+    return KP * (target - q) - KD * qd + world.gravity_torques(q)
+
+
+def open_posture(plan):
+    """Each grasp finger's tip moved 3 cm away from the object along its contact normal."""
+    q_open = plan.q_contact.copy()
+    tips = fingertip_positions(plan.q_contact)
+    for i, finger in enumerate(GRASP_FINGERS):
+        idx = list(FINGER_JOINTS[finger])
+        target = tips[FINGERS.index(finger)] + 0.03 * plan.contact_normals[i]
+        q_open[idx], _ = solve_fingertip_ik(finger, target, plan.q_contact[idx])
+    return q_open
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_grasp_is_formed_from_object_and_hand(world, name):
+    scenario = get_scenario(name)
+    plan = world.reset(scenario)
+    obj = scenario.object
+    tips = fingertip_positions(plan.q_contact)[[FINGERS.index(f) for f in GRASP_FINGERS]]
+    local = (tips - plan.object_position) @ plan.object_rotation
+    # Tip-sphere centres one tip radius off the surface: the tips touch the object.
+    np.testing.assert_allclose(signed_distance(obj, local), world.settings.tip_radius, atol=5e-4)
+    # Thumb opposes the finger pair along the grasp axis u.
+    u = grasp_frame(plan.tilt)[:, 0]
+    assert (tips[2] - tips[:2].mean(axis=0)) @ u > 0
+    assert world.link_clearance() >= world.settings.link_clearance
+    assert abs(world.virtual_frame_beta()) < 1.2  # away from the XYZ Euler singularity at ±π/2
+    state = world.object_state()
+    assert state.held
+    assert not state.dropped
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_grasp_holds_2s_under_joint_pd_then_drops_when_fingers_open(world, name):
+    scenario = get_scenario(name)
+    plan = world.reset(scenario)
+    release_ticks = round(scenario.hold_time / 0.003)
+    for _ in range(release_ticks):
+        world.step(pd(world, plan.q_squeeze))
+    assert world.object_state().held is False or world.time >= scenario.hold_time - 1e-9
+    start = world.object_state().position
+    min_contacts = 3
+    for _ in range(round(2.0 / 0.003)):
+        world.step(pd(world, plan.q_squeeze))
+        min_contacts = min(min_contacts, world.object_state().contacts)
+    state = world.object_state()
+    assert not state.held
+    assert not state.dropped, f"dropped at {state.drop_time:.3f} s"
+    assert min_contacts >= 2
+    assert state.contacts == 3
+    assert np.linalg.norm(state.position - start) < 0.015
+    assert all(c.normal_force > 0 for c in world.contacts() if c.finger != "ring")
+
+    q_open = open_posture(plan)
+    t_open = world.time
+    for _ in range(round(1.0 / 0.003)):
+        world.step(pd(world, q_open))
+        if world.object_state().dropped:
+            break
+    state = world.object_state()
+    assert state.dropped
+    assert t_open <= state.drop_time < t_open + 1.0
+
+
+def test_object_falls_without_the_hold_and_without_effort(world):
+    scenario = get_scenario("cube").with_overrides(hold_time=0.0)
+    world.reset(scenario)
+    assert not world.object_state().held
+    for _ in range(200):
+        world.step(np.zeros(NUM_JOINTS))
+    assert world.object_state().dropped
+
+
+def test_hold_keeps_the_object_fixed_until_hold_time(world):
+    scenario = get_scenario("sphere").with_overrides(hold_time=0.3)
+    plan = world.reset(scenario)
+    for _ in range(99):
+        world.step(np.zeros(NUM_JOINTS))
+    state = world.object_state()
+    assert state.held
+    np.testing.assert_allclose(state.position, plan.object_position, atol=1e-4)
+    world.step(np.zeros(NUM_JOINTS))
+    assert not world.object_state().held  # released at 0.300 s
+
+
+def test_external_wrench_pushes_the_object_for_its_duration(world):
+    scenario = get_scenario("sphere").with_overrides(hold_time=0.0)
+    world.reset(scenario)
+    with pytest.raises(ValueError, match="finite"):
+        world.apply_wrench(np.array([np.nan, 0, 0]), np.zeros(3), 0.1)
+    with pytest.raises(ValueError, match="duration"):
+        world.apply_wrench(np.zeros(3), np.zeros(3), 0.0)
+    moved = []
+    for force in (0.0, 5.0):
+        plan = world.reset(scenario)
+        start = world.object_state().position
+        if force:
+            world.apply_wrench(np.array([0.0, force, 0.0]), np.zeros(3), 0.03)
+        for _ in range(20):
+            world.step(pd(world, plan.q_squeeze))
+        moved.append(world.object_state().position[1] - start[1])
+    assert moved[1] - moved[0] > 2e-3
+
+
+def test_torque_limit_and_bad_effort(world):
+    world.reset(get_scenario("sphere"))
+    effort = np.zeros(NUM_JOINTS)
+    effort[1] = 3.0
+    effort[2] = -3.0
+    world.step(effort)
+    _, _, applied = world.joint_state()
+    assert applied[1] == pytest.approx(0.65)
+    assert applied[2] == pytest.approx(-0.65)
+    before = world.tick
+    for bad in (np.full(NUM_JOINTS, np.nan), np.zeros(15)):
+        with pytest.raises(ValueError):  # noqa: PT011
+            world.step(bad)
+    assert world.tick == before
+
+
+def test_coulomb_friction_sticks_small_torques():
+    with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0), coulomb_friction=0.02)) as w:
+        w.reset(get_scenario("sphere").with_overrides(hold_time=10.0))
+        q0 = w.joint_state()[0]
+        small = np.zeros(NUM_JOINTS)
+        small[9] = 0.01  # ring proximal: free of the object; below the 0.02 N·m friction
+        for _ in range(30):
+            w.step(small)
+        assert abs(w.joint_state()[0][9] - q0[9]) < 1e-3
+        large = np.zeros(NUM_JOINTS)
+        large[9] = 0.1
+        for _ in range(30):
+            w.step(large)
+        assert w.joint_state()[0][9] - q0[9] > 1e-2
+
+
+def test_gravity_is_configurable():
+    with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0))) as w:
+        w.reset(get_scenario("cube").with_overrides(hold_time=0.0))
+        start = w.object_state().position
+        for _ in range(100):
+            w.step(np.zeros(NUM_JOINTS))
+        assert not w.object_state().dropped
+        assert np.linalg.norm(w.object_state().position - start) < 0.01
+
+
+def test_settings_are_validated():
+    for bad in (
+        {"physics_step": 0.002, "substeps": 1},
+        {"physics_step": 0.001, "substeps": 2},
+        {"gravity": (0.0, float("nan"), -9.81)},
+        {"torque_limit": 0.0},
+        {"coulomb_friction": -0.1},
+    ):
+        with pytest.raises(ValueError):  # noqa: PT011
+            PhysicsSettings(**bad)
+
+
+def test_scenario_overrides_are_validated():
+    sphere = get_scenario("sphere")
+    assert sphere.with_overrides(mass=0.09).object.mass == 0.09
+    with pytest.raises(ValueError, match="unknown scenario"):
+        get_scenario("teapot")
+    with pytest.raises(ValueError, match="hold_time"):
+        sphere.with_overrides(hold_time=float("nan"))
+    with pytest.raises(ValueError, match="positive"):
+        sphere.with_overrides(mass=-1.0)
