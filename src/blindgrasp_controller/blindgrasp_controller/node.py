@@ -333,15 +333,22 @@ def _make_executor(kind: str) -> Any:
     return SingleThreadedExecutor()
 
 
-def _sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop checks it, so no callback is ever interrupted mid-way."""
+
+    stop = False
+
+    @classmethod
+    def handler(cls, signum: int, frame: object) -> None:
+        cls.stop = True
 
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run blindgrasp_controller controller``."""
-    # Own SIGINT handling, so that a final zero command goes out before the context shuts down.
+    # Own SIGINT/SIGTERM handling, so that a final zero command goes out before the context shuts down.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _sigterm)
+    signal.signal(signal.SIGINT, _StopFlag.handler)
+    signal.signal(signal.SIGTERM, _StopFlag.handler)
     node: ControllerNode | None = None
     try:
         node = ControllerNode()
@@ -349,7 +356,7 @@ def main(args: list[str] | None = None) -> None:
         executor.add_node(node)
         gc.collect()
         gc.freeze()  # start-up objects out of the collector's way: fewer pauses at 333 Hz
-        while rclpy.ok():
+        while rclpy.ok() and not _StopFlag.stop:
             executor.spin_once(timeout_sec=0.1)  # EventsExecutor needs a timeout (it hangs without)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
