@@ -159,15 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.only in (None, "world"):
         rtf, note = bench_world(args.duration, args.scenario)
-        print(
-            f"lockstep, world + controller in one process, {args.scenario}, {args.duration:.1f} s: real-time factor {rtf:.2f}"
-        )
+        print(f"lockstep, world + controller in one process, {args.scenario}: real-time factor {rtf:.2f}")
         print(f"  ({note})")
     if args.only in (None, "nodes"):
         rtf, note = bench_nodes(args.duration, args.scenario)
-        print(
-            f"lockstep, sim node + answering node (two processes), {args.scenario}, {args.duration:.1f} s: real-time factor {rtf:.2f}"
-        )
+        print(f"lockstep, sim node + answering node (two processes), {args.scenario}: real-time factor {rtf:.2f}")
         print(f"  ({note})")
     return 0
 
