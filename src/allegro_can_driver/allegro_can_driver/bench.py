@@ -115,6 +115,7 @@ def run(cycles: int) -> dict[str, float]:
         "hand_period_p99_ms": _pct(periods, 99) * 1e3,
         "incomplete_sets": float(session.stats.incomplete_sets),
         "torque_frames_sent": float(session.stats.torque_frames_sent),
+        "skipped_torque_sets": float(session.stats.skipped_torque_sets),
     }
 
 
@@ -146,7 +147,10 @@ def main(argv: list[str] | None = None) -> None:
         f"  bus latency          p50 {f['latency_p50_ms']:.3f} ms  p99 {f['latency_p99_ms']:.3f} ms"
         f"  (last position frame -> 4th torque frame; {f['latency_over_3ms']:.0f} over 3 ms)"
     )
-    print(f"  incomplete sets {f['incomplete_sets']:.0f}, torque frames sent {f['torque_frames_sent']:.0f}")
+    print(
+        f"  incomplete sets {f['incomplete_sets']:.0f}, torque frames sent {f['torque_frames_sent']:.0f}, "
+        f"sets without a torque burst (backlog after a stall) {f['skipped_torque_sets']:.0f}"
+    )
 
 
 if __name__ == "__main__":
