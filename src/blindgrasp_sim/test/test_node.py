@@ -148,3 +148,70 @@ def test_pause_step_reset_and_wrench_services(ros_process, rclpy_node, spin):
     last = objects[-1]
     assert last.drop_time > 0.030  # the clock continued across the reset
     assert not last.held
+
+
+def test_command_timeout_gives_zero_effort(ros_process, rclpy_node, spin):
+    """The last good command is held for command_timeout of simulated time, then zero."""
+    ros_process(
+        "blindgrasp_sim",
+        "sim",
+        params={"scenario": "sphere", "lockstep_timeout": 0.01, "command_timeout": 0.03},
+    )
+    answerer = Answerer(rclpy_node, effort=np.full(16, 0.01))
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 20, timeout=60)
+    assert answerer.states[-1].effort[0] == pytest.approx(0.01)
+    answerer.answer = False
+    silent_from = stamp_ns(answerer.states[-1])
+    assert spin(rclpy_node, lambda: stamp_ns(answerer.states[-1]) > silent_from + 60_000_000, timeout=30)
+    by_stamp = {stamp_ns(m): m for m in answerer.states}
+    held = [m for s, m in by_stamp.items() if silent_from < s <= silent_from + 27_000_000]
+    zero = [m for s, m in by_stamp.items() if s > silent_from + 40_000_000]
+    assert held
+    assert zero
+    assert all(m.effort[0] == pytest.approx(0.01) for m in held)
+    assert all(not any(m.effort) for m in zero)
+
+
+def test_paced_mode_runs_without_answers_and_publishes_diagnostics(ros_process, rclpy_node, spin):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ros_process("blindgrasp_sim", "sim", params={"mode": "paced", "scenario": "cube", "diagnostics_period": 0.2})
+    answerer = Answerer(rclpy_node)
+    answerer.answer = False  # paced mode runs on wall time whether or not anyone answers
+    diagnostics: list = []
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 100 and len(diagnostics) >= 2, timeout=60)
+    stamps = np.array([stamp_ns(m) for m in answerer.states])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.all(np.diff(stamps) % 3_000_000 == 0)
+    status = diagnostics[-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["mode"] == "paced"
+    assert values["scenario"] == "cube"
+    assert float(values["sim_time"]) > 0.0
+
+
+def test_bad_parameters_are_refused(ros_process, rclpy_node, spin):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    bad = ros_process("blindgrasp_sim", "sim", params={"mode": "turbo"})
+    assert bad.proc.wait(timeout=60) != 0
+    assert "mode must be one of" in bad.output()
+
+    ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 0.01})
+    client = rclpy_node.create_client(SetParameters, "blindgrasp_sim/set_parameters")
+
+    def set_param(name, value):
+        kind = ParameterType.PARAMETER_DOUBLE if isinstance(value, float) else ParameterType.PARAMETER_STRING
+        pv = ParameterValue(type=kind)
+        if isinstance(value, float):
+            pv.double_value = value
+        else:
+            pv.string_value = value
+        return call(rclpy_node, spin, client, SetParameters.Request(parameters=[Parameter(name=name, value=pv)]))
+
+    assert not set_param("torque_limit", 5.0).results[0].successful  # start-up only
+    assert not set_param("lockstep_timeout", -1.0).results[0].successful
+    assert not set_param("mode", "turbo").results[0].successful
+    assert set_param("mode", "paced").results[0].successful
