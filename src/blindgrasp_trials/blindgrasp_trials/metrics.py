@@ -45,6 +45,7 @@ class MetricsConfig:
     tolerance: tuple[float, ...] | None = None  # per axis (6,) [m, rad]
     torque_limit: float = 0.65  # [N m]
     steady_window: float = 1.0  # [s], the "last 1 s" of the steady-state error
+    duration: float | None = None  # judge [t0, t0 + duration]; None: the trial's, else all samples
 
     def __post_init__(self) -> None:
         for name in ("goal", "delta", "tolerance"):
@@ -227,6 +228,13 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
     if ctrl is None or ctrl.t.size == 0:
         raise ValueError("no virtual-frame series: record controller_state or recompute it from joint_states")
     t0 = _reference_time(data, config)
+    duration = config.duration
+    if duration is None:
+        duration = (data.metadata.get("spec") or {}).get("duration")
+    t_end = float("inf") if duration is None else t0 + float(duration) + 1e-9
+    data = _window(data, t_end)
+    ctrl = data.controller
+    assert ctrl is not None
     after = ctrl.t >= t0
     if not np.any(after):
         raise ValueError(f"no controller samples after the reference time t0 = {t0:.3f} s")
@@ -346,6 +354,33 @@ def recording_gaps(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, An
             "missing_estimate": int(np.sum(np.round(dt[gaps] / period) - 1)),
         }
     return out
+
+
+def _window(data: TrialData, t_end: float) -> TrialData:
+    """The recording up to t_end (the simulator runs a few ticks past the trial's end)."""
+    if not math.isfinite(t_end):
+        return data
+
+    def cut(series: Any) -> Any:
+        if series is None:
+            return None
+        keep = series.t <= t_end
+        values = {}
+        for name, value in vars(series).items():
+            is_row = isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == keep.size
+            values[name] = value[keep] if is_row else value
+        return type(series)(**values)
+
+    return TrialData(
+        controller=cut(data.controller),
+        joints=cut(data.joints),
+        commands=cut(data.commands),
+        object=cut(data.object),
+        contacts=cut(data.contacts),
+        clock=None if data.clock is None else data.clock[data.clock <= t_end],
+        metadata=data.metadata,
+        message_counts=data.message_counts,
+    )
 
 
 def _interp_rows(t_new: FloatArray, t: FloatArray, values: FloatArray) -> FloatArray:

@@ -39,6 +39,7 @@ class BagRecorder(Node):
         self.sim_time: float | None = None
         self.object_held: bool | None = None
         self.object_dropped = False
+        self.object_stamp = -1.0  # header stamp of the newest object_state [s]
         self.last_controller_stamp: float | None = None
         self._subs = []
         for topic, msgtype in TOPICS.items():
@@ -63,6 +64,7 @@ class BagRecorder(Node):
                 msg = deserialize_message(data, ObjectState)
                 self.object_held = bool(msg.held)
                 self.object_dropped = bool(msg.dropped)
+                self.object_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
             return on_object
 
@@ -70,6 +72,10 @@ class BagRecorder(Node):
             write(topic, time.time_ns(), data)
 
         return on_message
+
+    def caught_up(self, sim_time: float) -> bool:
+        """Whether /clock and object_state of the tick at sim_time [s] have arrived."""
+        return self.sim_time is not None and self.sim_time >= sim_time - 1e-9 and self.object_stamp >= sim_time - 1e-9
 
     def publisher_count(self, topic: str) -> int:
         """Publishers currently matched on a recorded topic (for start-up checks)."""

@@ -226,7 +226,7 @@ class _Session:
         from rclpy.experimental import EventsExecutor  # noqa: PLC0415
         from std_srvs.srv import SetBool  # noqa: PLC0415
 
-        from blindgrasp_msgs.srv import SetControllerMode, SetReference  # noqa: PLC0415
+        from blindgrasp_msgs.srv import SetControllerMode, SetReference, StepSimulation  # noqa: PLC0415
         from blindgrasp_trials.recorder import BagRecorder  # noqa: PLC0415
 
         self.context = Context()
@@ -238,6 +238,8 @@ class _Session:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.SetBool, self.SetControllerMode, self.SetReference = SetBool, SetControllerMode, SetReference
+        self.StepSimulation = StepSimulation
+        self.step = self.node.create_client(StepSimulation, "step")
         self.pause = self.node.create_client(SetBool, "pause")
         self.set_mode = self.node.create_client(SetControllerMode, "set_mode")
         self.set_reference = self.node.create_client(SetReference, "set_reference")
@@ -363,6 +365,7 @@ def _record(
                 S.pause.service_is_ready()
                 and S.set_mode.service_is_ready()
                 and S.set_reference.service_is_ready()
+                and S.step.service_is_ready()
                 and all(recorder.count_publishers(t) > 0 for t in ("joint_states", "controller_state", "object_state"))
             ),
             startup_timeout,
@@ -376,8 +379,10 @@ def _record(
         hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", check)
         if not hold.success:
             raise TrialError(f"the controller refused HOLD: {hold.message}")
-        S.call(S.pause, S.SetBool.Request(data=False), "run the start-up hold", check)
-        # Start-up: the simulator holds the object while the controller establishes the squeeze.
+        # Start-up: the simulator holds the object while the controller establishes the squeeze. It
+        # is stepped tick by tick (the step service, lockstep with the controller) until it lets
+        # the object go, so the reference is commanded exactly one tick after the release whatever
+        # the machine load (running it and pausing on the release would land some ticks later).
         last_change = [time.monotonic(), recorder.sim_time]
 
         def stalled() -> None:
@@ -387,11 +392,19 @@ def _record(
             elif time.monotonic() - last_change[0] > stall_timeout:
                 raise TrialError(f"simulated time stood still for {stall_timeout:.0f} s at {recorder.sim_time}")
 
-        if not S.spin_until(lambda: recorder.object_held is False, startup_timeout + 60.0, stalled):
-            raise TrialError("the simulator never released the object (ObjectState.held stayed true)")
+        step_request = S.StepSimulation.Request(ticks=1)
+        deadline = time.monotonic() + startup_timeout + 120.0
+        while True:
+            stepped = S.call(S.step, step_request, "step through the start-up hold", check)
+            if not stepped.success:
+                raise TrialError(f"the simulator refused to step: {stepped.message}")
+            # Wait until this tick's messages are in (the recorder tracks /clock and object_state).
+            S.spin_until(lambda t=float(stepped.sim_time): recorder.caught_up(t), 10.0, check)
+            if recorder.object_held is False:
+                break
+            if time.monotonic() > deadline:
+                raise TrialError("the simulator never released the object (ObjectState.held stayed true)")
         released = recorder.sim_time
-        S.call(S.pause, S.SetBool.Request(data=True), "pause for the reference command", check)
-        S.spin_until(lambda: False, 0.1, check)  # the last ticks before the pause reach the recorder
         t0 = recorder.sim_time
         request = S.SetReference.Request(frame=0, duration=float(spec.ramp_time))
         request.translation = [float(v) for v in spec.reference[:3]]

@@ -237,6 +237,9 @@ def test_reference_time_is_found_without_metadata() -> None:
     override = compute_metrics(data, MetricsConfig(reference_time=12.0, tolerance=(0.01,) * 6))
     assert override["reference_time"] == 12.0
     assert override["tolerance"] == [0.01] * 6
+    # The judgement window ends at t0 + duration (the simulator runs a few ticks past the end).
+    windowed = compute_metrics(data, MetricsConfig(duration=2.0))
+    assert windowed["virtual_frame"]["duration"] == pytest.approx(2.0, abs=0.004)
 
 
 def test_missing_controller_series_is_a_clear_error() -> None:
