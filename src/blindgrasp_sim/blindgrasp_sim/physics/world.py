@@ -52,6 +52,8 @@ class PhysicsSettings:
     drop_min_contacts: int = 2  # fewer fingertips on the object than this ...
     drop_contact_time: float = 0.1  # ... for this long [s] is a drop
     link_clearance: float = 0.001  # m a formed grasp keeps between non-tip links and the object
+    release_time: float = 0.1  # s at the end of the hold over which the hold's force limit ramps to 0
+    release_force: float = 20.0  # N, the hold's force limit when the ramp starts
 
     def __post_init__(self) -> None:
         numbers = [self.physics_step, *self.gravity, self.viscous_friction, self.coulomb_friction, self.torque_limit]
@@ -63,6 +65,8 @@ class PhysicsSettings:
             raise ValueError("substeps x physics_step must equal the 3 ms control tick")
         if self.viscous_friction < 0 or self.coulomb_friction < 0 or self.torque_limit <= 0:
             raise ValueError("friction must be >= 0 and torque_limit > 0")
+        if not (math.isfinite(self.release_time) and self.release_time >= 0 and self.release_force > 0):
+            raise ValueError("release_time must be >= 0 and release_force > 0")
 
 
 @dataclass
@@ -270,6 +274,17 @@ class World:
         self._update_contacts()
         return plan
 
+    def _ramp_hold(self) -> None:
+        # A soft hand-over: in the last release_time of the hold the constraint's force limit falls
+        # linearly to zero, so the squeeze takes the object over without a jump at release.
+        assert self.scenario is not None
+        remaining = self.scenario.hold_time - self.time
+        if remaining <= 1e-12:
+            self._release()
+        elif remaining < self.settings.release_time:
+            force = self.settings.release_force * remaining / self.settings.release_time
+            p.changeConstraint(self._constraint, maxForce=force, physicsClientId=self.client)
+
     def _release(self) -> None:
         if self._constraint is not None:
             p.removeConstraint(self._constraint, physicsClientId=self.client)
@@ -327,8 +342,8 @@ class World:
         self.tick += 1
         if self._wrench is not None and self.time >= self._wrench_until - 1e-12:
             self._wrench = None
-        if self._constraint is not None and self.scenario is not None and self.time >= self.scenario.hold_time - 1e-12:
-            self._release()
+        if self._constraint is not None and self.scenario is not None:
+            self._ramp_hold()
         self._update_contacts()
         self._update_drop()
 
