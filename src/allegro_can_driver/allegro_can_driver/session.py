@@ -149,7 +149,7 @@ class SessionStats:
     incomplete_sets: int = 0
     torque_frames_sent: int = 0
     zero_torque_cycles: int = 0  # cycles sent as zero because the command was missing or stale
-    skipped_torque_sets: int = 0  # sets read within half a period of the last torque burst (backlog): no torque
+    skipped_torque_sets: int = 0  # backlog sets within half a period of an identical burst: not resent
     enobufs: int = 0
     send_errors: int = 0  # all failed sends, ENOBUFS included
     receive_errors: int = 0
@@ -199,10 +199,10 @@ class HandSession:
         self._last_info_request = 0.0
         self._bus_broken = False
         self._bus_idle = True
-        self._applied = np.zeros(NUM_JOINTS)
         self._last_frame_stamp = 0.0
         self._min_burst_gap = 0.5 * self.config.position_period_ms / 1000.0
         self._last_burst = -math.inf
+        self._last_frames: list[can.Message] | None = None
         self.processing_times: deque[float] = deque(maxlen=4000)
         self._lock = threading.Lock()  # serialises sends from poll() and stop()
 
@@ -412,16 +412,15 @@ class HandSession:
         else:
             frames, effort = self._zero_frames, np.zeros(NUM_JOINTS)
             self.stats.zero_torque_cycles += 1
-        if now - self._last_burst < self._min_burst_gap:
-            # Catching up on a backlog of sets after a host stall: one torque burst per half period at
-            # most, so the bus is not flooded (ENOBUFS); the hand keeps the torque it last received.
+        if frames is self._last_frames and now - self._last_burst < self._min_burst_gap:
+            # Catching up on a backlog of sets after a host stall, with no new command since the last
+            # burst: repeating the same frames would only flood the bus (ENOBUFS). The hand keeps them.
             self.stats.skipped_torque_sets += 1
-            effort = self._applied
         else:
             self._last_burst = now
+            self._last_frames = frames
             for torque in frames:
                 self._send(torque)
-            self._applied = effort
         processing = time.perf_counter() - started
         self.processing_times.append(processing)
         self.stats.position_sets += 1
@@ -478,6 +477,7 @@ class HandSession:
         self._send(codec.encode_servo_on(self._dev))
         self._velocity.reset()
         self._mask = 0
+        self._last_frames = None  # the first burst after (re)start is always sent
 
     def _periodic_read(self, position_ms: int, temperature_ms: int, status_ms: int) -> can.Message:
         return codec.encode_set_periodic_read(

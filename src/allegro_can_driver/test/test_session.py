@@ -269,6 +269,24 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
     assert session.command_age() > 0.03
 
 
+def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood(hand, make_session):
+    session = make_session(position_timeout=0.1, command_timeout=5.0)
+    session.start()
+    session.set_command(np.full(16, 0.02))
+    run_for(session, 0.05)
+    sent = session.stats.torque_frames_sent
+    time.sleep(0.25)  # the host stalls: ~80 sets wait in the receive queue, longer than position_timeout
+    samples = run_for(session, 0.1)
+    assert session.stats.position_losses == 0
+    assert session.state is SessionState.STREAMING
+    assert len(samples) > 60  # the backlog is published: every measurement counts for the velocity
+    assert session.stats.skipped_torque_sets > 50  # ... but the unchanged command is not resent for each
+    assert session.stats.torque_frames_sent - sent < 4 * (len(samples) - 50)
+    session.set_command(np.full(16, 0.03))  # a new command always goes out at the next set
+    before = session.stats.torque_frames_sent
+    assert wait_until(lambda: session.stats.torque_frames_sent >= before + 4, 1.0, session)
+
+
 # ---- reconnect ------------------------------------------------------------------------------------------
 def test_reconnect_after_the_hand_drops_out_and_resets(hand, make_session):
     session = make_session(position_timeout=0.05, reconnect_period=0.1)
