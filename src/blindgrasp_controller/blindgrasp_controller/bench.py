@@ -4,13 +4,15 @@ Each law runs in TRACK with every term on (hand gravity, object-weight feed-forw
 reference ramp in progress) on joint states jittered around the example grasp. Printed: p50, p99
 and max in µs and as a percentage of the 3 ms period, for the bare library step and for the
 node's per-cycle work without the middleware (JointState parsing, the step, building the
-effort command and the ControllerState message).
+effort command and the ControllerState message). Wall time includes preemption by other
+processes on a shared machine; thread CPU time does not.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import os
 import time
 from collections.abc import Callable
 
@@ -33,29 +35,34 @@ def _samples(cycles: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return q, qdot
 
 
-def _measure(run: Callable[[int], object], cycles: int, warmup: int) -> np.ndarray:
+def _measure(run: Callable[[int], object], cycles: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wall and thread-CPU time per call [µs]: CPU time excludes the time this process was preempted."""
     for k in range(warmup):
         run(k)
     gc.collect()
     gc.freeze()
-    times = np.empty(cycles)
+    wall, cpu = np.empty(cycles), np.empty(cycles)
     for k in range(cycles):
-        start = time.perf_counter_ns()
+        c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
         run(warmup + k)
-        times[k] = (time.perf_counter_ns() - start) * 1e-3
+        w1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+        wall[k], cpu[k] = (w1 - w0) * 1e-3, (c1 - c0) * 1e-3
     gc.unfreeze()
-    return times
+    return wall, cpu
 
 
-def _row(label: str, times: np.ndarray) -> str:
-    p50, p99 = np.percentile(times, [50, 99])
+def _row(label: str, times: tuple[np.ndarray, np.ndarray]) -> str:
+    wall, cpu = times
+    w50, w99 = np.percentile(wall, [50, 99])
+    c50, c99 = np.percentile(cpu, [50, 99])
     return (
-        f"{label:<34} p50 {p50:8.1f} us ({100 * p50 / PERIOD_US:5.2f} %)   "
-        f"p99 {p99:8.1f} us ({100 * p99 / PERIOD_US:5.2f} %)   max {times.max():8.1f} us"
+        f"{label:<34} wall p50 {w50:7.1f} us ({100 * w50 / PERIOD_US:5.2f} %)  p99 {w99:8.1f} us "
+        f"({100 * w99 / PERIOD_US:6.2f} %)  max {wall.max():8.1f} us | cpu p50 {c50:7.1f} us "
+        f"({100 * c50 / PERIOD_US:5.2f} %)  p99 {c99:7.1f} us ({100 * c99 / PERIOD_US:5.2f} %)"
     )
 
 
-def bench_law(kind: str, cycles: int, warmup: int, with_messages: bool) -> np.ndarray:
+def bench_law(kind: str, cycles: int, warmup: int, with_messages: bool) -> tuple[np.ndarray, np.ndarray]:
     """Per-step wall time [µs] of one law (optionally with the node's message work)."""
     values = defaults()
     values["dither_enabled"] = True
@@ -101,7 +108,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=int, default=200, help="unmeasured steps first")
     parser.add_argument("--no-messages", action="store_true", help="skip the node-work case")
     args = parser.parse_args(argv)
-    print(f"controller step compute time, {args.cycles} steps each, period 3 ms (333 Hz)")
+    load = os.getloadavg()
+    print(
+        f"controller step compute time, {args.cycles} steps each, period 3 ms (333 Hz); "
+        f"{os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
+    )
     for kind in ("proposed", "conventional"):
         print(_row(f"{kind}: library step", bench_law(kind, args.cycles, args.warmup, False)))
         if not args.no_messages:

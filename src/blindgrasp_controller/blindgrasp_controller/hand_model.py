@@ -132,30 +132,39 @@ class HandModel:
         self.limits = np.array([[(j.lower, j.upper) for j in f.joints] for f in fingers]).reshape(NUM_JOINTS, 2)
         self._fixed_rot = np.array([[rpy_matrix(rpy) for rpy in finger] for finger in self.joint_rpy])
         k = _skew_batch(self.joint_axes)  # (4, 4, 3, 3)
-        self._k, self._k2 = k, k @ k
+        # Joint j's rotation is fixed_j · Rodrigues(axis_j, q_j): pre-multiply the constant parts once.
+        self._fk = self._fixed_rot @ k
+        self._fk2 = self._fixed_rot @ (k @ k)
+        # Vectors expressed in the frame before joint j's fixed rotation: its origin and its axis.
+        self._pre = np.stack([self.joint_xyz, np.einsum("fjab,fjb->fja", self._fixed_rot, self.joint_axes)], axis=-1)
+        # Vectors in the distal link frame: the tip frame origin, the tip point, the tip mass centre.
+        tip_com = self.tip_offsets + self.link_coms[:, JOINTS_PER_FINGER]
+        self._distal = np.stack([self.tip_offsets, self.tip_offsets + self.tip_points, tip_com], axis=-1)
 
     def forward(self, q: np.ndarray) -> HandKinematics:
         """One forward pass of all four chains for joint angles q (16,) [rad]."""
         q = _joint_vector(q, "q")
         angles = q.reshape(NUM_FINGERS, JOINTS_PER_FINGER)
         s, c = np.sin(angles)[..., None, None], np.cos(angles)[..., None, None]
-        joint_rot = np.eye(3) + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (4, 4, 3, 3)
+        # fixed · Rodrigues = fixed + sin q (fixed K) + (1 - cos q)(fixed K²), (4, 4, 3, 3)
+        link_rot = self._fixed_rot + s * self._fk + (1.0 - c) * self._fk2
         rot = np.broadcast_to(np.eye(3), (NUM_FINGERS, 3, 3))
         pos = np.zeros((NUM_FINGERS, 3))
         origins = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
         axes = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
         coms = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3))
         for j in range(JOINTS_PER_FINGER):
-            pos = pos + np.einsum("fab,fb->fa", rot, self.joint_xyz[:, j])
-            rot = rot @ self._fixed_rot[:, j]
+            both = rot @ self._pre[:, j]  # (4, 3, 2): joint offset and axis in the palm frame
+            pos = pos + both[..., 0]
             origins[:, j] = pos
-            axes[:, j] = np.einsum("fab,fb->fa", rot, self.joint_axes[:, j])
-            rot = rot @ joint_rot[:, j]
-            coms[:, j] = pos + np.einsum("fab,fb->fa", rot, self.link_coms[:, j])
-        tip_frames = pos + np.einsum("fab,fb->fa", rot, self.tip_offsets)
-        tip_points = tip_frames + np.einsum("fab,fb->fa", rot, self.tip_points)
-        coms[:, JOINTS_PER_FINGER] = tip_frames + np.einsum("fab,fb->fa", rot, self.link_coms[:, JOINTS_PER_FINGER])
-        return HandKinematics(q, origins, axes, tip_frames, np.array(rot), tip_points, coms)
+            axes[:, j] = both[..., 1]
+            rot = rot @ link_rot[:, j]
+            coms[:, j] = pos + (rot @ self.link_coms[:, j, :, None])[..., 0]
+        distal = rot @ self._distal  # (4, 3, 3): tip frame, tip point, tip mass centre offsets
+        tip_frames = pos + distal[..., 0]
+        tip_points = pos + distal[..., 1]
+        coms[:, JOINTS_PER_FINGER] = pos + distal[..., 2]
+        return HandKinematics(q, origins, axes, tip_frames, rot, tip_points, coms)
 
     def fingertip_positions(self, q: np.ndarray) -> np.ndarray:
         """(4, 3) tip points in the palm frame [m], fingers index, middle, ring, thumb."""

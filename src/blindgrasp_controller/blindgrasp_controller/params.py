@@ -49,9 +49,9 @@ class Param:
 
 _ONES6 = [1.0] * 6
 PARAMS: dict[str, Param] = {
-    "controller": Param("proposed", "control law: proposed (Shaw-Cortez et al.) | conventional (Tahara 2010)", False),
+    "controller": Param("proposed", "control law: proposed (Shaw-Cortez et al.) or conventional (Tahara 2010)", False),
     "gain_profile": Param(
-        "paper_hardware", "paper_hardware | paper_simulation | custom (kp/ki/kd) | custom_epsilon (m_bar/k1/k2/epsilon)"
+        "paper_hardware", "paper_hardware, paper_simulation, custom (kp/ki/kd) or custom_epsilon (m_bar/k1/k2/epsilon)"
     ),
     "kp": Param([500.0, 500.0, 500.0, 0.28, 0.28, 0.28], "custom K_p per axis [N/m x3, N m/rad x3]"),
     "ki": Param([50.0, 50.0, 50.0, 0.6, 0.6, 0.6], "custom K_i per axis [N/(m s) x3, N m/(rad s) x3]"),
@@ -65,7 +65,7 @@ PARAMS: dict[str, Param] = {
     "kd_scale": Param(_ONES6, "per-axis factor on the selected profile's K_d (e.g. 0.1 for pybullet at 333 Hz)"),
     "internal_force_gain": Param(80.0, "k_f of the squeeze u_f [N/m]"),
     "fingers": Param(["index", "middle", "thumb"], "fingers in contact; the first three define the frame", False),
-    "startup_mode": Param("OFF", "mode taken on the first valid joint state: OFF | HOLD | TRACK", False),
+    "startup_mode": Param("OFF", "mode taken on the first valid joint state: OFF, HOLD or TRACK", False),
     "nominal_object_mass": Param(0.1, "m_hat_o of the object-weight feed-forward, proposed law only [kg]"),
     "gravity": Param([0.0, 0.0, -9.81], "gravity vector in the palm frame [m/s^2]"),
     "hand_gravity_compensation": Param(True, "add the model's hand gravity torques (both laws)"),
@@ -75,7 +75,7 @@ PARAMS: dict[str, Param] = {
     "dither_offset": Param(PAPER_DITHER_OFFSET.tolist(), "dither b_j per joint, driver order [N m]"),
     "tolerance": Param([0.0] * 6, "default set-point tolerance [m x3, rad x3]; 0 = no band"),
     "tolerance_gating": Param(True, "freeze the integrator and stop the dither inside the tolerance"),
-    "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on |K_i int e| [N x3, N m x3]"),
+    "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on abs(K_i int e) [N x3, N m x3]"),
     "freeze_integrator_on_saturation": Param(True, "do not grow the integral while a joint torque is clipped"),
     "torque_limit": Param(0.65, "per-joint torque limit applied last [N m]"),
     "torque_limits": Param([0.0], "optional 16 per-joint limits [N m] (overrides torque_limit when 16 given)"),
@@ -84,9 +84,9 @@ PARAMS: dict[str, Param] = {
     "park_kd": Param(DEFAULT_PARK_KD[:4].tolist(), "joint damping of an unused finger [N m s/rad]"),
     "ramp_duration": Param(2.0, "default reference ramp duration [s]"),
     "max_ramp_duration": Param(60.0, "longest accepted ramp [s]"),
-    "max_translation": Param(0.05, "largest accepted |p_goal - p_a(0)| [m]"),
-    "max_rotation": Param(1.0, "largest accepted per-axis |gamma_goal - gamma_a(0)| [rad]"),
-    "max_abs_beta": Param(1.3, "largest accepted |beta| of a goal (Euler singularity at pi/2) [rad]"),
+    "max_translation": Param(0.05, "largest accepted norm(p_goal - p_a(0)) [m]"),
+    "max_rotation": Param(1.0, "largest accepted per-axis abs(gamma_goal - gamma_a(0)) [rad]"),
+    "max_abs_beta": Param(1.3, "largest accepted abs(beta) of a goal (Euler singularity at pi/2) [rad]"),
     "min_cos_beta": Param(0.1, "below this cos(beta) the manipulation wrench is switched off"),
     "max_dt": Param(0.05, "sample gaps longer than this do not advance the controller clock [s]"),
     "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
@@ -95,9 +95,9 @@ PARAMS: dict[str, Param] = {
     "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),
     "model_link_masses": Param([0.0], "controller model: 20 values, 4 links + tip per finger [kg]"),
     "joint_state_timeout": Param(0.05, "joint states older than this: publish zero effort [s]"),
-    "watchdog_period": Param(0.01, "period of the stale-input check [s]"),
-    "diagnostics_period": Param(1.0, "period of /diagnostics [s]"),
-    "executor": Param("events", "events (rclpy.experimental.EventsExecutor) | single_threaded", False),
+    "watchdog_period": Param(0.01, "period of the stale-input check [s]", False),
+    "diagnostics_period": Param(1.0, "period of /diagnostics [s]", False),
+    "executor": Param("events", "events (rclpy.experimental.EventsExecutor) or single_threaded", False),
 }
 MODEL_PARAMS = ("model_tip_offsets", "model_tip_points", "model_link_masses")
 

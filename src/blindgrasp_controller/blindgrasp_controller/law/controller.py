@@ -218,6 +218,8 @@ class VirtualFrameController:
         self._last_x: np.ndarray | None = None
         self._last_singular = False
         self._last_saturated = False
+        self._bound_for: ControllerConfig | None = None
+        self._bound = np.full(6, np.inf)
 
     # ----------------------------------------------------------------------------- modes
     def set_mode(self, mode: int, reset_integrator: bool = False) -> tuple[bool, str]:
@@ -473,17 +475,25 @@ class ProposedController(VirtualFrameController):
         """Advance ∫e dt with clamping anti-windup; returns whether the integrator was held anywhere."""
         if hold or dt <= 0.0:
             return hold
-        ki = self.config.gains.ki
         new = self._integral + error * dt
-        blocked = np.zeros(6, dtype=bool)
+        blocked = False
         if self.config.freeze_integrator_on_saturation and self._last_saturated:
-            blocked = np.abs(new) > np.abs(self._integral)  # only let it unwind while saturated
-        new = np.where(blocked, self._integral, new)
-        with np.errstate(divide="ignore"):
-            bound = np.where(ki > 0.0, self.config.integral_limit / ki, np.inf)
-        clamped = np.abs(new) > bound
+            grow = np.abs(new) > np.abs(self._integral)  # only let it unwind while saturated
+            blocked = bool(grow.any())
+            new[grow] = self._integral[grow]
+        bound = self._integral_bound()
+        clamped = bool((np.abs(new) > bound).any())
         self._integral = np.clip(new, -bound, bound)
-        return bool(np.any(blocked) or np.any(clamped))
+        return blocked or clamped
+
+    def _integral_bound(self) -> np.ndarray:
+        """|∫e| bound per axis from |K_i ∫e| <= integral_limit (inf where K_i = 0); cached per config."""
+        if self._bound_for is not self.config:
+            ki = self.config.gains.ki
+            safe = np.where(ki > 0.0, ki, 1.0)
+            self._bound = np.where(ki > 0.0, self.config.integral_limit / safe, np.inf)
+            self._bound_for = self.config
+        return self._bound
 
 
 class ConventionalController(VirtualFrameController):

@@ -17,9 +17,7 @@ from blindgrasp_controller.hand_model import cross, skew
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles to (-π, π]."""
-    a = np.asarray(angle, dtype=float)
-    wrapped = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
 
 
 def euler_xyz(rot: np.ndarray) -> np.ndarray:
@@ -118,17 +116,37 @@ class VirtualFrame:
         return grasp_matrix(self.tips, self.centroid)
 
     def angular_velocity(self, tip_velocities: np.ndarray) -> np.ndarray:
-        """ω_a (3,) of the frame for tip velocities (n, 3) [m/s]."""
-        rho_x, rho_y, rho_z = self.rotation.T
-        v1, v2, v3 = tip_velocities[0], tip_velocities[1], tip_velocities[2]
-        p1, p2, p3 = self.tips[0], self.tips[1], self.tips[2]
-        dy = v1 - v2
-        rho_y_dot = (dy - rho_y * (rho_y @ dy)) / self._dy_norm
-        cz_dot = cross(v3 - v1, p2 - p1) + cross(p3 - p1, v2 - v1)
-        rho_z_dot = (cz_dot - rho_z * (rho_z @ cz_dot)) / self._cz_norm
-        rho_x_dot = cross(rho_y_dot, rho_z) + cross(rho_y, rho_z_dot)
-        # ω = ½ Σ_l ρ_l × ρ̇_l for the columns of a rotation matrix.
-        return 0.5 * (cross(rho_x, rho_x_dot) + cross(rho_y, rho_y_dot) + cross(rho_z, rho_z_dot))
+        """ω_a (3,) of the frame for tip velocities (n, 3) [m/s].
+
+        ρ̇y = (I - ρyρyᵀ) ḋ/|d|, ρ̇z = (I - ρzρzᵀ) ċ/|c|, ρ̇x = ρ̇y × ρz + ρy × ρ̇z, ω = ½ Σ ρ_l × ρ̇_l;
+        in plain floats, which is ~4x faster than NumPy on 3-vectors.
+        """
+        (xx, yx, zx), (xy, yy, zy), (xz, yz, zz) = self.rotation.tolist()  # rows: ρx_i, ρy_i, ρz_i
+        (p1x, p1y, p1z), (p2x, p2y, p2z), (p3x, p3y, p3z) = self.tips[:3].tolist()
+        (v1x, v1y, v1z), (v2x, v2y, v2z), (v3x, v3y, v3z) = tip_velocities[:3].tolist()
+        dx, dy, dz = v1x - v2x, v1y - v2y, v1z - v2z
+        k = yx * dx + yy * dy + yz * dz
+        ny = self._dy_norm
+        ydx, ydy, ydz = (dx - yx * k) / ny, (dy - yy * k) / ny, (dz - yz * k) / ny
+        ax, ay, az = v3x - v1x, v3y - v1y, v3z - v1z  # ȧ, a = p3 - p1
+        bx, by, bz = p2x - p1x, p2y - p1y, p2z - p1z  # b
+        cx_, cy_, cz_ = p3x - p1x, p3y - p1y, p3z - p1z  # a
+        ex, ey, ez = v2x - v1x, v2y - v1y, v2z - v1z  # ḃ
+        # ċ = ȧ × b + a × ḃ
+        cdx = ay * bz - az * by + cy_ * ez - cz_ * ey
+        cdy = az * bx - ax * bz + cz_ * ex - cx_ * ez
+        cdz = ax * by - ay * bx + cx_ * ey - cy_ * ex
+        k = zx * cdx + zy * cdy + zz * cdz
+        nz = self._cz_norm
+        zdx, zdy, zdz = (cdx - zx * k) / nz, (cdy - zy * k) / nz, (cdz - zz * k) / nz
+        # ρ̇x = ρ̇y × ρz + ρy × ρ̇z
+        xdx = ydy * zz - ydz * zy + yy * zdz - yz * zdy
+        xdy = ydz * zx - ydx * zz + yz * zdx - yx * zdz
+        xdz = ydx * zy - ydy * zx + yx * zdy - yy * zdx
+        wx = (xy * xdz - xz * xdy) + (yy * ydz - yz * ydy) + (zy * zdz - zz * zdy)
+        wy = (xz * xdx - xx * xdz) + (yz * ydx - yx * ydz) + (zz * zdx - zx * zdz)
+        wz = (xx * xdy - xy * xdx) + (yx * ydy - yy * ydx) + (zx * zdy - zy * zdx)
+        return np.array([0.5 * wx, 0.5 * wy, 0.5 * wz])
 
     def velocity(self, tip_velocities: np.ndarray) -> np.ndarray:
         """ẋ = (ṗ_a, γ̇_a) (6,) for tip velocities (n, 3); γ̇ = S(γ)⁻¹ ω_a (caller checks cos β)."""
