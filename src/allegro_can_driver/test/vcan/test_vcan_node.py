@@ -1,0 +1,84 @@
+"""The driver node on a real SocketCAN interface, with the emulated hand in another process.
+
+What a lab PC without a hand runs: ``emulator --interface socketcan --channel vcan0`` in one
+process, ``driver`` (interface socketcan) in a second, and this test's ROS node in a third, talking
+over real topics. Needs SocketCAN and an interface that is up (BLINDGRASP_VCAN_INTERFACE, default
+vcan0); skips with the reason otherwise, unless BLINDGRASP_VCAN_REQUIRED=1 (then it fails).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import numpy as np
+import pytest
+
+from allegro_can_driver.protocol.conversions import PWM_CLAMPS
+from allegro_description import JOINT_NAMES
+
+pytestmark = [pytest.mark.vcan, pytest.mark.integration, pytest.mark.slow]  # ≈90 s under qemu TCG
+INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
+REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
+
+
+def _vcan_problem(interface: str) -> str | None:
+    try:
+        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except (AttributeError, OSError) as exc:
+        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs this in a qemu guest"
+    with sock:
+        try:
+            sock.bind((interface,))
+        except OSError as exc:
+            return f"cannot open {interface} ({exc}): sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
+    return None
+
+
+@pytest.fixture
+def vcan() -> str:
+    problem = _vcan_problem(INTERFACE)
+    if problem is not None:
+        if REQUIRED:
+            pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
+        pytest.skip(problem)
+    return INTERFACE
+
+
+def test_driver_node_and_emulator_processes_over_socketcan(vcan, ros_process, rclpy_node, spin):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    hand = ros_process("allegro_can_driver", "emulator", "--interface", "socketcan", "--channel", vcan)
+    driver = ros_process(
+        "allegro_can_driver",
+        "driver",
+        params={"interface": "socketcan", "channel": vcan, "autostart": True, "startup_timeout": 5.0},
+    )
+    states: list[JointState] = []
+    qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    rclpy_node.create_subscription(JointState, "joint_states", states.append, qos)
+    commands = rclpy_node.create_publisher(JointState, "effort_commands", qos)
+
+    def logs() -> str:
+        return f"emulator:\n{hand.output()}\ndriver:\n{driver.output()}"
+
+    assert spin(rclpy_node, lambda: len(states) >= 30, timeout=120), logs()
+    assert list(states[-1].name) == list(JOINT_NAMES)
+    assert not any(states[-1].effort)
+
+    efforts = np.full(16, 5.0)  # over every limit: the echo is the per-joint clamp
+    expected = np.minimum(np.rint(0.65 * 1200), PWM_CLAMPS) / 1200
+    seen = [len(states)]
+
+    def echoed() -> bool:
+        if len(states) > seen[0]:
+            seen[0] = len(states)
+            commands.publish(JointState(name=list(JOINT_NAMES), effort=efforts.tolist()))
+        return np.allclose(states[-1].effort, expected)
+
+    assert spin(rclpy_node, echoed, timeout=60), logs()
+    assert hand.alive()
+    assert driver.alive()
+    assert driver.stop() == 0  # Ctrl-C: zero torque, servo off, streaming off, exit 0
+    assert "emulated Allegro V4" in hand.output()
