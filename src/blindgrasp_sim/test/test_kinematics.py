@@ -89,3 +89,18 @@ def test_positive_torque_moves_the_joint_positively(joint):
             moves.append(q - q0)
         assert moves[0][joint] > 1e-3
         assert moves[1][joint] < -1e-3
+
+
+def test_link_sample_jacobians_match_finite_differences():
+    from blindgrasp_sim.physics.kinematics import link_sample_points
+
+    q = np.array([1.0, 0.3, 0.7, 0.5])
+    points, J = link_sample_points("thumb", q, 3, 0.012)
+    assert points.shape == (12, 3)
+    for j in range(4):
+        dq = np.zeros(4)
+        dq[j] = 1e-6
+        fd = (
+            link_sample_points("thumb", q + dq, 3, 0.012)[0] - link_sample_points("thumb", q - dq, 3, 0.012)[0]
+        ) / 2e-6
+        np.testing.assert_allclose(J[:, :, j], fd, atol=1e-8)

@@ -128,7 +128,7 @@ def _fixed_obstacle_points(tip_radius: float) -> tuple[np.ndarray, np.ndarray]:
     front = [(cx + sx / 2, y, z) for y in ys for z in np.linspace(cz - sz / 2, cz + sz / 2, 10)]
     top = [(x, y, cz + sz / 2) for y in ys for x in np.linspace(cx - sx / 2, cx + sx / 2, 4)]
     palm = np.array(front + top)
-    ring = [pt for _, pt, _ in link_sample_points("ring", RING_PARKED, 4, tip_radius)]
+    ring, _ = link_sample_points("ring", RING_PARKED, 4, tip_radius)
     ring_tip = fingertip_position("ring", RING_PARKED)
     points = np.vstack([palm, np.array(ring), ring_tip[None, :]])
     clearance = np.concatenate(
@@ -167,11 +167,11 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
                 row[12 + k] = -1.0
                 rows.append(row)
                 errs.append(c[k] + offsets[i, k] - tip[k])
-            samples = link_sample_points(f, qi, 3, tip_radius)
-            local = np.array([R_obj.T @ (pt - c) for _, pt, _ in samples])
+            sample_points, sample_jacobians = link_sample_points(f, qi, 3, tip_radius)
+            local = (sample_points - c) @ R_obj
             dist = signed_distance(obj, local)
             grads = distance_gradient(obj, local) @ R_obj.T
-            for (_, _, Jp), d, n in zip(samples, dist, grads, strict=True):
+            for Jp, d, n in zip(sample_jacobians, dist, grads, strict=True):
                 if d < LINK_CLEARANCE:
                     row = np.zeros(15)
                     row[4 * i : 4 * i + 4] = n @ Jp

@@ -73,11 +73,14 @@ def finger_jacobian(finger: str, q_finger: np.ndarray) -> np.ndarray:
     """3x4 analytic Jacobian of the tip-sphere centre with respect to the finger's joint angles."""
     frames = finger_frames(RIGHT_HAND[finger], np.asarray(q_finger, dtype=float))
     tip = frames[-1][:3, 3]
-    J = np.zeros((3, 4))
-    for j, (joint, T) in enumerate(zip(RIGHT_HAND[finger].joints, frames[:4], strict=True)):
-        axis = T[:3, :3] @ (np.asarray(joint.axis) / np.linalg.norm(joint.axis))
-        J[:, j] = np.cross(axis, tip - T[:3, 3])
-    return J
+    axes = np.array(
+        [
+            T[:3, :3] @ (np.asarray(j.axis) / np.linalg.norm(j.axis))
+            for T, j in zip(frames[:4], RIGHT_HAND[finger].joints, strict=True)
+        ]
+    )
+    origins = np.array([T[:3, 3] for T in frames[:4]])
+    return _cross(axes, tip[None, :] - origins).T
 
 
 LIMITS = np.array(joint_limits())
@@ -125,27 +128,38 @@ def solve_fingertip_ik(
 
 def link_sample_points(
     finger: str, q_finger: np.ndarray, per_link: int = 3, tip_radius: float = 0.0
-) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """Points on the centre lines of a finger's link boxes with their 3x4 point Jacobians.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the centre lines of a finger's link boxes and their point Jacobians.
 
-    Returns (link j, point (3,), Jacobian (3, 4)) with the point in the palm frame; the distal
+    Returns points (N, 3) in the palm frame and Jacobians (N, 3, 4), N = 4 * per_link; the distal
     link's line stops tip_radius short of the tip centre, as its collision box does (urdf.py).
     """
     geometry = RIGHT_HAND[finger]
     frames = finger_frames(geometry, np.asarray(q_finger, dtype=float))
-    samples = []
-    for j in range(4):
-        start = frames[j][:3, 3]
-        end = frames[j + 1][:3, 3] if j < 3 else frames[4][:3, 3]
-        if j == 3:
-            length = np.linalg.norm(end - start)
-            end = start + (end - start) * max(length - tip_radius, 1e-3) / length
-        for s in np.linspace(0.0, 1.0, per_link):
-            point = start + s * (end - start)
-            J = np.zeros((3, 4))
-            for k in range(j + 1):
-                joint = geometry.joints[k]
-                axis = frames[k][:3, :3] @ (np.asarray(joint.axis) / np.linalg.norm(joint.axis))
-                J[:, k] = np.cross(axis, point - frames[k][:3, 3])
-            samples.append((j, point, J))
-    return samples
+    origins = np.array([T[:3, 3] for T in frames])  # 4 joints + tip
+    axes = np.array(
+        [
+            T[:3, :3] @ (np.asarray(j.axis) / np.linalg.norm(j.axis))
+            for T, j in zip(frames[:4], geometry.joints, strict=True)
+        ]
+    )
+    ends = origins[1:].copy()
+    last = ends[3] - origins[3]
+    length = float(np.linalg.norm(last))
+    ends[3] = origins[3] + last * max(length - tip_radius, 1e-3) / length
+    s = np.linspace(0.0, 1.0, per_link)
+    points = (origins[:4, None, :] + s[None, :, None] * (ends - origins[:4])[:, None, :]).reshape(-1, 3)
+    link_of_point = np.repeat(np.arange(4), per_link)
+    J = _cross(axes[None, :, :], points[:, None, :] - origins[None, :4, :])  # (N, 4 joints, 3)
+    J[np.arange(4)[None, :] > link_of_point[:, None]] = 0.0  # a joint beyond the link does not move it
+    return points, np.transpose(J, (0, 2, 1))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Broadcast cross product over the last axis (np.cross is slow on small arrays)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out

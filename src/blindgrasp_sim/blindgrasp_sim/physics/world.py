@@ -208,17 +208,20 @@ class World:
     def plan_grasp(self, scenario: Scenario) -> GraspPlan:
         """Form the scenario's grasp (grasp.py) and check it against the real collision shapes.
 
-        Every candidate pinch tilt is solved; of those whose tips reach the surface (IK residual
-        <= MAX_IK_RESIDUAL) and whose non-tip links and palm keep link_clearance from the object,
-        the one with the virtual frame farthest from the Euler singularity (smallest |β|) wins,
-        preferring postures at least MIN_LIMIT_MARGIN inside the joint limits. Plans are cached.
+        Candidate pinch tilts are solved from the largest |φ| down; of those whose tips reach the
+        surface (IK residual <= MAX_IK_RESIDUAL) and whose non-tip links and palm keep
+        link_clearance from the object, the first at least MIN_LIMIT_MARGIN inside the joint
+        limits wins (else the first at all): the one farthest from the Euler singularity. Cached.
         """
         key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
         if key in _PLANS:
             return _PLANS[key]
-        feasible: list[tuple[bool, float, GraspPlan]] = []
+        fallback: GraspPlan | None = None
         failures = []
-        for tilt in scenario.grasp.tilts:
+        best: GraspPlan | None = None
+        # |β| = asin(|cos φ|) falls as |φ| grows: trying the largest tilts first, the first good
+        # grasp is the one farthest from the singularity.
+        for tilt in sorted(scenario.grasp.tilts, key=lambda t: -abs(t)):
             plan = solve_grasp(scenario.object, scenario.grasp, tilt, self.settings.tip_radius)
             if plan.residual > MAX_IK_RESIDUAL:
                 failures.append(f"tilt {tilt:+.2f}: unreachable ({plan.residual * 1e3:.1f} mm)")
@@ -228,11 +231,13 @@ class World:
             if clearance < self.settings.link_clearance:
                 failures.append(f"tilt {tilt:+.2f}: a link is {clearance * 1e3:.1f} mm from the object")
                 continue
-            beta = euler_beta(fingertip_positions(plan.q_contact)[[FINGERS.index(f) for f in GRASP_FINGERS]])
-            feasible.append((plan.limit_margin < MIN_LIMIT_MARGIN, abs(beta), plan))
-        if not feasible:
+            if plan.limit_margin >= MIN_LIMIT_MARGIN:
+                best = plan
+                break
+            fallback = fallback or plan
+        best = best or fallback
+        if best is None:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
-        best = min(feasible, key=lambda item: (item[0], item[1]))[2]
         _PLANS[key] = best
         return best
 
