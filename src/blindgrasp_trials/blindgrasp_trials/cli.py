@@ -185,9 +185,27 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="suite directory (default: trials/<time>-<suite>)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="trials at once (default: the cores)")
     p.add_argument("--only", nargs="+", help="run only the trials with these names")
+    p.add_argument(
+        "--controller-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a controller parameter in every trial (a variant of the suite; recorded in each bag)",
+    )
+    p.add_argument("--sim-param", action="append", default=[], metavar="NAME=VALUE")
     args = p.parse_args(argv)
     suite = get_suite(args.name)
-    trials = [t for t in suite.trials if not args.only or t.name in args.only]
+    try:
+        ctrl_over = _assignments(args.controller_param, "--controller-param")
+        sim_over = _assignments(args.sim_param, "--sim-param")
+    except ValueError as exc:
+        print(f"suite: {exc}", file=sys.stderr)
+        return 2
+    trials = [
+        t.with_changes(controller_params={**t.controller_params, **ctrl_over}, sim_params={**t.sim_params, **sim_over})
+        for t in suite.trials
+        if not args.only or t.name in args.only
+    ]
     if not trials:
         print(f"suite {suite.name}: no trial matches {args.only}", file=sys.stderr)
         return 2

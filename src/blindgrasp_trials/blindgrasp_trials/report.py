@@ -74,7 +74,7 @@ def _suite_of(path: Path) -> Suite | None:
 
 def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
     """summary.md (markdown table) and comparison.png from the trial directories of a suite run."""
-    by_name = {t.name: t for t in suite.trials}
+    by_name = {t.name: t for t in suite.trials}  # labels; the trial's own spec is in its bag
     rows: list[tuple[str, dict[str, Any] | None, str]] = []
     runs = []
     for name in names:
