@@ -36,9 +36,10 @@ GRASP_FINGERS = ("index", "middle", "thumb")
 # Natural postures: the null-space target of the IK and its starting point.
 FINGER_REST = np.array([0.0, 0.7, 0.6, 0.5])
 THUMB_REST = np.array([1.2, 0.4, 0.5, 0.5])
-# The unused ring finger: straight up along palm +z, out of the way of an object held in front of
-# the palm (palm +x), and holding it there needs almost no torque under gravity along -z.
-RING_PARKED = np.array([0.0, 0.0, 0.0, 0.0])
+# The unused ring finger, parked flexed toward the palm: the controller's default park posture
+# (blindgrasp_controller DEFAULT_PARK_POSITION), so nothing moves when the controller takes over;
+# the grasp keeps the object clear of it.
+RING_PARKED = np.array([0.0, 1.2, 1.2, 1.0])
 # Distance a link box's centre line keeps from the object: half the box's cross-section diagonal
 # (LINK_WIDTH / sqrt(2) = 13.9 mm) plus 1.5 mm; palm-face sample points keep 3 mm.
 LINK_CLEARANCE = LINK_WIDTH / np.sqrt(2.0) + 0.0015

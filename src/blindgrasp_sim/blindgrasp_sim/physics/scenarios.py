@@ -45,11 +45,12 @@ class Scenario:
 
 SCENARIOS: dict[str, Scenario] = {
     # The paper's simulation object: 0.20 x 0.0354 x 0.0354 m, long axis across the fingers (palm y),
-    # grasped 0.05 m off its centre of mass along the long axis (controller.md: p_o far from p_a).
+    # grasped 0.05 m off its centre of mass along the long axis (controller.md: p_o far from p_a);
+    # the prism sticks out toward palm +y, away from the parked ring finger.
     "paper-prism": Scenario(
         "paper-prism",
         ObjectSpec("prism", (0.20, 0.0354, 0.0354), mass=0.10),
-        GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(0.05, 0.0, 0.0)),
+        GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(-0.05, 0.0, 0.0)),
     ),
     # The paper's hardware objects.
     "sphere": Scenario("sphere", ObjectSpec("sphere", (0.0375,), mass=0.20), GraspSpec()),
