@@ -147,6 +147,8 @@ class ControllerNode(Node):
             self.get_logger().info(f"startup mode: {message}")
             if not ok:
                 self.get_logger().error(f"startup mode refused: {message}")
+        if info.fault:
+            self.get_logger().error(info.fault, throttle_duration_sec=1.0)
         command = JointState()
         command.header.stamp = stamp
         command.header.frame_id = msg.header.frame_id

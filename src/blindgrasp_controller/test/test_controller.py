@@ -354,3 +354,22 @@ def test_make_controller_and_config_validation():
     tau, info = four.step(0.0, SPHERE_GRASP, np.zeros(16))
     assert info.x.shape == (6,)
     np.testing.assert_array_equal(tau, 0.0)
+
+
+class _BrokenGravityModel(HandModel):
+    """Fault injection: a model whose gravity torques come out NaN (e.g. a numerical failure)."""
+
+    def gravity_torques_from(self, kin, g):
+        return np.full(16, np.nan)
+
+
+def test_a_non_finite_torque_never_leaves_the_controller():
+    gains = PidGains(np.full(6, 100.0), np.full(6, 10.0), np.zeros(6))
+    controller = ProposedController(ControllerConfig(gains=gains), model=_BrokenGravityModel())
+    controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    controller.set_mode(Mode.TRACK)
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.01], [0.0, 0.0, 0.0], duration=0.001)
+    tau, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_array_equal(tau, 0.0)
+    assert "non-finite" in info.fault
+    np.testing.assert_array_equal(controller._integral, 0.0)

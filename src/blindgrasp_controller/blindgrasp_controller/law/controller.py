@@ -176,6 +176,7 @@ class StepInfo:
     singular: bool
     tau_unsaturated: np.ndarray
     dt: float
+    fault: str = ""  # non-empty when the command was replaced by zero effort
 
     @property
     def saturated(self) -> bool:
@@ -404,6 +405,12 @@ class VirtualFrameController:
             u = self._used_joints
             tau[u] += self.config.dither_amplitude[u] * phase + self.config.dither_offset[u]
         limit = self.config.torque_limit
+        fault = ""
+        if not np.all(np.isfinite(tau)):
+            # A numerical failure must never reach the motors: command zero and drop the integral.
+            fault = "non-finite torque computed: zero effort commanded, integrator reset"
+            tau = np.zeros(NUM_JOINTS)
+            self._integral[:] = 0.0
         clipped = np.clip(tau, -limit, limit)
         saturated = int(np.count_nonzero(np.abs(tau) > limit))
         self._last_saturated = saturated > 0
@@ -412,6 +419,7 @@ class VirtualFrameController:
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
+            fault,
         )  # fmt: skip
         return clipped, info
 
