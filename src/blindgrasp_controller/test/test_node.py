@@ -263,3 +263,24 @@ def test_node_runs_on_sim_time(ros_process, rclpy_node, spin):
 
     rclpy_node.create_timer(0.005, advance)
     assert spin(rclpy_node, zero_in_sim_time, timeout=15), proc.output()
+
+
+def test_conventional_node_matches_the_library(ros_process, rclpy_node, spin):
+    from blindgrasp_msgs.srv import SetControllerMode
+
+    proc = ros_process("blindgrasp_controller", "controller", params={**NODE_PARAMS, "controller": "conventional"})
+    hand = HandStandIn(rclpy_node)
+    client = rclpy_node.create_client(SetControllerMode, "set_mode")
+    assert spin(rclpy_node, lambda: len(hand.states) > 5, timeout=30), proc.output()
+    assert call(rclpy_node, spin, client, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD)).success
+    count = len(hand.commands())
+    assert spin(rclpy_node, lambda: len(hand.commands()) > count + 10, timeout=10)
+    values = defaults()
+    values.update(gain_profile="custom", kp=KP, ki=[0.0] * 6, kd=KD, controller="conventional")
+    controller = make_controller("conventional", config_from(values))
+    controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert controller.set_mode(Mode.HOLD)[0]
+    expected, _ = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(hand.commands()[-1].effort, expected, atol=1e-9)
+    assert hand.states[-1].controller == "conventional"
+    assert hand.states[-1].mode == Mode.HOLD
