@@ -198,17 +198,25 @@ def cmd_test(args: argparse.Namespace) -> int:
     return code
 
 
+def _paths(pytest_args: Sequence[str]) -> tuple[str, ...]:
+    """Test paths given: run those instead of the whole suite."""
+    return () if any(Path(a.split("::")[0]).exists() for a in pytest_args) else (vcan.SUITE,)
+
+
 def cmd_test_vcan(args: argparse.Namespace) -> int:
     _ready()
     host = vcan.host_can(args.interface)
     if host.state == "ready" and not args.guest:
         log(f"vcan suite on this host: {host.reason}")
-        result = vcan.run_on_host(workspace.venv_python(), workspace.runtime_env(), args.pytest_args, args.interface)
+        result = vcan.run_on_host(
+            workspace.venv_python(), workspace.runtime_env(), args.pytest_args, args.interface, _paths(args.pytest_args)
+        )
     else:
         if args.interface != vcan.DEFAULT_INTERFACE:
             raise WorkspaceError(f"{args.interface} is not usable here ({host.reason}); the guest has only vcan0")
         log(f"{host.reason}: running the vcan suite in a qemu guest")
-        result = _run_vcan_guest(args.pytest_args, args.interface, args.timeout or _guest_timeout())
+        timeout = args.timeout or _guest_timeout()
+        result = _run_vcan_guest(args.pytest_args, args.interface, timeout, _paths(args.pytest_args))
     log(f"vcan suite on the {result.where}: {result.counts.line()} in {result.seconds:.1f} s ({result.note})")
     print(f"vcan: {result.counts.line()}", flush=True)
     return result.code
@@ -270,7 +278,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str]) -> int:
-    args = build_parser().parse_args(list(argv))
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(list(argv))
+    if unknown:
+        # argparse leaves options before the first positional out of REMAINDER: pytest's (e.g.
+        # `test -x -k name`) belong to it, in order.
+        if not hasattr(args, "pytest_args"):
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+        args.pytest_args = [*unknown, *args.pytest_args]
     os.chdir(ROOT)
     try:
         return int(args.func(args))

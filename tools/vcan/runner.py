@@ -452,14 +452,19 @@ def _failed(note: str, counts: Counts, started: float, tail: deque[str], echo: b
 
 
 def run_on_host(
-    python: Path, env: Mapping[str, str], pytest_args: Sequence[str] = (), interface: str = DEFAULT_INTERFACE
+    python: Path,
+    env: Mapping[str, str],
+    pytest_args: Sequence[str] = (),
+    interface: str = DEFAULT_INTERFACE,
+    paths: Sequence[str] = (SUITE,),
 ) -> RunResult:
     """Run the suite directly on a host that has SocketCAN and the interface up."""
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="blindgrasp-vcan-") as tmp:
         junit = str(Path(tmp) / "junit.xml")
         run_env = dict(env, BLINDGRASP_VCAN_INTERFACE=interface, BLINDGRASP_VCAN_REQUIRED="1")
-        code = subprocess.run(pytest_command(python, junit, pytest_args), env=run_env, cwd=ROOT, check=False).returncode
+        cmd = pytest_command(python, junit, pytest_args, paths)
+        code = subprocess.run(cmd, env=run_env, cwd=ROOT, check=False).returncode
         counts = read_junit(Path(junit))
     if counts is None:
         return RunResult(1, Counts(failed=1), time.monotonic() - started, "host", "pytest wrote no report")

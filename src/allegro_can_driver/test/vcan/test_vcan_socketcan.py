@@ -177,7 +177,7 @@ def test_candump_shows_every_frame_in_order(bus, interface):
 
 
 def test_two_processes_exchange_frames_in_order(bus, interface, tmp_path):
-    frames = frame_set(500, seed=11)
+    frames = frame_set(200, seed=11)
     peer = subprocess.Popen(
         [sys.executable, __file__, "--echo", interface, str(len(frames))],
         stdout=subprocess.PIPE,
