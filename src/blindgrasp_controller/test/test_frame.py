@@ -97,6 +97,20 @@ def test_frame_derivatives_match_finite_differences():
             np.testing.assert_allclose(frame.omega_map[:, k], vee(dR @ frame.rotation.T), atol=1e-5)
 
 
+def test_columns_vjp_equals_the_transposed_column_derivatives():
+    for n in (3, 4):
+        frame = compute_frame(random_tips(n))
+        weights = RNG.normal(size=(3, 3))
+        expected = sum(frame.d_columns[c].T @ weights[:, c] for c in range(3))
+        np.testing.assert_allclose(frame.columns_vjp(weights), expected, atol=1e-9)
+
+
+def test_frame_velocity_matches_the_task_jacobian():
+    frame = compute_frame(random_tips(3))
+    rates = RNG.normal(size=(3, 3))
+    np.testing.assert_allclose(frame.velocity(rates), frame.task_jacobian_tips() @ rates.reshape(-1), atol=1e-9)
+
+
 def test_task_jacobian_in_joint_space_matches_finite_differences_of_x_of_q():
     model = HandModel()
     q = GRASP_Q.copy()

@@ -549,7 +549,7 @@ class ConventionalController(VirtualFrameController):
         position_force = -kp * (frame.centroid - r[:3])  # net force of the n position springs
         desired = rotation_xyz(r[3:])
         k_o = self.attitude_gain
-        attitude = k_o * sum(frame.d_columns[col].T @ desired[:, col] for col in range(3))
+        attitude = k_o * frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
         forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
         forces = forces + np.tile(position_force / n, n) + attitude
         moment = k_o * cross(frame.rotation.T, desired.T).sum(axis=0)

@@ -153,6 +153,23 @@ class VirtualFrame:
         omega = self.angular_velocity(tip_velocities)
         return np.concatenate([tip_velocities.mean(axis=0), s_solve(self.euler, omega)])
 
+    def columns_vjp(self, weights: np.ndarray) -> np.ndarray:
+        """Σ_l (∂ρ_l/∂p_t)ᵀ w_l (3n,) for column weights w = [w_x w_y w_z] (3, 3), without the matrices."""
+        _, rho_y, rho_z = self.rotation.T
+        w_x, w_y, w_z = weights.T
+        # ρx = ρy × ρz: its weight moves onto ρy (as ρz × w_x) and onto ρz (as -ρy × w_x).
+        u_y = w_y + cross(rho_z, w_x)
+        u_z = w_z - cross(rho_y, w_x)
+        g_y = (u_y - rho_y * (rho_y @ u_y)) / self._dy_norm
+        h = (u_z - rho_z * (rho_z @ u_z)) / self._cz_norm
+        a, b = self.tips[2] - self.tips[0], self.tips[1] - self.tips[0]
+        a_h, b_h = cross(a, h), cross(b, h)
+        out = np.zeros(3 * self.tips.shape[0])
+        out[0:3] = g_y + a_h - b_h
+        out[3:6] = -g_y - a_h
+        out[6:9] = b_h
+        return out
+
     @cached_property
     def d_columns(self) -> np.ndarray:
         """(3, 3, 3n): d_columns[l] = ∂ρ_l/∂p_t for l = x, y, z (d(v/|v|) = (I - ρρᵀ) dv / |v|)."""
