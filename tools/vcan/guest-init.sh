@@ -46,11 +46,14 @@ modprobe -a can can_raw vcan || guest_error "modprobe can can_raw vcan failed (k
 ip link add dev vcan0 type vcan || guest_error "ip link add vcan0 type vcan failed"
 ip link set vcan0 mtu 72 || guest_error "cannot set vcan0 to CAN FD mtu 72"
 ip link set vcan0 up || guest_error "cannot bring up vcan0"
-echo "vcan guest: kernel $(uname -r), $(nproc) CPUs, vcan0 up; running the job"
+read -r started _ </proc/uptime
+echo "vcan guest: kernel $(uname -r), $(nproc) CPUs, vcan0 up ${started} s after boot; running the job"
 
 # The job's output goes to the console (the runner streams it) and to the share.
 bash "$RESULTS/job.sh" 2>&1 | tee "$RESULTS/output.log"
 rc=${PIPESTATUS[0]}
 echo "$rc" >"$RESULTS/rc.tmp" && mv "$RESULTS/rc.tmp" "$RESULTS/rc"
-echo "vcan guest: job exit code $rc; powering off"
+read -r ended _ </proc/uptime
+echo "$started $ended" >"$RESULTS/uptime"
+echo "vcan guest: job exit code $rc after ${started}..${ended} s of guest uptime; powering off"
 power_off

@@ -423,10 +423,11 @@ def run_in_guest(
         boot_seconds = time.monotonic() - boot_started
         rc_file = results / "rc"
         counts = read_junit(results / "junit.xml") or Counts()
-        note = (
-            f"install {install_seconds:.0f} s, qemu start to power-off {boot_seconds:.1f} s"
-            f" (qemu exit code {proc.returncode})"
-        )
+        note = f"install {install_seconds:.0f} s, qemu start to power-off {boot_seconds:.1f} s"
+        with contextlib.suppress(OSError, ValueError):
+            job_start, job_end = (float(x) for x in (results / "uptime").read_text().split())
+            note += f", of which boot {job_start:.1f} s and tests {job_end - job_start:.1f} s"
+        note += f"; qemu exit code {proc.returncode}"
         if overran:
             return _failed(f"timed out after {timeout:.0f} s; {note}", counts, started, tail, echo)
         if (results / "guest-error").exists():
