@@ -211,6 +211,9 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = args.out or default_root() / f"{_stamp()}-{suite.name}"
     out.mkdir(parents=True, exist_ok=True)
+    marker = {"suite": suite.name, "trials": [t.name for t in trials], "controller_params": ctrl_over,
+              "sim_params": sim_over}  # fmt: skip
+    (out / "suite.json").write_text(json.dumps(marker, indent=2) + "\n")
     print(f"suite {suite.name}: {len(trials)} trials, {max(1, args.jobs)} at a time, into {out}", flush=True)
     results: dict[str, tuple[int, float]] = {}
 

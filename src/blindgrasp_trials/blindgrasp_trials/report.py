@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -9,7 +10,7 @@ from typing import Any
 
 from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
 from blindgrasp_trials.plots import plot_comparison
-from blindgrasp_trials.suites import Suite, get_suite
+from blindgrasp_trials.suites import SUITES, Suite, TrialSpec, get_suite
 
 
 def find_bags(path: Path) -> list[Path]:
@@ -65,11 +66,28 @@ def report_dirs(
 
 
 def _suite_of(path: Path) -> Suite | None:
-    # Suite directories are named <time>-<suite name> by `suite`.
-    for name in ("paper-sim", "epsilon-sweep", "paper-demos"):
+    """The suite a directory holds: its suite.json (written by `suite`), else a name like <time>-<suite>."""
+    marker = path / "suite.json"
+    if marker.is_file():
+        try:
+            return get_suite(json.loads(marker.read_text())["suite"])
+        except (ValueError, KeyError, TypeError):
+            return None
+    for name in SUITES:
         if path.is_dir() and path.name.endswith(name):
             return get_suite(name)
     return None
+
+
+def _variant(spec: TrialSpec, metrics: dict[str, Any]) -> str:
+    """Parameters a recorded trial ran with beyond its suite definition, as text ("" if none)."""
+    recorded = metrics.get("trial") or {}
+    changes = []
+    for key in ("controller_params", "sim_params"):
+        ran = recorded.get(key) or {}
+        defined = getattr(spec, key)
+        changes += [f"{k} = {v}" for k, v in sorted(ran.items()) if defined.get(k) != v]
+    return ", ".join(changes)
 
 
 def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
@@ -93,6 +111,7 @@ def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
         rows.append((label, metrics, str(trial_dir)))
         runs.append((label, data, metrics))
     table = markdown_table(rows)
+    variants = sorted({_variant(by_name[name], m) for name, (_, m, _) in zip(names, rows, strict=True) if m} - {""})
     figure = out / "comparison.png"
     if runs:
         plot_comparison(
@@ -102,6 +121,7 @@ def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
             rows=suite.figure_rows,
             title=f"{suite.name}: virtual-frame error (grey: tolerance; red: drop)",
         )
-    text = f"# suite {suite.name}\n\n{suite.description}\n\n{table}\n![comparison]({figure.name})\n"
+    variant = "".join(f"\n**Variant** (parameters changed from the suite's definition): {v}\n" for v in variants)
+    text = f"# suite {suite.name}\n\n{suite.description}\n{variant}\n{table}\n![comparison]({figure.name})\n"
     (out / "summary.md").write_text(text)
     return text + f"\n(written {out / 'summary.md'} and {figure})"

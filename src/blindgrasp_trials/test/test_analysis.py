@@ -81,3 +81,22 @@ def test_markdown_table_marks_failed_runs(tmp_path: Path, synthetic_bag) -> None
     assert len(lines) == 4
     assert "| ok run | no |" in lines[2]
     assert "run failed: see b" in lines[3]
+
+
+def test_report_of_a_suite_directory_writes_table_and_figure(tmp_path: Path, synthetic_bag, capsys) -> None:
+    from blindgrasp_trials.suites import get_suite
+
+    suite_dir = tmp_path / "my-run"
+    (suite_dir).mkdir()
+    (suite_dir / "suite.json").write_text(json.dumps({"suite": "paper-demos"}))
+    names = [t.name for t in get_suite("paper-demos").trials]
+    synthetic_bag(suite_dir / names[0] / "bag")
+    synthetic_bag(suite_dir / names[1] / "bag")
+    (suite_dir / names[2]).mkdir()  # a trial that failed before recording anything
+    assert report_main([str(suite_dir)]) == 0
+    text = (suite_dir / "summary.md").read_text()
+    assert "# suite paper-demos" in text
+    assert text.count("| demo ") == 3
+    assert "run failed" in text
+    assert (suite_dir / "comparison.png").is_file()
+    assert "summary.md" in capsys.readouterr().out
