@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", action="store_true", help="keep the scratch clone")
     parser.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra arguments for test-vcan")
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    args.pytest_args = [*unknown, *args.pytest_args]  # pytest options before any path
     scratch = Path(tempfile.mkdtemp(prefix="blindgrasp-broken-"))
     clone = scratch / "repo"
     try:
