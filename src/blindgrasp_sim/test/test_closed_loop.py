@@ -13,9 +13,10 @@ CONTROLLER = INSTALL / "blindgrasp_controller" / "lib" / "blindgrasp_controller"
 
 @pytest.mark.skipif(not CONTROLLER.exists(), reason="blindgrasp_controller is not built in this workspace")
 def test_controller_node_holds_the_sphere_for_2s_after_release(ros_process, rclpy_node, spin):
+    from std_srvs.srv import SetBool
+
     from blindgrasp_msgs.msg import ObjectState
     from blindgrasp_msgs.srv import SetControllerMode
-    from std_srvs.srv import SetBool
 
     sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "start_paused": True})
     controller = ros_process(
