@@ -112,8 +112,10 @@ def test_node_commands_match_the_library_and_fail_safe(ros_process, rclpy_node, 
     assert list(off.name) == list(JOINT_NAMES)
     np.testing.assert_array_equal(off.effort, 0.0)
     assert hand.states[-1].mode == Mode.OFF
-    stamps = {(s.header.stamp.sec, s.header.stamp.nanosec) for s in hand.states}
-    assert (off.header.stamp.sec, off.header.stamp.nanosec) in stamps
+    seconds = off.header.stamp.sec + 1e-9 * off.header.stamp.nanosec
+    tick = round((seconds - 100.0) / DT)
+    assert 1 <= tick <= hand.tick
+    assert seconds == pytest.approx(hand.stamp_seconds(tick), abs=1e-9)  # one of the joint states' stamps
 
     response = call(rclpy_node, spin, mode_client, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_TRACK))
     assert response.success, response.message
