@@ -210,11 +210,15 @@ def _plot_single_component(
 ) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     scale = POSITION_SCALE if component < 3 else 1.0
+    if runs:
+        _band(ax, max(m["tolerance"][component] for _, _, m in runs), scale)
     for label, data, metrics in runs:
         series = error_series(data, metrics)["virtual_frame"]
         assert series is not None
-        ax.plot(series[0], series[1][:, component] * scale, lw=1.2, label=label)
-    ax.axhline(0.0, color="0.5", lw=0.6)
+        (line,) = ax.plot(series[0], series[1][:, component] * scale, lw=1.2, label=label)
+        drop = metrics.get("drop_time_after_reference")
+        if drop is not None:
+            ax.axvline(drop, color=line.get_color(), lw=1.0, ls="-.")
     ax.set_xlabel("time after the reference command [s]")
     ax.set_ylabel(f"e{component + 1} ({AXES[component]}) [{'mm' if component < 3 else 'rad'}]")
     ax.grid(alpha=0.3)
