@@ -97,7 +97,7 @@ def contact_targets(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: f
     g = np.asarray(spec.grasp_point, dtype=float)
     reach = 2.0 * float(np.max(obj.half_extents)) + 0.1
     extent_v = float(np.abs(v_o) @ obj.half_extents)
-    spread = min(spec.finger_spread, 1.2 * extent_v)
+    spread = finger_spread(obj, spec, float(np.abs(u_o) @ obj.half_extents), extent_v, tip_radius)
     rays = (
         (g + spread / 2 * v_o - reach * u_o, u_o),  # index, from the fingers' side
         (g - spread / 2 * v_o - reach * u_o, u_o),  # middle
@@ -110,8 +110,23 @@ def contact_targets(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: f
             raise ValueError(f"no surface point for a contact ray of the {obj.shape}; grasp point or spread too large")
         points.append(R_obj @ hit[0])
         normals.append(R_obj @ hit[1])
-    del tip_radius  # the tip radius enters in solve_grasp
     return R_obj, np.array(points), np.array(normals)
+
+
+def finger_spread(obj: ObjectSpec, spec: GraspSpec, extent_u: float, extent_v: float, tip_radius: float) -> float:
+    """Index-middle contact distance s [m] along v for this object.
+
+    A squeeze toward the fingertip centroid (the controller's internal force u_f = k_f (p_a - p_ti))
+    pushes index and middle toward each other: on a flat face its tangential part is s/2 and its
+    normal part d/3 (d = tip-centre distance across the object), so s <= 2 μ d / 3 keeps it inside
+    the friction cone; a quarter of the cone is kept in reserve (μ: the object's friction, tips
+    assumed 1.0). Never less than two tip radii + 4 mm (the tips would overlap), nor wider than
+    the object allows.
+    """
+    d = 2.0 * (extent_u + tip_radius)
+    cone = 0.75 * obj.friction * 2.0 * d / 3.0
+    fits = 1.2 * extent_v
+    return min(max(min(spec.finger_spread, cone), 2.0 * tip_radius + 0.004), fits)
 
 
 def _stacked_rest() -> np.ndarray:
