@@ -2,9 +2,10 @@
 """Show that the vcan suite catches a broken frame encoding (issue 7's "must show").
 
 Clones the committed repository into a scratch directory, breaks the driver's set-torque encoder
-there (big-endian instead of the V4's little-endian int16; the emulated hand decodes it with the
-same broken codec, so only the wire check can tell), runs ``./blindgrasp test-vcan`` in the clone
-and expects it to fail. The work tree here is never touched; the clone is removed afterwards.
+there (big-endian instead of the V4's little-endian int16, as an encoder bug would), runs
+``./blindgrasp test-vcan`` in the clone and expects it to fail: the emulated hand decodes
+little-endian as a real V4 does and is driven the wrong way, and the frames on the wire differ
+from the bytes the suite expects. The work tree here is never touched; the clone is removed.
 
     python3 tools/vcan/broken_encoding.py          # exit 0: the suite failed as it must
     python3 tools/vcan/broken_encoding.py --keep   # keep the clone to look at
