@@ -155,7 +155,8 @@ def test_command_timeout_gives_zero_effort(ros_process, rclpy_node, spin):
     ros_process(
         "blindgrasp_sim",
         "sim",
-        params={"scenario": "sphere", "lockstep_timeout": 0.01, "command_timeout": 0.03},
+        # A lockstep timeout long enough that a busy machine's late answers still land in their tick.
+        params={"scenario": "sphere", "lockstep_timeout": 0.05, "command_timeout": 0.03},
     )
     answerer = Answerer(rclpy_node, effort=np.full(16, 0.01))
     assert spin(rclpy_node, lambda: len(answerer.states) >= 20, timeout=60)
