@@ -30,13 +30,20 @@ TICK = 0.003
 def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray, np.ndarray], np.ndarray]]]:
     """(description, make) where make() returns a per-tick command function (t, q, q̇) -> effort."""
     try:
-        from blindgrasp_controller.law import Mode, make_controller  # noqa: PLC0415 - optional package
+        from blindgrasp_controller.law import (  # noqa: PLC0415 - optional package
+            PAPER_HARDWARE,
+            ControllerConfig,
+            Mode,
+            make_controller,
+        )
     except ImportError:
         make_controller = None
     if make_controller is not None:
 
         def make_law() -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-            law = make_controller("proposed")
+            # The controller README's pybullet setting: rotational K_d x 0.1 (stable at 333 Hz).
+            config = ControllerConfig(gains=PAPER_HARDWARE.scaled(kd=np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])))
+            law = make_controller("proposed", config)
             started = [False]
 
             def command(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -47,7 +54,7 @@ def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray,
 
             return command
 
-        return "the proposed law of blindgrasp_controller (HOLD)", make_law
+        return "the proposed law of blindgrasp_controller, HOLD, paper_hardware gains, rotational K_d x 0.1", make_law
 
     def make_pd() -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         from blindgrasp_sim.physics.kinematics import fingertip_positions  # noqa: PLC0415
@@ -66,12 +73,12 @@ def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray,
     return "a joint PD (blindgrasp_controller not installed)", make_pd
 
 
-def bench_world(duration: float, scenario_name: str) -> tuple[float, str]:
+def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[float, str]:
     """Real-time factor of the in-process lockstep loop and a short outcome."""
     description, make = controller_factory()
     command = make()
     with World() as world:
-        world.reset(get_scenario(scenario_name))
+        world.reset(get_scenario(scenario_name).with_overrides(hold_time=hold_time))
         ticks = round(duration / TICK)
         start = time.perf_counter()
         for _ in range(ticks):
@@ -80,11 +87,16 @@ def bench_world(duration: float, scenario_name: str) -> tuple[float, str]:
             world.object_state()  # what the node publishes every tick
         elapsed = time.perf_counter() - start
         state = world.object_state()
-    outcome = f"dropped at {state.drop_time:.3f} s" if state.dropped else f"held, {state.contacts} contacts"
+    held = "held by the start-up hold" if state.held else "released"
+    outcome = (
+        f"dropped at {state.drop_time:.3f} s"
+        if state.dropped
+        else f"{held}, {state.contacts} fingertips on it at the end"
+    )
     return duration / elapsed, f"{description}; object {outcome}"
 
 
-def bench_nodes(duration: float, scenario_name: str) -> tuple[float, str]:
+def bench_nodes(duration: float, scenario_name: str, hold_time: float) -> tuple[float, str]:
     """Real-time factor of the sim node (separate process) answered by a node here."""
     import rclpy  # noqa: PLC0415 - only this figure needs ROS
     from rclpy.context import Context  # noqa: PLC0415
@@ -100,7 +112,16 @@ def bench_nodes(duration: float, scenario_name: str) -> tuple[float, str]:
     description, make = controller_factory()
     command = make()
     sim = subprocess.Popen(
-        [sys.executable, "-m", "blindgrasp_sim.node", "--ros-args", "-p", f"scenario:={scenario_name}"],
+        [
+            sys.executable,
+            "-m",
+            "blindgrasp_sim.node",
+            "--ros-args",
+            "-p",
+            f"scenario:={scenario_name}",
+            "-p",
+            f"hold_time:={hold_time}",
+        ],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.STDOUT,
@@ -156,13 +177,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds per figure")
     parser.add_argument("--scenario", default="paper-prism")
     parser.add_argument("--only", choices=("world", "nodes"), help="print one figure only")
+    parser.add_argument(
+        "--hold-time",
+        type=float,
+        help="start-up hold [s]; default: the whole run, so every tick has the three live contacts of a "
+        "held grasp (a dropped object makes ticks cheaper and the figure flattering)",
+    )
     args = parser.parse_args(argv)
+    hold = args.duration + 1.0 if args.hold_time is None else args.hold_time
+    print(f"object held by the start-up hold for {hold:.1f} s of the {args.duration:.1f} s run")
     if args.only in (None, "world"):
-        rtf, note = bench_world(args.duration, args.scenario)
+        rtf, note = bench_world(args.duration, args.scenario, hold)
         print(f"lockstep, world + controller in one process, {args.scenario}: real-time factor {rtf:.2f}")
         print(f"  ({note})")
     if args.only in (None, "nodes"):
-        rtf, note = bench_nodes(args.duration, args.scenario)
+        rtf, note = bench_nodes(args.duration, args.scenario, hold)
         print(f"lockstep, sim node + answering node (two processes), {args.scenario}: real-time factor {rtf:.2f}")
         print(f"  ({note})")
     return 0
