@@ -99,7 +99,6 @@ class EmulatedHand:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._next = [math.inf] * 4
-        self._last_step = time.monotonic()
 
     # ---- control from tests and scripts ----------------------------------------------------------
     def start(self) -> None:
@@ -107,7 +106,6 @@ class EmulatedHand:
         if self._thread is not None:
             return
         self._stop.clear()
-        self._last_step = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="allegro-emulator", daemon=True)
         self._thread.start()
 
@@ -168,7 +166,9 @@ class EmulatedHand:
                     continue
                 period = self.periods_ms[stream] / 1000.0
                 if stream == 0:
-                    self._step(now)
+                    # The model runs on the hand's clock: one period per position set, also when the
+                    # host made this thread late and the sets go out in a burst.
+                    self.step(period)
                 if self.connected:
                     self._emit(stream)
                 self._next[stream] += period
@@ -191,9 +191,8 @@ class EmulatedHand:
         else:
             self._send(codec.encode_status(self.status_bits(), dev))
 
-    def _step(self, now: float) -> None:
-        dt = min(now - self._last_step, 0.05)
-        self._last_step = now
+    def step(self, dt: float) -> None:
+        """Advance the joint model by dt [s] under the current torques."""
         if dt <= 0.0:
             return
         tau = self.joint_torque()
@@ -236,8 +235,6 @@ class EmulatedHand:
 
     def _set_periods(self, periods: list[int]) -> None:
         now = time.monotonic()
-        if self.periods_ms[0] == 0 and periods[0]:
-            self._last_step = now
         self.periods_ms = periods
         self._next = [now + p / 1000.0 if p else math.inf for p in periods]
 

@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState
 from allegro_can_driver.bus import FORBIDDEN_INTERFACES, open_bus
 from allegro_can_driver.command import CommandError, efforts_in_driver_order
 from allegro_can_driver.emulator import EmulatedHand, JointModel
+from allegro_can_driver.protocol.bus_errors import BusState
 from allegro_can_driver.session import HandSession, JointSample, SecondSenderError, SessionConfig, SessionState
 from allegro_description import JOINT_NAMES
 
@@ -337,6 +338,8 @@ class AllegroDriver(Node):
             kv.update(
                 {
                     "session_state": session.state.value,
+                    "bus_state": stats.bus_state.value,
+                    "error_classes": ",".join(f"{k}={v}" for k, v in sorted(stats.error_classes.items())) or "0",
                     "serial": str(hand.serial),
                     "firmware_version": f"0x{hand.firmware_version or 0:04X}",
                     "command_age_s": f"{session.command_age(now):.4f}",
@@ -379,6 +382,10 @@ class AllegroDriver(Node):
             return DiagnosticStatus.ERROR, session.fault
         if state is SessionState.RECONNECTING:
             return DiagnosticStatus.ERROR, "no position frames: reconnecting"
+        if session.stats.bus_state is BusState.BUS_OFF:
+            return DiagnosticStatus.ERROR, "CAN controller is bus-off (check wiring, termination, bitrate)"
+        if session.stats.bus_state is BusState.PASSIVE:
+            return DiagnosticStatus.WARN, "CAN controller is error-passive"
         if session.stats.enobufs:
             return DiagnosticStatus.WARN, f"{session.stats.enobufs} ENOBUFS: raise txqueuelen to 1000"
         if session.hand.status is not None and session.hand.status.faults:

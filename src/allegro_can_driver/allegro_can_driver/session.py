@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allegro_can_driver.protocol import codec
+from allegro_can_driver.protocol.bus_errors import BusState, error_classes, next_bus_state
 from allegro_can_driver.protocol.conversions import (
     DEFAULT_MAX_TORQUE_NM,
     DEFAULT_PWM_PER_NM,
@@ -159,6 +160,8 @@ class SessionStats:
     position_losses: int = 0
     reconnect_attempts: int = 0
     reconnects: int = 0  # losses recovered
+    error_classes: Counter[str] = field(default_factory=Counter)  # SocketCAN error-frame classes seen
+    bus_state: BusState = BusState.ACTIVE
     rejected: Counter[str] = field(default_factory=Counter)
     last_error: str = ""
 
@@ -359,6 +362,10 @@ class HandSession:
         self._last_frame_stamp = msg.timestamp
         if msg.is_error_frame:
             self.stats.error_frames += 1
+            classes = error_classes(msg.arbitration_id)
+            self.stats.error_classes.update(classes)
+            self.stats.bus_state = next_bus_state(self.stats.bus_state, msg.arbitration_id, bytes(msg.data))
+            self.stats.last_error = f"error frame: {', '.join(classes) or 'unspecified'}"
             return None
         frame = self._decoder.decode(msg)
         if frame is None:
@@ -466,7 +473,7 @@ class HandSession:
                 except (can.CanError, OSError, ValueError) as exc:
                     self.stats.last_error = f"reopen: {exc}"
                     return
-            self._drain()
+            # No drain here: whatever is queued is read by poll() as usual (a set in it is a sample).
             self._send(codec.encode_servo_off(self._dev))
             self._send(codec.encode_request(codec.MessageId.INFORMATION, self._dev))
             self._send_startup_streaming()

@@ -110,11 +110,10 @@ def test_joint_model_is_exact_first_order_and_stops_at_limits():
         hand.servo_on = True
         hand.pwm[5] = 50  # 0.05 N·m: terminal velocity 0.5 rad/s, time constant 10 ms
         hand.q[5] = 0.0
-        hand._last_step = 0.0
-        hand._step(0.01)
+        hand.step(0.01)
         assert hand.dq[5] == pytest.approx(0.5 * (1 - np.exp(-1.0)), rel=1e-9)
-        for k in range(2, 400):
-            hand._step(0.01 * k)
+        for _ in range(2, 400):
+            hand.step(0.01)
         assert hand.q[5] == pytest.approx(hand.upper[5])
         assert hand.dq[5] == 0.0
     finally:

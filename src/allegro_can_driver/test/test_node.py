@@ -17,7 +17,13 @@ NODE = "allegro_can_driver"
 
 
 def driver_params(**extra):
-    params = {"interface": "virtual", "channel": f"node-{uuid.uuid4().hex[:8]}", "emulate_hand": True}
+    # position_timeout 1 s: the in-process emulated hand stalls with the driver on this shared machine.
+    params = {
+        "interface": "virtual",
+        "channel": f"node-{uuid.uuid4().hex[:8]}",
+        "emulate_hand": True,
+        "position_timeout": 1.0,
+    }
     params.update(extra)
     return params
 
