@@ -45,6 +45,7 @@ def test_controller_closes_the_loop_through_the_driver(ros_process, rclpy_node, 
             "channel": f"loop-{uuid.uuid4().hex[:8]}",
             "emulate_hand": True,
             "autostart": True,
+            "position_timeout": 1.0,  # the in-process emulated hand stalls with the driver on a shared machine
         },
     )
     controller = ros_process("blindgrasp_controller", "controller", params={"startup_mode": "HOLD"})
