@@ -421,35 +421,47 @@ def run_in_guest(
         finally:
             reader.join(timeout=5)
         boot_seconds = time.monotonic() - boot_started
-        rc_file = results / "rc"
-        counts = read_junit(results / "junit.xml") or Counts()
         note = f"install {install_seconds:.0f} s, qemu start to power-off {boot_seconds:.1f} s"
         with contextlib.suppress(OSError, ValueError):
             job_start, job_end = (float(x) for x in (results / "uptime").read_text().split())
             note += f", of which boot {job_start:.1f} s and tests {job_end - job_start:.1f} s"
         note += f"; qemu exit code {proc.returncode}"
         if overran:
-            return _failed(f"timed out after {timeout:.0f} s; {note}", counts, started, tail, echo)
-        if (results / "guest-error").exists():
-            error = (results / "guest-error").read_text().strip()
-            return _failed(f"the guest failed: {error}", counts, started, tail, echo)
-        if not rc_file.exists():
-            # qemu exits 0 even when the guest panics: only the guest's own result counts.
-            return _failed(f"the guest wrote no result (no tests ran); {note}", counts, started, tail, echo)
-        code = int(rc_file.read_text().strip() or "1")
-        if code == 0 and counts.passed == 0:
-            return _failed(f"pytest exited 0 but no test passed ({counts.line()})", counts, started, tail, echo)
-        if code == 5:
-            return _failed("pytest collected no vcan tests", counts, started, tail, echo)
-        return RunResult(code, counts, time.monotonic() - started, "guest", note)
+            note = f"timed out after {timeout:.0f} s; {note}"
+        code, counts, verdict = judge(results, overran=overran)
+        if code != 0:
+            if not echo:
+                print("\n".join(tail), flush=True)
+            log(f"{verdict}; {note}")
+        return RunResult(code, counts, time.monotonic() - started, "guest", f"{verdict}; {note}")
 
 
-def _failed(note: str, counts: Counts, started: float, tail: deque[str], echo: bool) -> RunResult:
-    if not echo:
-        print("\n".join(tail), flush=True)
-    log(note)
+def judge(results: Path, overran: bool = False) -> tuple[int, Counts, str]:
+    """The guest's verdict from its results share: (exit code, counts, what happened).
+
+    qemu exits 0 even when the guest panics or never ran the tests, so only the guest's own
+    exit-code file counts, and only with at least one passed test: anything else is a failure.
+    """
+    counts = read_junit(results / "junit.xml") or Counts()
     failed = Counts(counts.passed, max(counts.failed, 1), counts.skipped)
-    return RunResult(1, failed, time.monotonic() - started, "guest", note)
+    rc_file = results / "rc"
+    if overran:
+        return 1, failed, "the guest overran its time bound and was killed"
+    if (results / "guest-error").exists():
+        return 1, failed, f"the guest failed: {(results / 'guest-error').read_text().strip()}"
+    if not rc_file.exists():
+        return 1, failed, "the guest wrote no result (the tests did not run)"
+    try:
+        code = int(rc_file.read_text().strip())
+    except ValueError:
+        return 1, failed, f"the guest's exit-code file is unreadable: {rc_file.read_text()[:80]!r}"
+    if code == 5:
+        return 1, failed, "pytest collected no vcan tests"
+    if code == 0 and counts.passed == 0:
+        return 1, failed, f"pytest exited 0 but no test passed ({counts.line()})"
+    if code != 0:
+        return code, counts if counts.failed else failed, f"the guest's pytest exited {code}"
+    return 0, counts, "passed"
 
 
 def run_on_host(
