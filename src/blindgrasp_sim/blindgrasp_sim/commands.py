@@ -53,9 +53,23 @@ class CommandHold:
         self.rejected = 0
         self.last_error = ""
 
-    def offer(self, names: Sequence[str], efforts: Sequence[float], now: float) -> bool:
-        """Take a command received at simulated time ``now`` [s]; False (and counted) if rejected."""
+    def offer(
+        self,
+        names: Sequence[str],
+        efforts: Sequence[float],
+        now: float,
+        stamp_ns: int | None = None,
+        not_before_ns: int | None = None,
+    ) -> bool:
+        """Take a command received at simulated time ``now`` [s]; False (and counted) if rejected.
+
+        A command stamped before ``not_before_ns`` (e.g. computed before a reset) is stale.
+        """
         try:
+            if stamp_ns is not None and not_before_ns is not None and stamp_ns < not_before_ns:
+                raise CommandError(
+                    f"stale command stamped {stamp_ns * 1e-9:.3f} s, before {not_before_ns * 1e-9:.3f} s"
+                )
             effort = parse_effort_command(names, efforts)
         except CommandError as exc:
             self.rejected += 1

@@ -255,10 +255,11 @@ class SimNode(Node):
     # -- callbacks -------------------------------------------------------------------------------
 
     def _on_command(self, msg: JointState) -> None:
-        if not self.commands.offer(msg.name, msg.effort, self.sim_time):
+        stamp = from_time(msg.header.stamp)
+        if not self.commands.offer(msg.name, msg.effort, self.sim_time, stamp, self._time_offset_ns):
             self.get_logger().warn(f"effort command rejected: {self.commands.last_error}", throttle_duration_sec=1.0)
             return
-        if from_time(msg.header.stamp) == self.stamp_ns:
+        if stamp == self.stamp_ns:
             self._answered = True
 
     def _on_reset(self, request: ResetScenario.Request, response: ResetScenario.Response) -> ResetScenario.Response:

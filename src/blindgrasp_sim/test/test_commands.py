@@ -46,3 +46,11 @@ def test_bad_command_keeps_previous_and_timeout_gives_zero():
     np.testing.assert_array_equal(hold.effort(1.051), np.zeros(16))
     hold.clear()
     assert math.isinf(hold.age(2.0))
+
+
+def test_command_from_before_a_reset_is_stale():
+    hold = CommandHold(timeout=0.05)
+    assert not hold.offer(list(JOINT_NAMES), [0.1] * 16, now=2.0, stamp_ns=999_000_000, not_before_ns=1_002_000_000)
+    assert "stale" in hold.last_error
+    np.testing.assert_array_equal(hold.effort(2.0), np.zeros(16))
+    assert hold.offer(list(JOINT_NAMES), [0.1] * 16, now=2.0, stamp_ns=1_002_000_000, not_before_ns=1_002_000_000)
