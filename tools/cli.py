@@ -22,6 +22,7 @@ BENCH_PACKAGES = {
 }
 TRIAL_PACKAGE = "blindgrasp_trials"
 PYTEST_NO_TESTS = 5
+PYTEST_STOPPED = (2, 3, 4)  # interrupted, internal error, usage error: no point booting the guest
 
 
 def _exec(cmd: Sequence[str], env: dict[str, str] | None = None) -> int:
@@ -182,7 +183,9 @@ def cmd_test(args: argparse.Namespace) -> int:
         if code != 0 and counts.failed == 0:
             counts.failed = 1  # interrupted, internal error or no tests: never a clean line
         log(f"main suite: {counts.line()} (pytest exit code {code})")
-    if mode in ("guest", "guest-only"):
+    if mode == "guest" and code in PYTEST_STOPPED:
+        log(f"vcan suite not run: the main run stopped (pytest exit code {code})")
+    elif mode in ("guest", "guest-only"):
         log(f"vcan suite: {reason}")
         # Given only tests of the suite, the guest runs exactly those (with the options given).
         guest_args = (extra, ()) if mode == "guest-only" else ((), (vcan.SUITE,))
