@@ -109,6 +109,7 @@ class SimNode(Node):
             mass=_positive_or_none(self.get_parameter("mass").value),
             friction=_positive_or_none(self.get_parameter("friction").value),
             hold_time=_non_negative_or_none(self.get_parameter("hold_time").value),
+            **self._shape_overrides(),
         )
         plan = self.world.reset(scenario)
         self.get_logger().info(
@@ -119,6 +120,14 @@ class SimNode(Node):
         self.publish_state()
 
     # -- parameters ----------------------------------------------------------------------------
+
+    def _shape_overrides(self) -> dict[str, Any]:
+        """object_size (unless it is [<= 0]) and com_offset parameters for the next reset."""
+        size = [float(v) for v in self.get_parameter("object_size").value]
+        changes: dict[str, Any] = {"com_offset": tuple(float(v) for v in self.get_parameter("com_offset").value)}
+        if not (len(size) == 1 and size[0] <= 0.0):
+            changes["size"] = tuple(size)
+        return changes
 
     def _declare_parameters(self) -> None:
         names: list[str] = []
@@ -134,6 +143,8 @@ class SimNode(Node):
         declare("mass", 0.0, "object mass [kg]; <= 0 keeps the scenario's")
         declare("friction", 0.0, "object lateral friction coefficient; <= 0 keeps the scenario's")
         declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
+        declare("object_size", [-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's")
+        declare("com_offset", [0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]")
         declare(
             "lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one"
         )
@@ -169,6 +180,10 @@ class SimNode(Node):
             return f"{name} must be finite and >= 0"
         if name in ("torque_limit", "tip_friction") and not (math.isfinite(value) and value > 0.0):
             return f"{name} must be finite and > 0"
+        if name in ("object_size", "com_offset") and not all(math.isfinite(v) for v in value):
+            return f"{name} must be finite"
+        if name == "com_offset" and len(value) != 3:
+            return "com_offset needs 3 values"
         if name in ("mass", "friction", "hold_time") and not math.isfinite(value):
             return f"{name} must be finite"
         return ""
@@ -273,6 +288,7 @@ class SimNode(Node):
                 mass=_positive_or_none(request.mass),
                 friction=_positive_or_none(request.friction),
                 hold_time=_positive_or_none(request.hold_time),
+                **self._shape_overrides(),
             )
             next_ns = self.stamp_ns + CONTROL_PERIOD_NS
             plan = self.world.reset(scenario)
@@ -285,7 +301,8 @@ class SimNode(Node):
         self.publish_state()
         response.success = True
         response.message = (
-            f"{scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, friction "
+            f"{scenario.name}: {scenario.object.shape} {list(scenario.object.size)} m, {scenario.object.mass:.3f} kg, "
+            f"CoM offset {list(scenario.object.com_offset)} m, friction "
             f"{scenario.object.friction:.2f}, held until t = {self.sim_time + scenario.hold_time:.3f} s, "
             f"pinch tilt {plan.tilt:+.2f} rad"
         )

@@ -5,6 +5,8 @@ blindgrasp_sim:
     scenario: sphere          # paper-prism | sphere | cube | cylinder
     mass: 0.0                 # kg; <= 0 keeps the scenario's
     friction: 0.0             # object lateral friction; <= 0 keeps the scenario's
+    object_size: [-1.0]       # m; sphere [r], cube [edge], prism [x, y, z], cylinder [r, length]; [<= 0] keeps the scenario's
+    com_offset: [0.0, 0.0, 0.0]  # m, centre of mass from the object's centre (object frame)
     hold_time: -1.0           # s the object is held after a reset; < 0 keeps the scenario's (0.5)
     lockstep_timeout: 0.5     # wall s to wait for the tick's command
     command_timeout: 0.05     # simulated s a good command is held, then zero

@@ -216,3 +216,22 @@ def test_bad_parameters_are_refused(ros_process, rclpy_node, spin):
     assert not set_param("lockstep_timeout", -1.0).results[0].successful
     assert not set_param("mode", "turbo").results[0].successful
     assert set_param("mode", "paced").results[0].successful
+
+
+def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
+    from blindgrasp_msgs.srv import ResetScenario
+
+    sim = ros_process(
+        "blindgrasp_sim",
+        "sim",
+        params={"scenario": "cube", "object_size": "[0.05]", "com_offset": "[0.005, 0.0, 0.0]", "start_paused": True},
+    )
+    reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
+    ok = call(rclpy_node, spin, reset, ResetScenario.Request())
+    assert ok.success, sim.output()
+    assert "cube [0.05] m" in ok.message
+    assert "CoM offset [0.005, 0.0, 0.0]" in ok.message
+    # A sphere takes one size value too; a prism needs three: refused, nothing changed.
+    refused = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="paper-prism"))
+    assert not refused.success
+    assert "3 size values" in refused.message
