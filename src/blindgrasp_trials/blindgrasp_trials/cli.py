@@ -244,6 +244,8 @@ def report_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reference-time", type=_floats(1), help="t0 [s, bag clock] override")
     p.add_argument("--torque-limit", type=_floats(1), default=0.65)
     p.add_argument("--out", type=Path, help="write the results here instead of next to each bag")
+    p.add_argument("--compare", type=Path, help="also a comparison figure of all runs (PNG path) and a table")
+    p.add_argument("--component", type=int, choices=range(6), help="compare only this error component (0..5)")
     args = p.parse_args(argv)
     return report_dirs(
         args.dirs,
@@ -252,6 +254,8 @@ def report_main(argv: Sequence[str] | None = None) -> int:
         reference_time=args.reference_time,
         torque_limit=args.torque_limit,
         out=args.out,
+        compare=args.compare,
+        component=args.component,
     )
 
 

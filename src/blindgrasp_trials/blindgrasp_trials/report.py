@@ -36,8 +36,14 @@ def report_dirs(
     reference_time: float | None = None,
     torque_limit: float = 0.65,
     out: Path | None = None,
+    compare: Path | None = None,
+    component: int | None = None,
 ) -> int:
-    """Recompute metrics.json and figures for every bag found; print each summary; exit code."""
+    """Recompute metrics.json and figures for every bag found; print each summary; exit code.
+
+    With ``compare``, also one comparison figure (all runs overlaid, or only ``component``) and a
+    markdown table of all runs, written next to the figure as <name>.md.
+    """
     bags = [b for d in dirs for b in find_bags(d)]
     missing = [d for d in dirs if not d.exists()]
     if missing:
@@ -47,10 +53,11 @@ def report_dirs(
         print("report: no rosbag2 bag (metadata.yaml) found", file=sys.stderr)
         return 2
     failures = 0
+    runs = []
     for bag in bags:
         target = _out_for(bag, out, len(bags) > 1)
         try:
-            metrics, _ = analyse_bag(
+            metrics, data = analyse_bag(
                 bag, target, delta=delta, tolerance=tolerance, reference_time=reference_time, torque_limit=torque_limit
             )
         except (ValueError, OSError) as exc:
@@ -58,6 +65,14 @@ def report_dirs(
             failures += 1
             continue
         print(f"== {bag}\n{summary_text(metrics)}\n  written: {target}/metrics.json and figures\n")
+        spec = metrics.get("trial") or {}
+        runs.append((str(spec.get("label") or spec.get("name") or target.name), data, metrics))
+    if compare is not None and runs:
+        components = (0, 1, 2, 3, 4, 5) if component is None else (component,)
+        plot_comparison(runs, compare, components=components, title="virtual-frame error (grey: tolerance)")
+        table = markdown_table([(label, m, "") for label, _, m in runs])
+        compare.with_suffix(".md").write_text(table)
+        print(table + f"\n(written {compare} and {compare.with_suffix('.md')})")
     for d in dirs:
         suite = _suite_of(d)
         if suite is not None:

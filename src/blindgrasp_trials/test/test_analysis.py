@@ -100,3 +100,12 @@ def test_report_of_a_suite_directory_writes_table_and_figure(tmp_path: Path, syn
     assert "run failed" in text
     assert (suite_dir / "comparison.png").is_file()
     assert "summary.md" in capsys.readouterr().out
+
+
+def test_report_compare_overlays_runs(tmp_path: Path, synthetic_bag) -> None:
+    synthetic_bag(tmp_path / "a" / "bag")
+    synthetic_bag(tmp_path / "b" / "bag")
+    figure = tmp_path / "cmp.png"
+    assert report_main([str(tmp_path / "a"), str(tmp_path / "b"), "--compare", str(figure), "--component", "5"]) == 0
+    assert figure.is_file()
+    assert figure.with_suffix(".md").read_text().count("| no |") == 2
