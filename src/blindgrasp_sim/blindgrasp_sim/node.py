@@ -284,10 +284,12 @@ class SimNode(Node):
             values = (request.mass, request.friction, request.hold_time)
             if not all(math.isfinite(v) for v in values):
                 raise ValueError("mass, friction and hold_time must be finite")
+            # A request field > 0 wins, else the node parameter (if set), else the scenario's value.
             scenario = base.with_overrides(
-                mass=_positive_or_none(request.mass),
-                friction=_positive_or_none(request.friction),
-                hold_time=_positive_or_none(request.hold_time),
+                mass=_positive_or_none(request.mass) or _positive_or_none(self.get_parameter("mass").value),
+                friction=_positive_or_none(request.friction) or _positive_or_none(self.get_parameter("friction").value),
+                hold_time=_positive_or_none(request.hold_time)
+                or _non_negative_or_none(self.get_parameter("hold_time").value),
                 **self._shape_overrides(),
             )
             next_ns = self.stamp_ns + CONTROL_PERIOD_NS
