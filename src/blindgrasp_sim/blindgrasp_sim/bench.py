@@ -96,8 +96,10 @@ def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[
     return duration / elapsed, f"{description}; object {outcome}"
 
 
-def bench_nodes(duration: float, scenario_name: str, hold_time: float) -> tuple[float, str]:
-    """Real-time factor of the sim node (separate process) answered by a node here."""
+def bench_nodes(
+    duration: float, scenario_name: str, hold_time: float, mode: str = "lockstep"
+) -> tuple[float, np.ndarray, str]:
+    """Sim node (separate process) answered by a node here: real-time factor, wall periods [s], note."""
     import rclpy  # noqa: PLC0415 - only this figure needs ROS
     from rclpy.context import Context  # noqa: PLC0415
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
@@ -121,6 +123,8 @@ def bench_nodes(duration: float, scenario_name: str, hold_time: float) -> tuple[
             f"scenario:={scenario_name}",
             "-p",
             f"hold_time:={hold_time}",
+            "-p",
+            f"mode:={mode}",
         ],
         env=env,
         stdout=subprocess.DEVNULL,
@@ -156,7 +160,8 @@ def bench_nodes(duration: float, scenario_name: str, hold_time: float) -> tuple[
         while stamps[-1][1] - stamps[first - 1][1] < duration and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         (w0, s0), (w1, s1) = stamps[first - 1], stamps[-1]
-        return (s1 - s0) / (w1 - w0), f"{description}; {len(stamps) - first} ticks, domain {domain}"
+        periods = np.diff([w for w, _ in stamps[first - 1 :]])
+        return (s1 - s0) / (w1 - w0), periods, f"{description}; {len(stamps) - first} ticks, domain {domain}"
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -176,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds per figure")
     parser.add_argument("--scenario", default="paper-prism")
-    parser.add_argument("--only", choices=("world", "nodes"), help="print one figure only")
+    parser.add_argument("--only", choices=("world", "nodes", "paced"), help="print one figure only")
     parser.add_argument(
         "--hold-time",
         type=float,
@@ -191,8 +196,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lockstep, world + controller in one process, {args.scenario}: real-time factor {rtf:.2f}")
         print(f"  ({note})")
     if args.only in (None, "nodes"):
-        rtf, note = bench_nodes(args.duration, args.scenario, hold)
+        rtf, _, note = bench_nodes(args.duration, args.scenario, hold)
         print(f"lockstep, sim node + answering node (two processes), {args.scenario}: real-time factor {rtf:.2f}")
+        print(f"  ({note})")
+    if args.only in (None, "paced"):
+        rtf, periods, note = bench_nodes(args.duration, args.scenario, hold, mode="paced")
+        p50, p99 = np.percentile(periods, [50, 99]) * 1e3
+        late = int(np.count_nonzero(periods > 0.0045))
+        print(
+            f"paced, sim node + answering node, {args.scenario}: joint_states period p50 {p50:.2f} ms, "
+            f"p99 {p99:.2f} ms, {late} of {len(periods)} periods > 4.5 ms, real-time factor {rtf:.2f}"
+        )
         print(f"  ({note})")
     return 0
 
