@@ -37,6 +37,7 @@ from blindgrasp_trials.suites import TrialSpec
 DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgrasp-trial-domains"))
 # Fast DDS: domain ids up to ~100 keep the participant ports below the ephemeral range.
 DOMAIN_RANGE = (1, 100)
+DOMAIN_MAX = 232  # the largest id Fast DDS can map to ports
 CONTROL_PERIOD = 1.0 / 333.0
 DROP_GRACE = 0.5  # s of simulated time recorded after a drop before the trial stops
 
@@ -101,6 +102,8 @@ def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
 @contextmanager
 def claimed_domain(requested: int | None = None) -> Iterator[int]:
     """A ROS_DOMAIN_ID held for the block: a lock file per id, so parallel trials never share one."""
+    if requested is not None and not 0 <= requested <= DOMAIN_MAX:
+        raise TrialError(f"ROS_DOMAIN_ID must be 0..{DOMAIN_MAX}, got {requested}")
     DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
     candidates = [requested] if requested is not None else list(range(DOMAIN_RANGE[0], DOMAIN_RANGE[1] + 1))
     if requested is None:
