@@ -191,3 +191,17 @@ def test_scenario_overrides_are_validated():
         sphere.with_overrides(hold_time=float("nan"))
     with pytest.raises(ValueError, match="positive"):
         sphere.with_overrides(mass=-1.0)
+
+
+def test_a_grasp_that_cannot_be_formed_leaves_the_world_unchanged(world):
+    plan = world.reset(get_scenario("sphere"))
+    for _ in range(5):
+        world.step(pd(world, plan.q_squeeze))
+    before = (world.tick, world.object_state().position.copy(), world.joint_state()[0].copy())
+    huge = get_scenario("sphere").with_overrides(size=(0.5,))  # far beyond the hand's reach
+    with pytest.raises(RuntimeError, match="no grasp found"):
+        world.reset(huge)
+    assert world.tick == before[0]
+    np.testing.assert_array_equal(world.object_state().position, before[1])
+    np.testing.assert_array_equal(world.joint_state()[0], before[2])
+    assert world.scenario.object.size == (0.0375,)

@@ -98,7 +98,9 @@ class World:
     """Hand + object in a headless pybullet client of its own."""
 
     def __init__(self, settings: PhysicsSettings | None = None) -> None:
+        """A world with the hand only; ``reset`` adds a scenario's object."""
         self.settings = settings or PhysicsSettings()
+        self._planner: World | None = None  # a second client for grasp planning, made on first use
         self.client = p.connect(p.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="blindgrasp_sim_")
         self.hand = -1
@@ -226,8 +228,11 @@ class World:
             if plan.residual > MAX_IK_RESIDUAL:
                 failures.append(f"tilt {tilt:+.2f}: unreachable ({plan.residual * 1e3:.1f} mm)")
                 continue
-            self._place(scenario, plan)
-            clearance = self.link_clearance()
+            # Checked in a pybullet client of its own: a failed plan leaves this world untouched.
+            if self._planner is None:
+                self._planner = World(self.settings)
+            self._planner._place(scenario, plan)
+            clearance = self._planner.link_clearance()
             if clearance < self.settings.link_clearance:
                 failures.append(f"tilt {tilt:+.2f}: a link is {clearance * 1e3:.1f} mm from the object")
                 continue
@@ -254,11 +259,14 @@ class World:
         p.performCollisionDetection(physicsClientId=self.client)
 
     def reset(self, scenario: Scenario) -> GraspPlan:
-        """Start a scenario: grasp formed, object fixed by a constraint until hold_time, time 0."""
+        """Start a scenario: grasp formed, object fixed by a constraint until hold_time, time 0.
+
+        RuntimeError if no grasp can be formed; the world is then unchanged.
+        """
+        plan = self.plan_grasp(scenario)
         if self._constraint is not None:
             p.removeConstraint(self._constraint, physicsClientId=self.client)
             self._constraint = None
-        plan = self.plan_grasp(scenario)
         self.plan = plan
         self._place(scenario, plan)
         pos, orn = p.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
@@ -461,6 +469,9 @@ class World:
 
     def close(self) -> None:
         """Disconnect the pybullet client and remove the generated URDFs."""
+        if self._planner is not None:
+            self._planner.close()
+            self._planner = None
         if self.client >= 0:
             p.disconnect(physicsClientId=self.client)
             self.client = -1
