@@ -199,6 +199,8 @@ def test_every_torque_burst_follows_a_complete_position_set(hand, sniffer, make_
     session = make_session()
     session.start()
     run_for(session, 0.3, command=np.full(16, 0.01))
+    bursts_sent = session.stats.torque_frames_sent // 4
+    assert wait_until(lambda: sniffer.ids().count(MessageId.SET_TORQUE_0) >= bursts_sent, 2.0)
     ids = sniffer.ids()
     # Causality on the wire: the n-th torque burst after servo on comes after the n-th complete set.
     # (Bursts may lag their set when the host is late; they never lead it.)
@@ -216,7 +218,7 @@ def test_every_torque_burst_follows_a_complete_position_set(hand, sniffer, make_
             bursts += 1
             assert bursts <= sets, "a torque burst went out before the complete position set it answers"
     assert bursts > 50
-    assert bursts >= sets - 2
+    assert bursts == bursts_sent  # (the hand streams on after the loop: later sets have no burst yet)
 
 
 def test_velocity_follows_the_emulated_motion(hand, make_session):
