@@ -133,11 +133,15 @@ def summary_text(metrics: dict[str, Any]) -> str:
         gains = str(spec.get("gain_profile"))
         if spec.get("epsilon") is not None:
             gains += f" ε = {spec['epsilon']}"
+        overrides = {**(spec.get("controller_params") or {}), **(spec.get("sim_params") or {})}
+        dither = overrides.get("dither_enabled", spec.get("dither"))
         lines.append(
             f"trial {spec.get('name')}: {spec.get('scenario')}, {spec.get('controller')} controller, "
             f"m_o = {true_mass}, m̂_o = {spec.get('mass_estimate', 0):.2f} kg, {gains}"
-            f"{', dither' if spec.get('dither') else ''}"
+            f"{', dither' if dither else ', no dither'}"
         )
+        if overrides:
+            lines.append("  parameters set for this trial: " + ", ".join(f"{k} = {v}" for k, v in overrides.items()))
     lines.append(
         "Δr = (" + ", ".join(f"{v:.3g}" for v in metrics["delta"]) + ")   tolerance = ("
         + ", ".join(f"{v:.3g}" for v in metrics["tolerance"]) + f")   t0 = {metrics['reference_time']:.3f} s"
