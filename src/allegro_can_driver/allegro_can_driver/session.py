@@ -292,15 +292,16 @@ class HandSession:
         self._command = None
         if self.bus is None:
             return
-        if self.state is not SessionState.FAULT:
-            # In FAULT another program owns the torque: do not write over it, only stop our streams.
-            for frame in self._zero_frames:
-                self._send(frame)
-            self._send(codec.encode_servo_off(self._dev))
-        self._send(self._periodic_read(0, 0, 0))
-        if self.state is not SessionState.FAULT:
-            self.state = SessionState.IDLE
         self._mask = 0
+        if self.state is SessionState.FAULT:
+            # Another program drives the hand: zero torque, servo off or streaming off from us would
+            # interfere with it (the periodic-read setting is the hand's, not ours). Send nothing.
+            return
+        for frame in self._zero_frames:
+            self._send(frame)
+        self._send(codec.encode_servo_off(self._dev))
+        self._send(self._periodic_read(0, 0, 0))
+        self.state = SessionState.IDLE
 
     def close(self) -> None:
         """Stop, then shut the bus down if this session opened it."""

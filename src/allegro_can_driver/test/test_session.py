@@ -377,6 +377,11 @@ def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_se
         assert "another sender" in session.fault
         with pytest.raises(SecondSenderError):
             session.start_streaming()
+        servo_off, periodic = hand.stats.servo_off_received, hand.stats.periodic_read_received
+        session.stop()  # must not disturb the other program: no servo off, no streaming off
+        time.sleep(0.05)
+        assert (hand.stats.servo_off_received, hand.stats.periodic_read_received) == (servo_off, periodic)
+        assert hand.periods_ms[0] == 3
     finally:
         stop.set()
         other.join()
