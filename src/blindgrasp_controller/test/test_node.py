@@ -286,3 +286,8 @@ def test_conventional_node_matches_the_library(ros_process, rclpy_node, spin):
     np.testing.assert_allclose(hand.commands()[-1].effort, expected, atol=1e-9)
     assert hand.states[-1].controller == "conventional"
     assert hand.states[-1].mode == Mode.HOLD
+    # SIGINT: the node's last word is a zero command (joint states keep coming, so not the watchdog).
+    assert np.any(expected)
+    assert proc.stop() == 0
+    spin(rclpy_node, lambda: False, timeout=1.0)
+    assert not np.any(hand.efforts[-1].effort), proc.output()
