@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -199,6 +201,7 @@ def test_a_grasp_that_cannot_be_formed_leaves_the_world_unchanged(world):
         world.step(pd(world, plan.q_squeeze))
     before = (world.tick, world.object_state().position.copy(), world.joint_state()[0].copy())
     huge = get_scenario("sphere").with_overrides(size=(0.5,))  # far beyond the hand's reach
+    huge = dataclasses.replace(huge, grasp=dataclasses.replace(huge.grasp, tilts=(-0.7,)))  # one try: fast
     with pytest.raises(RuntimeError, match="no grasp found"):
         world.reset(huge)
     assert world.tick == before[0]
