@@ -201,9 +201,11 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
-def _start(
-    name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, env: dict[str, str], config: str
-) -> RosProcess:
+def node_command(name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, config: str) -> list[str]:
+    """The ``ros2 run``-like command line of a node; writes its parameter file <out_dir>/<name>_params.yaml.
+
+    The package's own config/<config> comes first, the trial's file second (later files win).
+    """
     params_path = out_dir / f"{name}_params.yaml"
     params_path.write_text(
         yaml.safe_dump({"/**": {"ros__parameters": {k: _ros_value(v) for k, v in params.items()}}}, sort_keys=True)
@@ -213,6 +215,13 @@ def _start(
     if defaults is not None:
         cmd += ["--params-file", str(defaults)]
     cmd += ["--params-file", str(params_path)]
+    return cmd
+
+
+def _start(
+    name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, env: dict[str, str], config: str
+) -> RosProcess:
+    cmd = node_command(name, package, exe, params=params, out_dir=out_dir, config=config)
     return RosProcess(name, cmd, env, out_dir / f"{name}.log")
 
 

@@ -47,6 +47,21 @@ def test_short_lockstep_trial_end_to_end(ros_env, ros_domain, tmp_path: Path) ->
         _, _, raw = next(iter(reader.messages(connections=[conn])))
         assert reader.deserialize(raw, conn.msgtype).controller == "proposed"
 
+    # The service sequence as a user would run it: HOLD through the simulator's start-up hold, the
+    # reference one tick after the release, then TRACK.
+    t0 = json.loads(info["custom_data"]["blindgrasp.reference_time"])
+    release = json.loads(info["custom_data"]["blindgrasp.release_time"])
+    assert t0 == pytest.approx(release)
+    assert 0.45 <= t0 <= 0.55  # the sphere scenario's 0.5 s hold
+    with AnyReader([out / "bag"]) as reader:
+        conn = next(c for c in reader.connections if c.topic == "/controller_state")
+        modes = []
+        for _, _, raw in reader.messages(connections=[conn]):
+            msg = reader.deserialize(raw, conn.msgtype)
+            modes.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, msg.mode))
+    assert all(mode == 1 for t, mode in modes if 0.01 < t < t0 - 1e-6)
+    assert all(mode == 2 for t, mode in modes if t > t0 + 0.0035)
+
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("virtual_frame", "object", "torque", "dropped", "min_contacts", "tolerance", "goal"):
         assert key in metrics
