@@ -153,12 +153,14 @@ def _fixed_obstacle_points(tip_radius: float) -> tuple[np.ndarray, np.ndarray]:
     return points, clearance
 
 
-def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 400) -> GraspPlan:
+def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 150) -> GraspPlan:
     """Place the object and the three tips together (see module docstring) for one tilt.
 
     Besides the 9 tip equations, every link sample point closer to the object than LINK_CLEARANCE
     (and every palm/ring point closer than its clearance) adds a row that pushes it out: a
-    damped-least-squares solve with an active set of distance constraints.
+    damped-least-squares solve with an active set of distance constraints. Every reachable
+    candidate of the four scenarios converges within 120 iterations; 150 bound the time spent on
+    an unreachable one.
     """
     R_obj, points, normals = contact_targets(obj, spec, tilt, tip_radius)
     offsets = points + tip_radius * normals  # tip centres relative to the object centre
