@@ -71,3 +71,12 @@ def test_object_inertias_are_physical():
     for scenario in SCENARIOS.values():
         inertia = scenario.object.inertia()
         assert np.all(np.linalg.eigvalsh(inertia) > 0)
+
+
+def test_shipped_urdf_is_the_generated_one():
+    # urdf/allegro_hand_right.urdf (for robot_state_publisher / rviz) must not drift from the code:
+    # regenerate it with python -c "from blindgrasp_sim.physics.urdf import hand_urdf; print(hand_urdf(), end='')"
+    from pathlib import Path
+
+    shipped = Path(__file__).resolve().parents[1] / "urdf" / "allegro_hand_right.urdf"
+    assert shipped.read_text() == hand_urdf()
