@@ -19,6 +19,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -320,13 +321,15 @@ class ControllerNode(Node):
         self._diag_pub.publish(array)
         self._stats = _Stats()
 
-    def publish_zero(self) -> None:
-        """Command zero effort once (used on shutdown)."""
+    def publish_zero(self, wait: float = 0.0) -> None:
+        """Command zero effort once; on shutdown wait up to `wait` [s] until reliable readers have it."""
         command = JointState()
         command.header.stamp = self.get_clock().now().to_msg()
         command.name = list(JOINT_NAMES)
         command.effort = list(_ZERO_EFFORT)
         self._effort_pub.publish(command)
+        if wait > 0.0:
+            self._effort_pub.wait_for_all_acked(Duration(seconds=wait))
 
 
 def _make_executor(kind: str) -> Any:
@@ -365,7 +368,7 @@ def main(args: list[str] | None = None) -> None:
     finally:
         if node is not None:
             with contextlib.suppress(Exception):  # best effort on the way out
-                node.publish_zero()
+                node.publish_zero(wait=0.5)
             node.destroy_node()
         rclpy.try_shutdown()
 

@@ -290,4 +290,4 @@ def test_conventional_node_matches_the_library(ros_process, rclpy_node, spin):
     assert np.any(expected)
     assert proc.stop() == 0
     spin(rclpy_node, lambda: False, timeout=1.0)
-    assert not np.any(hand.efforts[-1].effort), proc.output()
+    assert not np.any(hand.efforts[-1].effort), proc.log_path.read_text()
