@@ -91,6 +91,7 @@ def analyse_bag(
     metrics["trial"] = spec or None
     metrics["metadata"] = {k: v for k, v in data.metadata.items() if k != "spec"}
     metrics["message_counts"] = data.message_counts
+    metrics["diagnostics"] = data.diagnostics
     metrics["bag"] = str(bag)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -188,6 +189,13 @@ def summary_text(metrics: dict[str, Any]) -> str:
             f"  recorded: {rec.get('joint_states', {}).get('samples', 0)} joint states, "
             f"{rec.get('controller_state', {}).get('samples', 0)} controller states, "
             f"{missing} samples missing in gaps"
+        )
+    sim_diag = (metrics.get("diagnostics") or {}).get("blindgrasp_sim")
+    if sim_diag:
+        lines.append(
+            f"  simulator: {sim_diag.get('mode')}, lockstep timeouts {sim_diag.get('lockstep_timeouts')}, "
+            f"commands rejected {sim_diag.get('commands_rejected')}, "
+            f"real-time factor {sim_diag.get('real_time_factor')}"
         )
     lines.append(f"  verdict: {'reached and kept the tolerance' if metrics['success'] else 'NOT reached/kept'}")
     return "\n".join(lines)

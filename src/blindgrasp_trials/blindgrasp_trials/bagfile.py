@@ -42,6 +42,9 @@ TOPICS: dict[str, str] = {
     "object_state": "blindgrasp_msgs/msg/ObjectState",
     "contact_state": "blindgrasp_msgs/msg/ContactState",
     "/clock": "rosgraph_msgs/msg/Clock",
+    # Not in the list, but cheap (1 Hz) and it carries the simulator's lockstep timeouts and
+    # the controller's loop statistics: the evidence that a run was deterministic.
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 CUSTOM_MESSAGES = ("FingertipContact", "ObjectState", "ContactState", "ControllerState")
 METADATA_PREFIX = "blindgrasp."
@@ -280,7 +283,7 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
         conns = [c for c in reader.connections if c.topic.rsplit("/", 1)[-1] in wanted or c.topic == "/clock"]
         counts = {c.topic: c.msgcount for c in reader.connections}
         for conn, _t, data in reader.messages(connections=conns):
-            key = "clock" if conn.topic.endswith("/clock") else conn.topic.rsplit("/", 1)[-1]
+            key = "clock" if conn.topic == "/clock" else conn.topic.rsplit("/", 1)[-1]
             raw.setdefault(key, []).append(reader.deserialize(data, conn.msgtype))
 
     joints = _JointCollector(JOINT_NAMES)
@@ -293,6 +296,10 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
     obj = _sorted(raw.get("object_state", []), lambda m: _stamp(m.header))
     contact = _sorted(raw.get("contact_state", []), lambda m: _stamp(m.header))
     clock = [float(m.clock.sec) + 1e-9 * float(m.clock.nanosec) for m in raw.get("clock", [])]
+    diagnostics: dict[str, dict[str, str]] = {}
+    for m in raw.get("diagnostics", []):  # receive order: the last status of each name wins
+        for status in m.status:
+            diagnostics[status.name] = {"message": status.message, **{kv.key: kv.value for kv in status.values}}
     counts["rejected_joint_states"] = joints.rejected
     counts["rejected_effort_commands"] = commands.rejected
     return TrialData(
@@ -304,4 +311,5 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
         clock=np.sort(np.asarray(clock)) if clock else None,
         metadata=metadata,
         message_counts=counts,
+        diagnostics=diagnostics,
     )

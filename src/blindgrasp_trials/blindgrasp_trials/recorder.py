@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -26,6 +27,7 @@ MSG_CLASSES = {
     "blindgrasp_msgs/msg/ObjectState": ObjectState,
     "blindgrasp_msgs/msg/ContactState": ContactState,
     "rosgraph_msgs/msg/Clock": Clock,
+    "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
 }
 RECORD_QOS = QoSProfile(depth=2000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -101,3 +101,4 @@ class TrialData:
     clock: FloatArray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
+    diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last /diagnostics per status name

@@ -105,6 +105,13 @@ def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True
             clock = T["rosgraph_msgs/msg/Clock"](clock=_stamp(T, t))
             assert sec >= 0
             bag.write_message("/clock", ns, clock)
+            if k == ticks - 1:
+                status = T["diagnostic_msgs/msg/DiagnosticStatus"](
+                    level=0, name="blindgrasp_sim", message="running", hardware_id="pybullet",
+                    values=[T["diagnostic_msgs/msg/KeyValue"](key="lockstep_timeouts", value="0")],
+                )  # fmt: skip
+                diag = T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(T, t), status=[status])
+                bag.write_message("/diagnostics", ns, diag)
 
 
 @pytest.fixture

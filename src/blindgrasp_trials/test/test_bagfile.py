@@ -22,7 +22,7 @@ def test_bag_is_mcap_version_9_with_custom_data(tmp_path: Path, synthetic_bag) -
     assert read_metadata(bag) == {"scenario": "sphere", "controller": "proposed", "mass": 0.2, "reference_time": 0.3}
     topics = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     assert topics == {"/joint_states": 50, "/effort_commands": 50, "/controller_state": 50, "/object_state": 50,
-                      "/contact_state": 50, "/clock": 50}  # fmt: skip
+                      "/contact_state": 50, "/clock": 50, "/diagnostics": 1}  # fmt: skip
 
 
 def test_any_reader_rebuilds_the_custom_types_from_the_bag(tmp_path: Path, synthetic_bag) -> None:
@@ -63,6 +63,7 @@ def test_round_trip_to_arrays_and_metrics(tmp_path: Path, synthetic_bag) -> None
     assert m["object"]["settling_time"] == pytest.approx(m["virtual_frame"]["settling_time"], abs=DT)
     assert m["min_contacts"] == 3
     assert m["dropped"] is False
+    assert data.diagnostics["blindgrasp_sim"]["lockstep_timeouts"] == "0"
 
 
 def test_hardware_style_bag_without_ground_truth(tmp_path: Path, synthetic_bag) -> None:
