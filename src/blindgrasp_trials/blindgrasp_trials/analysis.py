@@ -191,11 +191,12 @@ def summary_text(metrics: dict[str, Any]) -> str:
             f"{missing} samples missing in gaps"
         )
     sim_diag = (metrics.get("diagnostics") or {}).get("blindgrasp_sim")
+    rtf = (metrics.get("metadata") or {}).get("real_time_factor")
     if sim_diag:
         lines.append(
             f"  simulator: {sim_diag.get('mode')}, lockstep timeouts {sim_diag.get('lockstep_timeouts')}, "
-            f"commands rejected {sim_diag.get('commands_rejected')}, "
-            f"real-time factor {sim_diag.get('real_time_factor')}"
+            f"commands rejected {sim_diag.get('commands_rejected')}"
+            + (f", real-time factor {rtf:.2f} while manipulating" if isinstance(rtf, float) else "")
         )
     lines.append(f"  verdict: {'reached and kept the tolerance' if metrics['success'] else 'NOT reached/kept'}")
     return "\n".join(lines)

@@ -449,7 +449,9 @@ def _record(
                 return True
             return now >= end
 
+        track_start = time.monotonic()
         S.spin_until(finished, float("inf"), stalled)
+        track_wall = time.monotonic() - track_start
         bar.close()
         S.call(S.pause, S.SetBool.Request(data=True), "pause at the end", check)
         S.spin_until(lambda: False, 0.2, check)
@@ -457,6 +459,8 @@ def _record(
             end_time=recorder.sim_time,
             stopped_after_drop=drop_seen[0] is not None and stop_after_drop,
             wall_seconds=time.monotonic() - wall_start,
+            manipulation_wall_seconds=track_wall,
+            real_time_factor=((recorder.sim_time or t0) - t0) / track_wall if track_wall > 0 else None,
         )
     finally:
         codes = {p.name: p.stop() for p in reversed(procs)}
