@@ -21,6 +21,7 @@ import can
 import numpy as np
 from sensor_msgs.msg import JointState  # the node's per-cycle message, built but not published
 
+from allegro_can_driver.bus import open_bus
 from allegro_can_driver.emulator import EmulatedHand
 from allegro_can_driver.protocol.ids import MessageId, split_id
 from allegro_can_driver.session import HandSession, SessionConfig
@@ -58,21 +59,30 @@ def _pct(values: list[float] | np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else math.nan
 
 
-def run(cycles: int) -> dict[str, float]:
-    """Run the bench for ``cycles`` position sets; figures in milliseconds and counts."""
-    channel = f"bench-{uuid.uuid4().hex[:8]}"
-    hand_bus = can.Bus(interface="virtual", channel=channel)
-    drv_bus = can.Bus(interface="virtual", channel=channel)
-    sniff_bus = can.Bus(interface="virtual", channel=channel)
+def run(
+    cycles: int, interface: str = "virtual", channel: str | None = None, real_hand: bool = False
+) -> dict[str, float]:
+    """Run the bench for ``cycles`` position sets; figures in milliseconds and counts.
+
+    Default: everything on a fresh python-can virtual bus. ``interface="socketcan"`` runs the same
+    on a SocketCAN channel (vcan0, or can0 with ``real_hand``: then no emulator is started and the
+    commanded torque is zero, so the bench is safe on a real hand).
+    """
+    channel = channel or f"bench-{uuid.uuid4().hex[:8]}"
+    hand_bus = None if real_hand else open_bus(interface, channel)
+    drv_bus = open_bus(interface, channel)
+    sniff_bus = open_bus(interface, channel)  # a SocketCAN socket sees the other local sockets' frames
     frames: list[tuple[float, int]] = []
     stop = threading.Event()
     sniffer = threading.Thread(target=_sniff, args=(sniff_bus, frames, stop), daemon=True)
-    hand = EmulatedHand(hand_bus)
+    hand = None if hand_bus is None else EmulatedHand(hand_bus)
+    amplitude = 0.0 if real_hand else 0.05
     session = HandSession(drv_bus, SessionConfig())
     names = list(JOINT_NAMES)
     host_times: list[float] = []
     try:
-        hand.start()
+        if hand is not None:
+            hand.start()
         sniffer.start()
         session.start()
         gc.freeze()
@@ -86,7 +96,7 @@ def run(cycles: int) -> dict[str, float]:
             msg.position = sample.position.tolist()
             msg.velocity = sample.velocity.tolist()
             msg.effort = sample.effort.tolist()
-            session.set_command(0.05 * np.sin(2.0 * np.pi * 0.5 * sample.stamp + np.arange(16)))
+            session.set_command(amplitude * np.sin(2.0 * np.pi * 0.5 * sample.stamp + np.arange(16)))
             host_times.append(sample.processing_time + time.perf_counter() - t0)
         elapsed = time.monotonic() - started
         session.stop()
@@ -94,9 +104,11 @@ def run(cycles: int) -> dict[str, float]:
     finally:
         stop.set()
         sniffer.join(timeout=1.0)
-        hand.stop()
+        if hand is not None:
+            hand.stop()
         for bus in (drv_bus, hand_bus, sniff_bus):
-            bus.shutdown()
+            if bus is not None:
+                bus.shutdown()
     processing = list(session.processing_times)[-cycles:]
     latency = frame_to_torque_latencies(frames)
     stamps = [t for t, i in frames if split_id(i)[0] == MessageId.POSITION_3]
@@ -124,13 +136,18 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=3000, help="position sets to run (333 per second)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--interface", default="virtual", help="virtual (default) or socketcan")
+    parser.add_argument("--channel", default=None, help="e.g. vcan0; default: a fresh virtual channel")
+    parser.add_argument("--real-hand", action="store_true", help="no emulator, zero torque: a real hand answers")
     args = parser.parse_args(argv)
-    figures = run(args.cycles)
+    figures = run(args.cycles, args.interface, args.channel, args.real_hand)
     if args.json:
         print(json.dumps(figures, indent=2))
         return
     f = figures
-    print(f"allegro_can_driver bench: {f['cycles']:.0f} cycles on the python-can virtual bus, emulated V4 hand")
+    where = f"{args.interface}:{args.channel or 'virtual'}"
+    hand = "a real hand (zero torque)" if args.real_hand else "emulated V4 hand"
+    print(f"allegro_can_driver bench: {f['cycles']:.0f} cycles on {where}, {hand}")
     print(
         f"  hand set rate        {f['set_rate_hz']:.1f} Hz "
         f"(period p50 {f['hand_period_p50_ms']:.3f} ms, p99 {f['hand_period_p99_ms']:.3f} ms)"

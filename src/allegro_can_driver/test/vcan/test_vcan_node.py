@@ -17,7 +17,7 @@ import pytest
 from allegro_can_driver.protocol.conversions import PWM_CLAMPS
 from allegro_description import JOINT_NAMES
 
-pytestmark = [pytest.mark.vcan, pytest.mark.integration, pytest.mark.slow]  # ≈90 s under qemu TCG
+pytestmark = pytest.mark.vcan
 INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
 REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
 
@@ -45,6 +45,19 @@ def vcan() -> str:
     return INTERFACE
 
 
+def test_bench_on_socketcan_reports_every_figure(vcan):
+    from allegro_can_driver.bench import run
+
+    figures = run(200, "socketcan", vcan)
+    assert figures["cycles"] >= 200
+    assert figures["torque_frames_sent"] == 4 * (figures["cycles"] - figures["skipped_torque_sets"]) + 4
+    for key in ("processing_p50_ms", "processing_p99_ms", "latency_p50_ms", "latency_p99_ms"):
+        assert np.isfinite(figures[key]), key
+        assert figures[key] > 0.0, key
+
+
+@pytest.mark.integration
+@pytest.mark.slow  # ≈90 s under qemu TCG: three Python/ROS processes start
 def test_driver_node_and_emulator_processes_over_socketcan(vcan, ros_process, rclpy_node, spin):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
