@@ -373,3 +373,37 @@ def test_a_non_finite_torque_never_leaves_the_controller():
     np.testing.assert_array_equal(tau, 0.0)
     assert "non-finite" in info.fault
     np.testing.assert_array_equal(controller._integral, 0.0)
+
+
+def test_singular_frame_switches_the_manipulation_wrench_off():
+    # The example grasp has cos β ≈ 0.94: with min_cos_beta = 0.99 it counts as singular.
+    controller = ProposedController(bare(min_cos_beta=0.99, internal_force_gain=80.0))
+    _, info = controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert info.singular
+    ok, message = controller.set_mode(Mode.TRACK)
+    assert not ok
+    assert "singular" in message
+    regular = started(
+        ProposedController, bare(internal_force_gain=80.0, gains=PidGains(np.full(6, 100.0), np.zeros(6), np.zeros(6)))
+    )
+    regular.config = regular.config.with_(min_cos_beta=0.99)
+    regular.set_reference(Frame.INITIAL, [0.0, 0.0, 0.01], [0.0, 0.0, 0.0], duration=0.001)
+    tau, info = regular.step(DT, SPHERE_GRASP, np.zeros(16))
+    assert info.singular
+    np.testing.assert_array_equal(info.manipulation_wrench, 0.0)
+    np.testing.assert_allclose(wrench_of(tip_forces(tau)), 0.0, atol=1e-9)  # only the squeeze remains
+
+
+def test_reference_set_in_hold_ramps_when_track_is_entered():
+    controller = started(ProposedController, bare(), mode=Mode.HOLD)
+    result = controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.01], [0.0, 0.0, 0.0], duration=0.3)
+    assert result.accepted
+    assert "TRACK" in result.message
+    _, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
+    np.testing.assert_allclose(info.reference, controller.x_initial, atol=1e-12)  # HOLD: not moving yet
+    assert controller.set_mode(Mode.TRACK)[0]
+    references = [controller.step(k * DT, SPHERE_GRASP, np.zeros(16))[1].reference[2] for k in range(2, 200)]
+    assert references[0] == pytest.approx(controller.x_initial[2], abs=1e-6)
+    # references[i] is 0.003 (i + 1) s into the ramp: half-way at i = 49 (0.15 s of 0.3 s).
+    assert references[49] == pytest.approx(controller.x_initial[2] + 0.005, abs=1e-9)
+    assert references[-1] == pytest.approx(result.reference_goal[2], abs=1e-12)
