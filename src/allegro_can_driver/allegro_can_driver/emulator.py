@@ -75,6 +75,7 @@ class EmulatedHand:
         hardware_version: int = 0x0400,
         firmware_version: int = 0x0100,
         temperature: int = 32,
+        answer_serial: bool = True,
     ) -> None:
         self.bus = bus
         self.device_id = device_id
@@ -84,6 +85,7 @@ class EmulatedHand:
         self.hardware_version = hardware_version
         self.firmware_version = firmware_version
         self.temperature = temperature
+        self.answer_serial = answer_serial  # False: a firmware that ignores the serial request
         self.stats = EmulatorStats()
         limits = np.array(joint_limits(), dtype=np.float64)
         self.lower, self.upper = limits[:, 0], limits[:, 1]
@@ -251,7 +253,8 @@ class EmulatedHand:
                 )
             )
         elif message_id == MessageId.SERIAL:
-            self._send(codec.encode_serial(self.serial, dev))
+            if self.answer_serial:
+                self._send(codec.encode_serial(self.serial, dev))
         elif MessageId.POSITION_0 <= message_id <= MessageId.POSITION_3:
             f = message_id - MessageId.POSITION_0
             self._send(codec.encode_position(f, rad_to_counts(self.q[4 * f : 4 * f + 4]).tolist(), dev))

@@ -50,6 +50,7 @@ from allegro_can_driver.velocity import VelocityEstimator
 
 _ALL_FINGERS = (1 << NUM_FINGERS) - 1
 _DRAIN_LIMIT = 100_000
+_SERIAL_GRACE = 0.1  # s to wait for the serial answer once the information answer is in
 _EPOCH_SLACK = 60.0  # s; frame timestamps further than this from time.time() are not epoch-based
 
 
@@ -253,11 +254,18 @@ class HandSession:
         retried = False
         self._send(codec.encode_request(codec.MessageId.INFORMATION, self._dev))
         self._send(codec.encode_request(codec.MessageId.SERIAL, self._dev))
+        info_at: float | None = None
         while self.hand.serial is None or self.hand.hardware_version is None:
             now = self._clock()
+            if self.hand.hardware_version is not None:
+                info_at = now if info_at is None else info_at
+                if now - info_at > _SERIAL_GRACE:
+                    # The hand answered information: it is there. A missing serial is reported, not fatal.
+                    self.stats.last_error = "the hand did not answer the serial request"
+                    break
             if now >= deadline:
                 raise SessionError(
-                    f"the hand (device {self._dev}) did not answer the information/serial requests within "
+                    f"the hand (device {self._dev}) did not answer the information request within "
                     f"{self.config.startup_timeout} s: is it powered and is the bus at 1 Mbit/s?"
                 )
             if not retried and now >= deadline - self.config.startup_timeout / 2:

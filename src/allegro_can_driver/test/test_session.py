@@ -173,6 +173,16 @@ def test_no_hand_is_a_clear_start_up_error(channel, make_session):
         session.start()
 
 
+def test_a_hand_that_does_not_answer_the_serial_request_still_starts(hand, make_session):
+    hand.answer_serial = False
+    session = make_session()
+    session.start()
+    assert session.state is SessionState.STREAMING
+    assert session.hand.serial is None
+    assert session.hand.hardware_version == 0x0400
+    assert "serial" in session.stats.last_error
+
+
 # ---- streaming: the hand is the clock ----------------------------------------------------------------
 def test_one_sample_and_four_torque_frames_per_position_set(hand, sniffer, make_session):
     session = make_session()
