@@ -407,3 +407,11 @@ def test_reference_set_in_hold_ramps_when_track_is_entered():
     # references[i] is 0.003 (i + 1) s into the ramp: half-way at i = 49 (0.15 s of 0.3 s).
     assert references[49] == pytest.approx(controller.x_initial[2] + 0.005, abs=1e-9)
     assert references[-1] == pytest.approx(result.reference_goal[2], abs=1e-12)
+
+
+def test_virtual_frame_of_joints_is_what_the_controller_sees():
+    from blindgrasp_controller.law import virtual_frame_of_joints
+
+    q = SPHERE_GRASP + 0.01
+    _, info = ProposedController().step(0.0, q, np.zeros(16))
+    np.testing.assert_allclose(virtual_frame_of_joints(q), info.x, atol=1e-15)

@@ -12,7 +12,13 @@ from blindgrasp_controller.law.controller import (
     VirtualFrameController,
     make_controller,
 )
-from blindgrasp_controller.law.frame import VirtualFrame, compute_frame, virtual_frame, wrap_angle
+from blindgrasp_controller.law.frame import (
+    VirtualFrame,
+    compute_frame,
+    virtual_frame,
+    virtual_frame_of_joints,
+    wrap_angle,
+)
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PAPER_SIMULATION, PROFILES, PidGains, epsilon_rule
 
 __all__ = [
@@ -34,5 +40,6 @@ __all__ = [
     "epsilon_rule",
     "make_controller",
     "virtual_frame",
+    "virtual_frame_of_joints",
     "wrap_angle",
 ]

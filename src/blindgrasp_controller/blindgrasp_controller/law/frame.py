@@ -12,7 +12,8 @@ from functools import cached_property
 
 import numpy as np
 
-from blindgrasp_controller.hand_model import cross, skew
+from allegro_description.joints import FINGERS
+from blindgrasp_controller.hand_model import HandModel, cross, skew
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
@@ -229,3 +230,21 @@ def virtual_frame(tips: np.ndarray) -> np.ndarray:
     Rows 0, 1, 2 are fingers 1, 2, 3 of the paper (index, middle, thumb); further rows only move p_a.
     """
     return compute_frame(tips).x
+
+
+def virtual_frame_of_joints(
+    q: np.ndarray, model: HandModel | None = None, fingers: tuple[str, ...] = ("index", "middle", "thumb")
+) -> np.ndarray:
+    """X (6,) from joint angles q (16,): what the controller computes, e.g. to re-evaluate recorded trials."""
+    model = model if model is not None else _default_model()
+    tips = model.fingertip_positions(q)
+    return virtual_frame(tips[[FINGERS.index(f) for f in fingers]])
+
+
+_MODEL: list[HandModel] = []
+
+
+def _default_model() -> HandModel:
+    if not _MODEL:
+        _MODEL.append(HandModel())
+    return _MODEL[0]
