@@ -9,6 +9,7 @@ timestamps are wall time, as ``ros2 bag record`` writes them.
 
 from __future__ import annotations
 
+import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -32,6 +33,16 @@ MSG_CLASSES = {
 RECORD_QOS = QoSProfile(depth=2000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def header_stamp(data: bytes) -> float:
+    """header.stamp [s] of a serialized message that starts with a std_msgs/Header, without deserialising.
+
+    CDR: 4 bytes of encapsulation (byte 1: 0 big-, 1 little-endian), then int32 sec, uint32 nanosec.
+    """
+    order = "<" if data[1] & 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    return sec + 1e-9 * nanosec
+
+
 class BagRecorder(Node):
     """Subscribes to every topic of TOPICS and appends each message to the bag."""
 
@@ -42,6 +53,7 @@ class BagRecorder(Node):
         self.object_held: bool | None = None
         self.object_dropped = False
         self.object_stamp = -1.0  # header stamp of the newest object_state [s]
+        self.controller_stamp = -1.0  # header stamp of the newest controller_state [s]
         self.last_controller_stamp: float | None = None
         self._subs = []
         for topic, msgtype in TOPICS.items():
@@ -69,6 +81,14 @@ class BagRecorder(Node):
                 self.object_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
             return on_object
+
+        if topic == "controller_state":
+
+            def on_controller(data: bytes) -> None:
+                write(topic, time.time_ns(), data)
+                self.controller_stamp = header_stamp(data)
+
+            return on_controller
 
         def on_message(data: bytes) -> None:
             write(topic, time.time_ns(), data)

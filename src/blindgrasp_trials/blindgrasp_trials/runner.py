@@ -388,6 +388,17 @@ def _record(
         pause = S.call(S.pause, S.SetBool.Request(data=True), "pause the simulator", check)
         if not pause.success:
             raise TrialError(f"the simulator refused to pause: {pause.message}")
+        # The paused simulator published its first state once, possibly before the controller had
+        # subscribed: step until the controller has answered a joint state, then it can take the grasp.
+        for _ in range(100):
+            stepped = S.call(S.step, S.StepSimulation.Request(ticks=1), "first tick", check)
+            if not stepped.success:
+                raise TrialError(f"the simulator refused to step: {stepped.message}")
+            t_tick = float(stepped.sim_time)
+            if S.spin_until(lambda t=t_tick: recorder.controller_stamp >= t - 1e-9, 2.0, check):
+                break
+        else:
+            raise TrialError("the controller never answered a joint state (controller_state missing)")
         hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", check)
         if not hold.success:
             raise TrialError(f"the controller refused HOLD: {hold.message}")

@@ -93,3 +93,15 @@ def test_node_command_uses_the_installed_executable_and_config(tmp_path: Path) -
     assert written["startup_mode"] == "OFF"  # a string, not YAML's false
     with pytest.raises(runner.TrialError, match="no executable"):
         runner.node_command("x", "blindgrasp_controller", "nope", params={}, out_dir=tmp_path, config="none.yaml")
+
+
+def test_header_stamp_is_read_from_raw_cdr() -> None:
+    from rclpy.serialization import serialize_message
+
+    from blindgrasp_msgs.msg import ControllerState
+    from blindgrasp_trials.recorder import header_stamp
+
+    msg = ControllerState(controller="proposed")
+    msg.header.stamp.sec = 12
+    msg.header.stamp.nanosec = 345_000_000
+    assert header_stamp(serialize_message(msg)) == pytest.approx(12.345)
