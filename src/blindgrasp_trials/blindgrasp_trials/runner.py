@@ -62,7 +62,15 @@ class TrialOutcome:
 
 def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
     """ROS parameters of the simulator node for this trial (lockstep, started paused)."""
-    params: dict[str, Any] = {"scenario": spec.scenario, "mode": "lockstep", "start_paused": True}
+    # A long lockstep timeout: on a loaded machine the controller may need more than the default
+    # 0.5 s for an answer, and a tick that goes on without it makes the run depend on the load. A
+    # controller that is really gone is caught by the runner's own stall check.
+    params: dict[str, Any] = {
+        "scenario": spec.scenario,
+        "mode": "lockstep",
+        "start_paused": True,
+        "lockstep_timeout": 5.0,
+    }
     if spec.mass is not None:
         params["mass"] = spec.mass
     if spec.friction is not None:

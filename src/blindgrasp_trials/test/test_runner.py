@@ -14,7 +14,8 @@ def test_parameters_follow_the_spec() -> None:
     spec = TrialSpec(name="t", scenario="sphere", mass=0.2, epsilon=0.04, mass_estimate=0.1, dither=True,
                      ramp_time=3.0, hold_time=0.4, controller_params=extra)  # fmt: skip
     sim = runner.sim_parameters(spec)
-    assert sim == {"scenario": "sphere", "mode": "lockstep", "start_paused": True, "mass": 0.2, "hold_time": 0.4}
+    assert sim == {"scenario": "sphere", "mode": "lockstep", "start_paused": True, "lockstep_timeout": 5.0,
+                   "mass": 0.2, "hold_time": 0.4}  # fmt: skip
     ctrl = runner.controller_parameters(spec)
     assert ctrl["gain_profile"] == "custom_epsilon"
     assert ctrl["epsilon"] == 0.04
