@@ -45,6 +45,8 @@ STARTUP_ONLY = (
     "coulomb_friction",
     "torque_limit",
     "tip_friction",
+    "tip_rolling_friction",
+    "tip_spinning_friction",
 )
 
 
@@ -73,6 +75,8 @@ class SimNode(Node):
             coulomb_friction=self.get_parameter("coulomb_friction").value,
             torque_limit=self.get_parameter("torque_limit").value,
             tip_friction=self.get_parameter("tip_friction").value,
+            tip_rolling_friction=self.get_parameter("tip_rolling_friction").value,
+            tip_spinning_friction=self.get_parameter("tip_spinning_friction").value,
         )
         self.world = World(settings)
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
@@ -157,6 +161,8 @@ class SimNode(Node):
         declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
         declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
         declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
+        declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
+        declare("tip_spinning_friction", 0.005, "fingertip torsional friction, lever arm [m] (start-up only)")
         problems = [self._check(self.get_parameter(name)) for name in names]
         problems = [text for text in problems if text]
         if problems:
@@ -176,7 +182,9 @@ class SimNode(Node):
             return f"physics_step must be <= 0.001 s and divide the 3 ms tick, got {value}"
         if name == "gravity" and (len(value) != 3 or not all(math.isfinite(v) for v in value)):
             return "gravity needs 3 finite values"
-        if name in ("viscous_friction", "coulomb_friction") and not (math.isfinite(value) and value >= 0.0):
+        if name in ("viscous_friction", "coulomb_friction", "tip_rolling_friction", "tip_spinning_friction") and not (
+            math.isfinite(value) and value >= 0.0
+        ):
             return f"{name} must be finite and >= 0"
         if name in ("torque_limit", "tip_friction") and not (math.isfinite(value) and value > 0.0):
             return f"{name} must be finite and > 0"

@@ -18,3 +18,5 @@ blindgrasp_sim:
     coulomb_friction: 0.0     # N·m (start-up only)
     torque_limit: 0.65        # N·m (start-up only)
     tip_friction: 1.0         # (start-up only)
+    tip_rolling_friction: 0.002   # m, soft-tip rolling resistance lever (start-up only)
+    tip_spinning_friction: 0.005  # m, soft-tip torsional friction lever (start-up only)

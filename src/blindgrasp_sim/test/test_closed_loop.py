@@ -1,4 +1,4 @@
-"""The stack's controller node, unchanged, holds the simulated sphere: sim and controller processes."""
+"""The stack's controller node, unchanged, holds each scenario's object: sim and controller processes."""
 
 from __future__ import annotations
 
@@ -12,13 +12,14 @@ CONTROLLER = INSTALL / "blindgrasp_controller" / "lib" / "blindgrasp_controller"
 
 
 @pytest.mark.skipif(not CONTROLLER.exists(), reason="blindgrasp_controller is not built in this workspace")
-def test_controller_node_holds_the_sphere_for_2s_after_release(ros_process, rclpy_node, spin):
+@pytest.mark.parametrize("scenario", ["sphere", "paper-prism", "cube", "cylinder"])
+def test_controller_node_holds_the_object_for_2s_after_release(ros_process, rclpy_node, spin, scenario):
     from std_srvs.srv import SetBool
 
     from blindgrasp_msgs.msg import ObjectState
     from blindgrasp_msgs.srv import SetControllerMode
 
-    sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "start_paused": True})
+    sim = ros_process("blindgrasp_sim", "sim", params={"scenario": scenario, "start_paused": True})
     controller = ros_process(
         "blindgrasp_controller",
         "controller",

@@ -102,11 +102,14 @@ def test_object_falls_without_the_hold_and_without_effort(world):
 def test_hold_keeps_the_object_fixed_until_hold_time(world):
     scenario = get_scenario("sphere").with_overrides(hold_time=0.3)
     plan = world.reset(scenario)
-    for _ in range(99):
+    for _ in range(60):  # 0.18 s: before the hand-over ramp (the last 0.1 s of the hold)
         world.step(np.zeros(NUM_JOINTS))
     state = world.object_state()
     assert state.held
     np.testing.assert_allclose(state.position, plan.object_position, atol=1e-4)
+    for _ in range(39):
+        world.step(np.zeros(NUM_JOINTS))
+    assert world.object_state().held  # 0.297 s
     world.step(np.zeros(NUM_JOINTS))
     assert not world.object_state().held  # released at 0.300 s
 

@@ -47,6 +47,12 @@ class PhysicsSettings:
     torque_limit: float = TORQUE_LIMIT  # N·m per joint, whatever the command says
     tip_radius: float = FINGERTIP_RADIUS  # m
     tip_friction: float = 1.0  # pybullet multiplies it with the object's
+    # The Allegro's soft fingertips touch with a patch, not a point: resistance to rolling and to
+    # spinning about the normal, as a lever arm [m] times the normal force (Bullet's rolling and
+    # spinning friction). Without it (point contacts) an object on flat faces rolls out of a
+    # virtual-frame grasp: the frame sees the tips, not the object turning on them.
+    tip_rolling_friction: float = 0.002
+    tip_spinning_friction: float = 0.005
     solver_iterations: int = 50
     drop_distance: float = 0.05  # m the object may move from where it was released
     drop_min_contacts: int = 2  # fewer fingertips on the object than this ...
@@ -56,7 +62,15 @@ class PhysicsSettings:
     release_force: float = 20.0  # N, the hold's force limit when the ramp starts
 
     def __post_init__(self) -> None:
-        numbers = [self.physics_step, *self.gravity, self.viscous_friction, self.coulomb_friction, self.torque_limit]
+        numbers = [
+            self.physics_step,
+            *self.gravity,
+            self.viscous_friction,
+            self.coulomb_friction,
+            self.torque_limit,
+            self.tip_rolling_friction,
+            self.tip_spinning_friction,
+        ]
         if not all(math.isfinite(v) for v in numbers):
             raise ValueError("physics settings must be finite")
         if not 0.0 < self.physics_step <= 0.001:
@@ -65,6 +79,8 @@ class PhysicsSettings:
             raise ValueError("substeps x physics_step must equal the 3 ms control tick")
         if self.viscous_friction < 0 or self.coulomb_friction < 0 or self.torque_limit <= 0:
             raise ValueError("friction must be >= 0 and torque_limit > 0")
+        if min(self.tip_rolling_friction, self.tip_spinning_friction, self.tip_friction) < 0:
+            raise ValueError("tip friction coefficients must be >= 0")
         if not (math.isfinite(self.release_time) and self.release_time >= 0 and self.release_force > 0):
             raise ValueError("release_time must be >= 0 and release_force > 0")
 
@@ -159,8 +175,8 @@ class World:
                 self.hand,
                 link,
                 lateralFriction=s.tip_friction,
-                spinningFriction=0.002,
-                rollingFriction=0.0005,
+                spinningFriction=s.tip_spinning_friction,
+                rollingFriction=s.tip_rolling_friction,
                 physicsClientId=self.client,
             )
         self._set_joint_friction_motors()
