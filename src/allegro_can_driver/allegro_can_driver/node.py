@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import math
+import sys
 import threading
 import time
 from typing import Any
@@ -402,7 +403,12 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     node = None
     try:
-        node = AllegroDriver()
+        try:
+            node = AllegroDriver()
+        except ValueError as exc:
+            # Invalid start-up parameters: say which and why, exit non-zero, no traceback.
+            print(f"allegro_can_driver: invalid parameters: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
         if node.get_parameter("autostart").value:
             node.autostart()
         executor = SingleThreadedExecutor()
