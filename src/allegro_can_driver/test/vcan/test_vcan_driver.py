@@ -244,6 +244,9 @@ class Candump:
             assert device == self.interface, line
             if not text.startswith(f"{PROBE_ID:03X}#"):
                 out.append(WireFrame(float(stamp.strip("()")), text))
+        # In the order the frames went onto the bus (kernel timestamps): candump reads two senders'
+        # frames on two vCPUs and may print an answer after the frame it caused.
+        out.sort(key=lambda frame: frame.time)
         return out
 
     def stop(self) -> None:
