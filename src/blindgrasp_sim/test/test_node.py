@@ -51,15 +51,17 @@ def call(node, spin, client, request, timeout=30.0):
 def test_lockstep_ticks_advance_one_per_answer(ros_process, rclpy_node, spin):
     from rosgraph_msgs.msg import Clock
 
-    from blindgrasp_msgs.msg import ObjectState
+    from blindgrasp_msgs.msg import ContactState, ObjectState
 
     sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 5.0})
     answerer = Answerer(rclpy_node)
     clocks: list = []
     objects: list = []
     rclpy_node.create_subscription(Clock, "/clock", clocks.append, 10)
+    contacts: list = []
     rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
-    assert spin(rclpy_node, lambda: len(answerer.states) >= 60, timeout=60), sim.output()
+    rclpy_node.create_subscription(ContactState, "contact_state", contacts.append, 10)
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 60 and contacts, timeout=60), sim.output()
     stamps = [stamp_ns(m) for m in answerer.states]
     # Every tick exactly 3 ms after the previous one: none skipped, none repeated.
     assert np.all(np.diff(stamps) == 3_000_000), np.diff(stamps)[:20]
@@ -70,6 +72,10 @@ def test_lockstep_ticks_advance_one_per_answer(ros_process, rclpy_node, spin):
     assert objects
     assert objects[-1].held  # inside the start-up hold (0.5 s by default)
     assert max(o.contacts for o in objects) >= 2  # zero effort here: the tips only rest on the object
+    assert objects[-1].header.frame_id == "palm_link"
+    assert [f.finger for f in contacts[-1].fingertips] == ["index", "middle", "ring", "thumb"]
+    assert not contacts[-1].fingertips[2].in_contact  # the ring finger is parked clear
+    assert stamp_ns(contacts[-1]) % 3_000_000 == 0  # stamped with the tick's simulated time
 
     # Stop answering: lockstep waits (here 5 s) instead of running on.
     answerer.answer = False
