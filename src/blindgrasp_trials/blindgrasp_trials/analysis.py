@@ -202,17 +202,21 @@ def summary_text(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]]) -> str:
-    """Suite summary: one row per trial (label, metrics or None when it failed, trial directory)."""
+def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]], papers: Sequence[str] = ()) -> str:
+    """Suite summary: one row per trial (label, metrics or None when it failed, trial directory).
+
+    ``papers``: per row, what the paper reports for that case (empty when not given).
+    """
     head = (
-        "| trial | dropped (s) | first in tol. (s) | settled (s) | final e [mm, mm, mm, rad, rad, rad] "
+        "| trial | paper | dropped (s) | first in tol. (s) | settled (s) | final e [mm, mm, mm, rad, rad, rad] "
         "| mean e last 1 s | object final e | peak τ (N m) | sat. % | min contacts |\n"
-        "|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     out = [head]
-    for label, m, where in rows:
+    for k, (label, m, where) in enumerate(rows):
+        paper = papers[k] if k < len(papers) else ""
         if m is None:
-            out.append(f"| {label} | run failed: see {where} |  |  |  |  |  |  |  |  |\n")
+            out.append(f"| {label} | {paper} | run failed: see {where} |  |  |  |  |  |  |  |  |\n")
             continue
         vf = m["virtual_frame"]
 
@@ -224,7 +228,8 @@ def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]]) -> st
         obj = vec(m["object"]["final_error"]) if m.get("object") else "—"
         tq = m.get("torque") or {}
         out.append(
-            f"| {label} | {dropped} | {_fmt(vf['first_in_tolerance'], width=0)} | {_fmt(vf['settling_time'], width=0)} "
+            f"| {label} | {paper} | {dropped} | {_fmt(vf['first_in_tolerance'], width=0)} "
+            f"| {_fmt(vf['settling_time'], width=0)} "
             f"| {vec(vf['final_error'])} | {vec(vf['steady_state_error'])} | {obj} "
             f"| {tq.get('peak', float('nan')):.3f} | {100 * tq.get('saturated_fraction', float('nan')):.1f} "
             f"| {m.get('min_contacts')} |\n"

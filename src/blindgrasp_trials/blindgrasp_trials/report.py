@@ -125,7 +125,7 @@ def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
             continue
         rows.append((label, metrics, str(trial_dir)))
         runs.append((label, data, metrics))
-    table = markdown_table(rows)
+    table = markdown_table(rows, [by_name[name].paper for name in names])
     variants = sorted({_variant(by_name[name], m) for name, (_, m, _) in zip(names, rows, strict=True) if m} - {""})
     figure = out / "comparison.png"
     if runs:

@@ -55,6 +55,7 @@ class TrialSpec:
     hold_time: float | None = None  # start-up hold of the simulator; None keeps the scenario's
     friction: float | None = None
     label: str = ""  # legend/row text in suite figures
+    paper: str = ""  # what the paper reports for this case (shown next to the result)
     controller_params: dict[str, Any] = field(default_factory=dict)
     sim_params: dict[str, Any] = field(default_factory=dict)
 
@@ -116,6 +117,16 @@ class Suite:
     figure_components: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
 
 
+PAPER_SIM_RESULTS = {
+    ("proposed", 0.05): "converges",
+    ("proposed", 0.10): "converges",
+    ("proposed", 0.20): "converges",
+    ("conventional", 0.05): "steady offset",
+    ("conventional", 0.10): "larger steady offset",
+    ("conventional", 0.20): "drops the object at 1.94 s",
+}
+
+
 def _paper_sim() -> Suite:
     trials = []
     for mass in (0.05, 0.10, 0.20):
@@ -134,6 +145,7 @@ def _paper_sim() -> Suite:
                     tolerance=PAPER_SIM_TOLERANCE,
                     ramp_time=1.0,  # ours: steps saturate the joints in pybullet (controller.md)
                     label=f"{mass:.2f} kg {controller}",
+                    paper=PAPER_SIM_RESULTS[controller, mass],
                     controller_params=dict(PAPER_SIM_CONTROLLER),
                 )
             )
@@ -163,6 +175,7 @@ def _epsilon_sweep() -> Suite:
             tolerance=PAPER_SIM_TOLERANCE,
             ramp_time=1.0,
             label=f"ε = {eps:g}",
+            paper="smaller ε: less overshoot, faster settling",
             controller_params=dict(PAPER_SIM_CONTROLLER),
         )
         for eps in EPSILON_SWEEP
@@ -196,6 +209,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
             tolerance=ROTATION_DEMO_TOLERANCE,
             ramp_time=3.0,
             label="demo 1: sphere 0.20 kg, ψ 0.6 rad",
+            paper="tolerance reached at 4.56 s (hardware)",
             **common,
         ),
         TrialSpec(
@@ -206,6 +220,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
             tolerance=ROTATION_DEMO_TOLERANCE,
             ramp_time=3.0,
             label="demo 2: cube 0.20 kg, ψ 0.6 rad",
+            paper="tolerance reached at 2.57 s (hardware)",
             **common,
         ),
         TrialSpec(
@@ -216,6 +231,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
             tolerance=ROTATION_DEMO_TOLERANCE,
             ramp_time=3.0,
             label="demo 3: sphere 0.09 kg, ψ 0.6 rad",
+            paper="tolerance reached at 3.74 s (hardware)",
             **common,
         ),
         TrialSpec(
@@ -226,6 +242,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
             tolerance=TRANSLATION_DEMO_TOLERANCE,
             ramp_time=2.0,
             label="demo 4: sphere 0.20 kg, z 0.04 m",
+            paper="tolerance reached at 3.00 s (hardware)",
             **common,
         ),
     )

@@ -76,10 +76,10 @@ def test_report_cli_refuses_what_is_not_a_bag(tmp_path: Path, capsys) -> None:
 def test_markdown_table_marks_failed_runs(tmp_path: Path, synthetic_bag) -> None:
     synthetic_bag(tmp_path / "bag")
     metrics, _ = analyse_bag(tmp_path / "bag")
-    table = markdown_table([("ok run", metrics, "a"), ("broken run", None, "b")])
+    table = markdown_table([("ok run", metrics, "a"), ("broken run", None, "b")], ["converges", "drops"])
     lines = table.strip().splitlines()
     assert len(lines) == 4
-    assert "| ok run | no |" in lines[2]
+    assert "| ok run | converges | no |" in lines[2]
     assert "run failed: see b" in lines[3]
 
 
