@@ -276,6 +276,7 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
         print(f"demo failed: {exc}\n  logs: {out}", file=sys.stderr)
         return 1
     print(outcome.summary)
+    print(f"  paper: {spec.paper}")
     print(f"\nplot: {out / 'errors.png'}\n      {out / 'torques.png'}\n      {out / 'contacts.png'}")
     return 0 if outcome.metrics["success"] else 3
 
