@@ -54,7 +54,7 @@ class PhysicsSettings:
     tip_rolling_friction: float = 0.002
     tip_spinning_friction: float = 0.005
     solver_iterations: int = 50
-    drop_distance: float = 0.05  # m the object may move from where it was released
+    drop_distance: float = 0.05  # m the object may move relative to the grasping tips after release
     drop_min_contacts: int = 2  # fewer fingertips on the object than this ...
     drop_contact_time: float = 0.1  # ... for this long [s] is a drop
     link_clearance: float = 0.001  # m a formed grasp keeps between non-tip links and the object
@@ -131,7 +131,7 @@ class World:
         self.applied_effort = np.zeros(NUM_JOINTS)
         self._wrench: tuple[np.ndarray, np.ndarray] | None = None
         self._wrench_until = 0.0
-        self._release_position = np.zeros(3)
+        self._release_offset = np.zeros(3)
         self._few_contacts_since: float | None = None
         self.dropped = False
         self.drop_time = -1.0
@@ -294,7 +294,7 @@ class World:
         self.tick = 0
         self.applied_effort = np.zeros(NUM_JOINTS)
         self._wrench = None
-        self._release_position = np.asarray(pos)
+        self._release_offset = np.zeros(3)
         self._few_contacts_since = None
         self.dropped = False
         self.drop_time = -1.0
@@ -318,8 +318,14 @@ class World:
         if self._constraint is not None:
             p.removeConstraint(self._constraint, physicsClientId=self.client)
             self._constraint = None
+        self._release_offset = self._offset_from_tips()
+
+    def _offset_from_tips(self) -> np.ndarray:
+        # Object centre of mass relative to the centroid of the grasping tips: it stays put while
+        # the hand carries the object, and grows when the object leaves the hand.
         pos, _ = p.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
-        self._release_position = np.asarray(pos)
+        tips = self.fingertip_positions()[[FINGERS.index(f) for f in GRASP_FINGERS]]
+        return np.asarray(pos) - tips.mean(axis=0)
 
     def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Teleport the hand joints (set-up and tests only)."""
@@ -468,14 +474,13 @@ class World:
         if self.dropped or self.held or self.obj is None:
             return
         s = self.settings
-        pos, _ = p.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
         touching = sum(c.in_contact for c in self._contacts)
         if touching < s.drop_min_contacts:
             if self._few_contacts_since is None:
                 self._few_contacts_since = self.time
         else:
             self._few_contacts_since = None
-        moved = float(np.linalg.norm(np.asarray(pos) - self._release_position))
+        moved = float(np.linalg.norm(self._offset_from_tips() - self._release_offset))
         lost = (
             self._few_contacts_since is not None and self.time - self._few_contacts_since >= s.drop_contact_time - 1e-12
         )
