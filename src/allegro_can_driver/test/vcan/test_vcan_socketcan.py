@@ -144,36 +144,44 @@ def _stop(proc: subprocess.Popen[str]) -> None:
             proc.wait()
 
 
-def test_candump_shows_every_frame_in_order(bus, interface):
+def test_candump_shows_every_frame_in_order(bus, interface, tmp_path):
     candump = shutil.which("candump")
     if candump is None:
         _need("candump is not installed (Debian package can-utils)")
-    proc = subprocess.Popen([candump, "-L", interface], stdout=subprocess.PIPE, text=True, bufsize=1)
-    try:
-        reader = LineReader(proc)
-        # candump gives no sign of being ready: probe until it shows a probe frame.
-        seen = None
-        deadline = time.monotonic() + 30
-        while seen is None and time.monotonic() < deadline:
-            bus.send(_message((PROBE_ID, b"\x01", False, False)))
-            seen = reader.get(timeout=0.2)
-        assert seen is not None, f"candump -L {interface} showed nothing in 30 s"
-        frames = frame_set(600, seed=7)
-        _send_paced(bus, frames)
-        shown: list[str] = []
-        while len(shown) < len(frames):
-            line = reader.get(timeout=10)
-            assert line is not None, f"candump showed {len(shown)} of {len(frames)} frames"
-            timestamp, device, text = line.split()
-            assert device == interface
-            assert timestamp.startswith("(")
-            assert timestamp.endswith(")")
-            if text.startswith(f"{PROBE_ID:03X}#"):
-                continue  # late probes
-            shown.append(text)
-        assert shown == [candump_text(*frame) for frame in frames]
-    finally:
-        _stop(proc)
+    # To a file, with a large receive buffer (-r) and drop reports (-d): a descheduled candump
+    # (the guest's vCPUs are host threads on a shared machine) must not lose frames unseen.
+    log = tmp_path / "candump.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([candump, "-L", "-d", "-r", str(8 << 20), interface], stdout=out, stderr=out)
+        try:
+            # candump gives no sign of being ready: probe until it shows a probe frame.
+            deadline = time.monotonic() + 30
+            while f" {PROBE_ID:03X}#" not in log.read_text() and time.monotonic() < deadline:
+                bus.send(_message((PROBE_ID, b"\x01", False, False)))
+                time.sleep(0.1)
+            assert f" {PROBE_ID:03X}#" in log.read_text(), f"candump -L {interface} showed nothing in 30 s"
+            frames = frame_set(600, seed=7)
+            _send_paced(bus, frames)
+            expected = [candump_text(*frame) for frame in frames]
+            shown: list[str] = []
+            deadline = time.monotonic() + 30
+            while len(shown) < len(frames) and time.monotonic() < deadline:
+                time.sleep(0.2)
+                shown = []
+                for line in log.read_text().splitlines():
+                    assert not line.startswith("DROPCOUNT"), f"candump lost frames: {line}"
+                    if not line.startswith("("):
+                        continue  # candump's own notes, e.g. on the buffer size it got
+                    timestamp, device, text = line.split()
+                    assert device == interface
+                    assert timestamp.startswith("(")
+                    assert timestamp.endswith(")")
+                    if not text.startswith(f"{PROBE_ID:03X}#"):
+                        shown.append(text)  # all but the probes
+        finally:
+            _stop(proc)
+    assert len(shown) == len(frames), f"candump showed {len(shown)} of {len(frames)} frames"
+    assert shown == expected
 
 
 def test_two_processes_exchange_frames_in_order(bus, interface, tmp_path):
