@@ -128,6 +128,7 @@ def run(
         "incomplete_sets": float(session.stats.incomplete_sets),
         "torque_frames_sent": float(session.stats.torque_frames_sent),
         "skipped_torque_sets": float(session.stats.skipped_torque_sets),
+        "position_losses": float(session.stats.position_losses),
     }
 
 
@@ -166,7 +167,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     print(
         f"  incomplete sets {f['incomplete_sets']:.0f}, torque frames sent {f['torque_frames_sent']:.0f}, "
-        f"sets without a torque burst (backlog after a stall) {f['skipped_torque_sets']:.0f}"
+        f"sets without a torque burst (backlog after a stall) {f['skipped_torque_sets']:.0f}, "
+        f"position losses {f['position_losses']:.0f}"
     )
 
 
