@@ -250,7 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra pytest arguments")
     p.set_defaults(func=cmd_test_vcan)
 
-    p = sub.add_parser("demo", help="the main job: a simulated manipulation trial, recorded and plotted")
+    p = sub.add_parser(
+        "demo", help="the main job: a simulated manipulation trial, recorded and plotted", add_help=False
+    )
     p.add_argument("args", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_demo)
 
@@ -265,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("args", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("exec", help="run any command inside the workspace environment")
+    p = sub.add_parser("exec", help="run any command inside the workspace environment", add_help=False)
     p.add_argument("command", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_exec)
 
@@ -284,11 +286,12 @@ def main(argv: Sequence[str]) -> int:
     parser = build_parser()
     args, unknown = parser.parse_known_args(list(argv))
     if unknown:
-        # argparse leaves options before the first positional out of REMAINDER: pytest's (e.g.
-        # `test -x -k name`) belong to it, in order.
-        if not hasattr(args, "pytest_args"):
+        # argparse leaves options before the first positional out of REMAINDER: they belong to the
+        # wrapped command (pytest's `test -x -k name`, `trial --help`), in order.
+        passthrough = next((n for n in ("pytest_args", "args", "command", "colcon_args") if hasattr(args, n)), None)
+        if passthrough is None:
             parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-        args.pytest_args = [*unknown, *args.pytest_args]
+        setattr(args, passthrough, [*unknown, *getattr(args, passthrough)])
     os.chdir(ROOT)
     try:
         return int(args.func(args))

@@ -227,6 +227,9 @@ def runtime_env(base: Mapping[str, str] | None = None, with_workspace: bool = Tr
     if with_workspace and INSTALL.is_dir():
         for prefix in sorted(p for p in INSTALL.iterdir() if (p / "share" / p.name / "package.dsv").exists()):
             _apply_dsv(env, prefix, prefix / "share" / prefix.name / "package.dsv")
+            # ament_cmake packages register their prefix only through .sh environment hooks.
+            if (prefix / "share" / "ament_index").is_dir():
+                _prepend(env, "AMENT_PREFIX_PATH", prefix)
     return env
 
 
