@@ -81,6 +81,7 @@ class SimNode(Node):
         self.world = World(settings)
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
         self.lockstep_timeout: float = self.get_parameter("lockstep_timeout").value
+        self.paced_answer_window: float = self.get_parameter("paced_answer_window").value
         self.paused: bool = self.get_parameter("start_paused").value
         self._time_offset_ns = 0  # simulated time never jumps back: resets continue the clock
         self._answered = False
@@ -152,6 +153,11 @@ class SimNode(Node):
         declare(
             "lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one"
         )
+        declare(
+            "paced_answer_window",
+            0.002,
+            "paced, when behind wall time: wall seconds a tick still waits for the answer to the last state",
+        )
         declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
         declare("start_paused", False, "start paused (advance with the step service)")
         declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
@@ -174,6 +180,8 @@ class SimNode(Node):
             return f"mode must be one of {MODES}, got {value!r}"
         if name == "scenario" and value not in SCENARIOS:
             return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
+        if name == "paced_answer_window" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+            return f"paced_answer_window must be a finite number >= 0, got {value!r}"
         if name in ("lockstep_timeout", "command_timeout", "diagnostics_period") and not (
             isinstance(value, float) and math.isfinite(value) and value > 0.0
         ):
@@ -208,6 +216,8 @@ class SimNode(Node):
                 self.mode = param.value
             elif param.name == "lockstep_timeout":
                 self.lockstep_timeout = param.value
+            elif param.name == "paced_answer_window":
+                self.paced_answer_window = param.value
             elif param.name == "command_timeout":
                 self.commands.timeout = param.value
         return SetParametersResult(successful=True)
@@ -408,8 +418,14 @@ class SimNode(Node):
             self._next_wall += TICK
             now = time.monotonic()
             if self._next_wall < now - 0.1:
-                self._next_wall = now  # far behind (a stall): do not try to catch up
-            self._wait(self._next_wall, False, serve)
+                self._next_wall = now  # far behind (a long stall): do not try to catch up
+            if self._next_wall >= now:
+                self._wait(self._next_wall, False, serve)
+            else:
+                # Catching up after a stall: still give the controller up to paced_answer_window
+                # to answer the last state (step as soon as it has), so a burst of catch-up ticks
+                # does not run on stale commands.
+                self._wait(now + self.paced_answer_window, True, serve)
         self.advance()
 
     def run(self, executor: SingleThreadedExecutor) -> None:
