@@ -489,7 +489,8 @@ def test_bus_errors_and_the_interface_going_down_are_reported(hand, interface, s
     from allegro_can_driver.session import SessionState
 
     if os.geteuid() != 0 or shutil.which("ip") is None:
-        _need("taking the interface down needs root and ip(8)")
+        # Not a missing interface: a lab PC user runs the rest without sudo (the guest is root).
+        pytest.skip("taking the interface down needs root and ip(8): sudo -E ./blindgrasp test-vcan")
     session = session_factory(position_timeout=0.2, reconnect_period=0.3)
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
