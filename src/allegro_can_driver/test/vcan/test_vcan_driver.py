@@ -483,9 +483,24 @@ def _set_link(interface: str, state: str) -> None:
     subprocess.run(["ip", "link", "set", interface, state], check=True, capture_output=True)
 
 
-def test_bus_errors_and_the_interface_going_down_are_reported(hand, interface, session_factory):
+def test_a_bus_off_error_frame_is_counted_and_streaming_goes_on(hand, interface, session_factory):
     import can
 
+    from allegro_can_driver.session import SessionState
+
+    session = session_factory()
+    session.start()
+    assert len(run_cycles(session, 20, timeout=20)) == 20
+    # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it.
+    with can.Bus(interface="socketcan", channel=interface) as injector:
+        injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
+    assert len(run_cycles(session, 20, timeout=10)) == 20
+    assert session.stats.error_frames == 1
+    assert session.state is SessionState.STREAMING
+    session.stop()
+
+
+def test_the_interface_going_down_is_reported_and_recovered(hand, interface, session_factory):
     from allegro_can_driver.session import SessionState
 
     if os.geteuid() != 0 or shutil.which("ip") is None:
@@ -494,12 +509,6 @@ def test_bus_errors_and_the_interface_going_down_are_reported(hand, interface, s
     session = session_factory(position_timeout=0.2, reconnect_period=0.3)
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
-    # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it.
-    with can.Bus(interface="socketcan", channel=interface) as injector:
-        injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
-    run_cycles(session, 20, timeout=10)
-    assert session.stats.error_frames == 1
-    assert session.state is SessionState.STREAMING
     try:
         _set_link(interface, "down")
         deadline = time.monotonic() + 10
