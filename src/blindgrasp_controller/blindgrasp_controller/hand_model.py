@@ -19,23 +19,11 @@ import numpy as np
 
 from allegro_description.geometry import RIGHT_HAND, FingerGeometry
 from allegro_description.joints import FINGERS, JOINTS_PER_FINGER, NUM_JOINTS
+from allegro_description.transforms import rpy_matrix
 
 NUM_FINGERS = len(FINGERS)
 STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # palm +z up [m/s²]
 LINKS_PER_FINGER = JOINTS_PER_FINGER + 1  # four moving links plus the fingertip
-
-
-def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw to a rotation matrix, R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
 
 
 def skew(v: np.ndarray) -> np.ndarray:
