@@ -10,7 +10,7 @@ _BITRATE_INTERFACES = frozenset({"pcan", "kvaser", "ixxat", "vector", "slcan", "
 
 
 def open_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusABC:
-    """Open a python-can bus; ValueError for an interface this project must not use."""
+    """Open a python-can bus; ValueError for an interface this project must not use, OSError naming the channel."""
     if interface in FORBIDDEN_INTERFACES:
         raise ValueError(f"interface {interface!r} is not allowed: it sends to a network multicast group")
     if not channel:
@@ -18,4 +18,11 @@ def open_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusA
     kwargs: dict[str, object] = {"receive_own_messages": False}
     if interface in _BITRATE_INTERFACES:
         kwargs["bitrate"] = bitrate
-    return can.Bus(interface=interface, channel=channel, **kwargs)
+    try:
+        return can.Bus(interface=interface, channel=channel, **kwargs)
+    except OSError as exc:
+        # python-can's own error names neither the interface nor the channel ("No such device").
+        hint = " (is it up? `ip link show`)" if interface == "socketcan" else ""
+        raise OSError(
+            exc.errno, f"cannot open CAN {interface} channel {channel!r}: {exc.strerror or exc}{hint}"
+        ) from exc

@@ -154,11 +154,15 @@ class EmulatedHand:
             timeout = min(0.05, max(0.0, due - now))
             try:
                 msg = self.bus.recv(timeout=timeout)
+                # Handle everything already queued before the next emission: a hand that falls
+                # behind must not answer requests (or "streaming off") seconds late.
+                while msg is not None:
+                    if self.connected:
+                        self._handle(msg)
+                    msg = self.bus.recv(timeout=0.0)
             except (can.CanError, OSError):
                 time.sleep(0.01)
                 continue
-            if msg is not None and self.connected:
-                self._handle(msg)
             self._emit_due(time.monotonic())
 
     def _emit_due(self, now: float) -> None:

@@ -19,3 +19,9 @@ def test_virtual_bus_opens_without_own_messages():
         assert bus.receive_own_messages is False
     finally:
         bus.shutdown()
+
+
+def test_an_unopenable_channel_is_named_in_the_error():
+    # No such interface on any host (and no SocketCAN at all on some): either way the error says which.
+    with pytest.raises(OSError, match="channel 'nosuchcan7'"):
+        open_bus("socketcan", "nosuchcan7")
