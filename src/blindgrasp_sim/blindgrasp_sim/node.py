@@ -37,12 +37,16 @@ SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timer
 TICK = CONTROL_PERIOD_NS * 1e-9
 PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+# Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
+# for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
+DEFAULT_JOINT_ARMATURE = 0.01
 # Set at start-up only: they define the world.
 STARTUP_ONLY = (
     "gravity",
     "physics_step",
     "viscous_friction",
     "coulomb_friction",
+    "joint_armature",
     "torque_limit",
     "tip_friction",
     "tip_rolling_friction",
@@ -73,6 +77,7 @@ class SimNode(Node):
             gravity=tuple(self.get_parameter("gravity").value),
             viscous_friction=self.get_parameter("viscous_friction").value,
             coulomb_friction=self.get_parameter("coulomb_friction").value,
+            joint_armature=tuple(self.get_parameter("joint_armature").value),
             torque_limit=self.get_parameter("torque_limit").value,
             tip_friction=self.get_parameter("tip_friction").value,
             tip_rolling_friction=self.get_parameter("tip_rolling_friction").value,
@@ -165,6 +170,12 @@ class SimNode(Node):
         declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
         declare("viscous_friction", 0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)")
         declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
+        declare(
+            "joint_armature",
+            [DEFAULT_JOINT_ARMATURE],
+            "reflected motor/gear inertia about each joint axis [kg·m²], 1 or 16 values; an assumption, "
+            "the V4's is not published (start-up only)",
+        )
         declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
         declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
         declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
@@ -194,6 +205,10 @@ class SimNode(Node):
             math.isfinite(value) and value >= 0.0
         ):
             return f"{name} must be finite and >= 0"
+        if name == "joint_armature" and (
+            len(value) not in (1, 16) or not all(math.isfinite(v) and v >= 0.0 for v in value)
+        ):
+            return f"joint_armature needs 1 or 16 finite values >= 0 [kg·m²], got {list(value)}"
         if name in ("torque_limit", "tip_friction") and not (math.isfinite(value) and value > 0.0):
             return f"{name} must be finite and > 0"
         if name in ("object_size", "com_offset") and not all(math.isfinite(v) for v in value):

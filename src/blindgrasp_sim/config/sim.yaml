@@ -17,6 +17,7 @@ blindgrasp_sim:
     gravity: [0.0, 0.0, -9.81]  # m/s², palm frame (start-up only)
     viscous_friction: 0.001   # N·m·s/rad (start-up only)
     coulomb_friction: 0.0     # N·m (start-up only)
+    joint_armature: [0.01]    # kg·m², reflected motor/gear inertia per joint, 1 or 16 values; an assumption (start-up only)
     torque_limit: 0.65        # N·m (start-up only)
     tip_friction: 1.0         # (start-up only)
     tip_rolling_friction: 0.002   # m, soft-tip rolling resistance lever (start-up only)

@@ -165,6 +165,27 @@ def test_coulomb_friction_sticks_small_torques():
         assert w.joint_state()[0][9] - q0[9] > 1e-2
 
 
+def test_joint_armature_slows_the_joints_and_keeps_the_weight():
+    # The same torque step on the free ring finger's distal joint: with the armature the joint
+    # accelerates I_link / (I_link + I_a) times as fast; the gravity torques stay the same.
+    moved = []
+    for armature in (0.0, 1e-3):
+        with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0), joint_armature=(armature,))) as w:
+            w.reset(get_scenario("sphere").with_overrides(hold_time=10.0))
+            q0 = w.joint_state()[0]
+            tau = np.zeros(NUM_JOINTS)
+            tau[11] = 0.005
+            for _ in range(3):
+                w.step(tau)
+            moved.append(w.joint_state()[0][11] - q0[11])
+    assert moved[0] > 0
+    assert moved[1] > 0
+    assert moved[0] / moved[1] > 20  # 1.4e-5 kg·m² of link against 1e-3 of armature
+    with World(PhysicsSettings()) as bare, World(PhysicsSettings(joint_armature=(2e-3,))) as heavy:
+        q = np.full(NUM_JOINTS, 0.3)
+        assert np.allclose(bare.gravity_torques(q), heavy.gravity_torques(q), atol=1e-9)
+
+
 def test_gravity_is_configurable():
     with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0))) as w:
         w.reset(get_scenario("cube").with_overrides(hold_time=0.0))
@@ -182,6 +203,9 @@ def test_settings_are_validated():
         {"gravity": (0.0, float("nan"), -9.81)},
         {"torque_limit": 0.0},
         {"coulomb_friction": -0.1},
+        {"joint_armature": (0.001, 0.002)},
+        {"joint_armature": (-0.001,)},
+        {"joint_armature": (float("inf"),)},
     ):
         with pytest.raises(ValueError):  # noqa: PT011
             PhysicsSettings(**bad)

@@ -5,9 +5,18 @@ box stops one tip radius short of the tip-sphere centre, so the box sits under t
 of poking through its sides), the fingertips are spheres, the palm is the vendor's collision box.
 Masses are the vendor's; inertias are those of the primitives, so they are positive definite.
 Link and joint names are the vendor's ROS 1 names (``link_3.0_tip``, ``joint_0.0``, ...).
+
+pybullet has no joint armature, so the reflected rotor/gear inertia I_a of each joint's motor is
+added to its child link as the inertia of a thin disc on the joint axis a, I_a·(a aᵀ + (1 − a aᵀ)/2):
+this raises the link's inertia about every line parallel to the axis, the joint axis included, by
+exactly I_a, and leaves its mass and centre of mass (so gravity and kinematics) unchanged. The
+I_a/2 about the two perpendicular axes is what a disc has; without it (plain I_a·a aᵀ) the tensor
+breaks the triangle inequality of a rigid body and Bullet zeroes the link's inertia.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -32,6 +41,39 @@ def box_inertia(mass: float, size: tuple[float, float, float]) -> tuple[float, f
     return (mass * (b * b + c * c) / 12.0, mass * (a * a + c * c) / 12.0, mass * (a * a + b * b) / 12.0)
 
 
+def _rotation_rpy(rpy: tuple[float, float, float]) -> np.ndarray:
+    """URDF rpy -> rotation matrix Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def with_armature(
+    principal: tuple[float, float, float], rpy: tuple[float, float, float], axis: Sequence[float], armature: float
+) -> np.ndarray:
+    """Inertia tensor [kg m²] in the inertial frame (rotated by rpy from the link frame) plus a disc rotor.
+
+    axis is the joint axis in the link frame; the result's inertia about it grows by armature, about
+    the perpendicular axes by armature/2 (a thin disc: physically realizable, Bullet accepts it).
+    """
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    b = _rotation_rpy(rpy).T @ a  # the axis in the inertial frame
+    return np.diag(principal) + 0.5 * armature * (np.eye(3) + np.outer(b, b))
+
+
+def _armature_values(armature: float | Sequence[float]) -> np.ndarray:
+    values = np.atleast_1d(np.asarray(armature, dtype=float))
+    if values.size == 1:
+        values = np.full(16, float(values[0]))
+    if values.shape != (16,) or not np.all(np.isfinite(values)) or np.any(values < 0.0):
+        raise ValueError(f"joint armature needs 1 or 16 finite values >= 0 [kg m²], got {armature!r}")
+    return values
+
+
 def _rpy_aligning_z(v: np.ndarray) -> tuple[float, float, float]:
     """URDF rpy of a frame whose z axis points along v (roll about x, then pitch about y)."""
     x, y, z = v / np.linalg.norm(v)
@@ -44,23 +86,39 @@ def _fmt(values: tuple[float, ...] | np.ndarray) -> str:
 
 
 def _link(
-    name: str, mass: float, geometry: str, pose: tuple[np.ndarray, tuple[float, ...]], inertia: tuple[float, ...]
+    name: str,
+    mass: float,
+    geometry: str,
+    pose: tuple[np.ndarray, tuple[float, ...]],
+    inertia: tuple[float, ...] | np.ndarray,
 ) -> str:
-    ixx, iyy, izz = inertia
+    tensor = np.asarray(inertia, dtype=float)
+    if tensor.ndim == 1:
+        tensor = np.diag(tensor)
+    (ixx, ixy, ixz), (_, iyy, iyz), (_, _, izz) = tensor
     xyz, rpy = pose
     origin = f'<origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>'
     return (
         f'  <link name="{name}">\n'
         f'    <inertial>{origin}<mass value="{mass:.9g}"/>'
-        f'<inertia ixx="{ixx:.9g}" ixy="0" ixz="0" iyy="{iyy:.9g}" iyz="0" izz="{izz:.9g}"/></inertial>\n'
+        f'<inertia ixx="{ixx:.9g}" ixy="{ixy:.9g}" ixz="{ixz:.9g}" iyy="{iyy:.9g}" iyz="{iyz:.9g}" '
+        f'izz="{izz:.9g}"/></inertial>\n'
         f"    <visual>{origin}<geometry>{geometry}</geometry></visual>\n"
         f"    <collision>{origin}<geometry>{geometry}</geometry></collision>\n"
         f"  </link>\n"
     )
 
 
-def hand_urdf(tip_radius: float = FINGERTIP_RADIUS, torque_limit: float = TORQUE_LIMIT) -> str:
-    """The hand as URDF text. The palm is the base link and its frame is the palm frame."""
+def hand_urdf(
+    tip_radius: float = FINGERTIP_RADIUS,
+    torque_limit: float = TORQUE_LIMIT,
+    armature: float | Sequence[float] = 0.0,
+) -> str:
+    """The hand as URDF text. The palm is the base link and its frame is the palm frame.
+
+    armature: reflected motor inertia [kg m²] about each joint's axis, one value or 16 (driver order).
+    """
+    armatures = _armature_values(armature)
     parts = ['<?xml version="1.0"?>\n<robot name="allegro_hand_right">\n']
     palm_inertia = box_inertia(PALM_MASS, PALM_BOX_SIZE)
     parts.append(
@@ -87,7 +145,8 @@ def hand_urdf(tip_radius: float = FINGERTIP_RADIUS, torque_limit: float = TORQUE
             centre = to_next / np.linalg.norm(to_next) * length / 2
             rpy = _rpy_aligning_z(to_next)
             mass = geometry.link_masses[j]
-            parts.append(_link(link, mass, f'<box size="{_fmt(size)}"/>', (centre, rpy), box_inertia(mass, size)))
+            inertia = with_armature(box_inertia(mass, size), rpy, joint.axis, float(armatures[index]))
+            parts.append(_link(link, mass, f'<box size="{_fmt(size)}"/>', (centre, rpy), inertia))
             parts.append(
                 f'  <joint name="joint_{index}.0" type="revolute">\n'
                 f'    <parent link="{parent}"/><child link="{link}"/>\n'

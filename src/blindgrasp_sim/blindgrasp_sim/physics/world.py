@@ -45,6 +45,9 @@ class PhysicsSettings:
     viscous_friction: float = 0.001  # N·m·s/rad, the paper's τ = -0.001 q̇
     coulomb_friction: float = 0.0  # N·m, static/Coulomb joint friction (0 = none)
     torque_limit: float = TORQUE_LIMIT  # N·m per joint, whatever the command says
+    # Reflected motor/gear inertia about each joint axis [kg·m²], one value or 16 (driver order);
+    # pybullet has none, so it is added to the child link's inertia (urdf.py). 0 = bare links.
+    joint_armature: tuple[float, ...] = (0.0,)
     tip_radius: float = FINGERTIP_RADIUS  # m
     tip_friction: float = 1.0  # pybullet multiplies it with the object's
     # The Allegro's soft fingertips touch with a patch, not a point: resistance to rolling and to
@@ -73,6 +76,10 @@ class PhysicsSettings:
         ]
         if not all(math.isfinite(v) for v in numbers):
             raise ValueError("physics settings must be finite")
+        armature = tuple(float(v) for v in np.atleast_1d(np.asarray(self.joint_armature, dtype=float)))
+        if len(armature) not in (1, NUM_JOINTS) or not all(math.isfinite(v) and v >= 0.0 for v in armature):
+            raise ValueError(f"joint_armature needs 1 or {NUM_JOINTS} finite values >= 0 [kg m²], got {armature}")
+        object.__setattr__(self, "joint_armature", armature)
         if not 0.0 < self.physics_step <= 0.001:
             raise ValueError(f"physics_step must be in (0, 0.001] s, got {self.physics_step}")
         if self.substeps < 1 or abs(self.substeps * self.physics_step - CONTROL_PERIOD_NS * 1e-9) > 1e-9:
@@ -152,7 +159,7 @@ class World:
         p.setPhysicsEngineParameter(numSolverIterations=s.solver_iterations, physicsClientId=self.client)
         hand_path = os.path.join(self._tmp.name, "allegro_hand_right.urdf")
         with open(hand_path, "w") as handle:
-            handle.write(hand_urdf(tip_radius=s.tip_radius, torque_limit=s.torque_limit))
+            handle.write(hand_urdf(tip_radius=s.tip_radius, torque_limit=s.torque_limit, armature=s.joint_armature))
         self.hand = p.loadURDF(
             hand_path,
             useFixedBase=True,
