@@ -24,9 +24,29 @@ TRANSLATION_DEMO_TOLERANCE = (0.004, 0.004, 0.004, 0.12, 0.12, 0.12)
 PAPER_SIM_DELTA = (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
 PAPER_SIM_TOLERANCE = (0.05 * math.hypot(0.01, 0.02),) * 3 + (0.02,) * 3
 DEFAULT_TOLERANCE = ROTATION_DEMO_TOLERANCE
+# The simulated hand (ours, README "Results"): the joints' reflected motor/gear inertia, which
+# pybullet lacks and the V4's data sheet does not give. 0.01 kg·m² is the smallest round value for
+# which the paper's hardware gains are sampled-data stable at 333 Hz on every demo grasp
+# (λ_max(M⁻¹ D)·T < 2, D the controller's joint-space damping); the sim's own default too.
+JOINT_ARMATURE = 0.01  # kg·m² per joint
+# Static joint friction for the demos (ours): the hardware demos use the dither against static
+# friction; its amplitudes a_j = 0.064–0.122 N·m were set on the hand to break it loose, so the
+# friction is below them. 0.02 N·m: a third of the smallest a_j.
+DEMO_COULOMB_FRICTION = 0.02  # N·m
+DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": DEMO_COULOMB_FRICTION}
+# The paper's simulation has only viscous joint friction (τ_e = −0.001 q̇): no Coulomb friction.
+PAPER_SIM_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": 0.0}
+# The ε-rule gains come from a continuous-time model; at T = 3 ms their rotational derivative gain
+# (0.16–1.26 N·m·s/rad for ε = 0.16–0.008) through the grasp's ~2 cm lever arms is
+# sampled-data unstable even with the armature (λ·T ≈ 6 for the paper's ε on the prism grasp),
+# so the rotational K_d is scaled (ours, README), to λ·T ≈ 0.6. Translation and K_p, K_i unchanged.
+PAPER_SIM_KD_ROTATION_SCALE = 0.1
 # The paper's simulation is the plain law: no tolerance gating of the integrator (that is a
 # hardware measure), no dither, no weight feed-forward.
-PAPER_SIM_CONTROLLER: dict[str, Any] = {"tolerance_gating": False}
+PAPER_SIM_CONTROLLER: dict[str, Any] = {
+    "tolerance_gating": False,
+    "kd_scale": [1.0, 1.0, 1.0] + [PAPER_SIM_KD_ROTATION_SCALE] * 3,
+}
 
 
 def _six(name: str, value: tuple[float, ...]) -> tuple[float, ...]:
@@ -147,6 +167,7 @@ def _paper_sim() -> Suite:
                     label=f"{mass:.2f} kg {controller}",
                     paper=PAPER_SIM_RESULTS[controller, mass],
                     controller_params=dict(PAPER_SIM_CONTROLLER),
+                    sim_params=dict(PAPER_SIM_SIM),
                 )
             )
     return Suite(
@@ -177,6 +198,7 @@ def _epsilon_sweep() -> Suite:
             label=f"ε = {eps:g}",
             paper="smaller ε: less overshoot, faster settling",
             controller_params=dict(PAPER_SIM_CONTROLLER),
+            sim_params=dict(PAPER_SIM_SIM),
         )
         for eps in EPSILON_SWEEP
     )
@@ -197,6 +219,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
         "mass_estimate": 0.10,
         "dither": True,
         "duration": 8.0,
+        "sim_params": DEMO_SIM,
     }
     rotate = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
     lift = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)

@@ -13,6 +13,10 @@ def test_paper_sim_is_the_issue_list() -> None:
         assert t.duration == 10.0
         assert t.gain_profile == "paper_simulation"
         assert t.mass_estimate == 0.0
+        # The simulated hand's armature; the rotational K_d scaled for 333 Hz; no Coulomb friction.
+        assert t.sim_params == {"joint_armature": [0.01], "coulomb_friction": 0.0}
+        assert t.controller_params["kd_scale"][:3] == [1.0, 1.0, 1.0]
+        assert 0.0 < t.controller_params["kd_scale"][3] < 1.0
 
 
 def test_epsilon_sweep_varies_only_epsilon() -> None:
@@ -31,6 +35,10 @@ def test_paper_demos_are_the_four_hardware_demonstrations() -> None:
         assert t.mass_estimate == 0.10
         assert t.dither
         assert t.controller == "proposed"
+        # The hardware gains unscaled, on the simulated hand with armature and static friction.
+        assert "kd_scale" not in t.controller_params
+        assert t.sim_params["joint_armature"] == [0.01]
+        assert 0.0 < t.sim_params["coulomb_friction"] < 0.064  # below every dither amplitude
     assert trials[0].tolerance[2] == 0.008
     assert trials[0].tolerance[5] == 0.06
     assert trials[3].tolerance[2] == 0.004
