@@ -179,7 +179,7 @@ def _paper_sim() -> Suite:
     )
 
 
-EPSILON_SWEEP = (0.16, 0.08, 0.04, 0.02)
+EPSILON_SWEEP = (0.032, 0.016, 0.008, 0.004)
 
 
 def _epsilon_sweep() -> Suite:
