@@ -33,10 +33,26 @@ def _free_domain() -> int:
             return domain
 
 
+def _claim_domain() -> tuple[Any, int]:
+    """Claim a domain with the trial runner's lock files, so tests never meet a running trial."""
+    try:
+        from blindgrasp_trials.runner import claimed_domain
+
+        claim = claimed_domain()
+        return claim, claim.__enter__()
+    except Exception:  # trials not built, or no lock directory (the vcan guest's read-only /)
+        return None, _free_domain()
+
+
 @pytest.fixture
-def ros_domain() -> int:
+def ros_domain() -> Iterator[int]:
     """A ROS_DOMAIN_ID for this test only."""
-    return _free_domain()
+    claim, domain = _claim_domain()
+    try:
+        yield domain
+    finally:
+        if claim is not None:
+            claim.__exit__(None, None, None)
 
 
 @pytest.fixture
