@@ -13,11 +13,12 @@ ROOT = Path(__file__).resolve().parents[3]
 TRIAL = ROOT / "install" / "blindgrasp_trials" / "lib" / "blindgrasp_trials" / "trial"
 
 
-def test_short_lockstep_trial_end_to_end(ros_env, ros_domain, tmp_path: Path) -> None:
+def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
     out = tmp_path / "trial"
     reference = ["--reference", "0", "0", "0", "0", "0", "0.1", "--ramp", "0.5"]
     cmd = [str(TRIAL), "sphere", "--mass", "0.2", *reference, "--duration", "1.5"]
-    cmd += ["--out", str(out), "--domain", str(ros_domain), "--no-progress", "--keep-after-drop"]
+    # No --domain: the trial claims a free one itself, as a user's run does.
+    cmd += ["--out", str(out), "--no-progress", "--keep-after-drop"]
     result = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600, check=False)
     logs = "\n".join(p.read_text(errors="replace")[-3000:] for p in sorted(out.glob("*.log")))
     assert result.returncode in (0, 3), result.stdout + result.stderr + logs
