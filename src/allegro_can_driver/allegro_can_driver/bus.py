@@ -1,10 +1,13 @@
-"""Opening python-can buses for the driver and the emulator (never udp_multicast)."""
+"""Opening python-can buses for the driver and the emulator (never a network-multicast interface)."""
 
 from __future__ import annotations
 
 import can
+from can.interfaces import VALID_INTERFACES
 
-FORBIDDEN_INTERFACES = frozenset({"udp_multicast"})
+# python-can interfaces that send to a multicast group on the network: never opened by this project.
+FORBIDDEN_INTERFACES = frozenset(name for name in VALID_INTERFACES if "multicast" in name)
+MULTICAST_EXAMPLE = min(FORBIDDEN_INTERFACES) if FORBIDDEN_INTERFACES else ""
 # python-can cannot set a SocketCAN bitrate (that is `ip link`), so it is only passed where it applies.
 _BITRATE_INTERFACES = frozenset({"pcan", "kvaser", "ixxat", "vector", "slcan", "gs_usb", "nican", "canalystii"})
 

@@ -280,7 +280,7 @@ class EmulatedHand:
 def main(argv: list[str] | None = None) -> None:
     """Console script ``emulator``: serve an emulated hand until SIGINT/SIGTERM."""
     parser = argparse.ArgumentParser(description="Emulated Allegro Hand V4 on a CAN bus")
-    parser.add_argument("--interface", default="socketcan", help="python-can interface (not udp_multicast)")
+    parser.add_argument("--interface", default="socketcan", help="python-can interface (never a network-multicast one)")
     parser.add_argument("--channel", default="vcan0")
     parser.add_argument("--device-id", type=int, default=0)
     parser.add_argument("--serial", default="EMU00001")

@@ -39,7 +39,7 @@ COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=Hist
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "interface": (
         "socketcan",
-        "python-can interface: socketcan on a lab PC, virtual for the emulator (never udp_multicast)",
+        "python-can interface: socketcan on a lab PC, virtual for the emulator (never a network-multicast one)",
     ),
     "channel": ("can0", "CAN channel (can0, vcan0, or any name for the virtual bus)"),
     "bitrate": (1_000_000, "bit/s; SocketCAN takes it from `ip link`, adapters opened by python-can get it here"),

@@ -1,11 +1,14 @@
 import pytest
 
-from allegro_can_driver.bus import open_bus
+from allegro_can_driver.bus import FORBIDDEN_INTERFACES, MULTICAST_EXAMPLE, open_bus
 
 
-def test_udp_multicast_is_never_opened():
-    with pytest.raises(ValueError, match="not allowed"):
-        open_bus("udp_multicast", "239.0.0.1")
+def test_network_multicast_interfaces_are_never_opened():
+    assert FORBIDDEN_INTERFACES, "python-can's multicast interface should be in the refused set"
+    for name in FORBIDDEN_INTERFACES:
+        with pytest.raises(ValueError, match="not allowed"):
+            open_bus(name, "239.0.0.1")
+    assert MULTICAST_EXAMPLE in FORBIDDEN_INTERFACES
 
 
 def test_an_empty_channel_is_refused():

@@ -11,6 +11,7 @@ import can
 import numpy as np
 import pytest
 
+from allegro_can_driver.bus import MULTICAST_EXAMPLE
 from allegro_can_driver.emulator import EmulatedHand, JointModel
 from allegro_can_driver.protocol import codec
 from allegro_can_driver.protocol.ids import MessageId
@@ -130,9 +131,9 @@ def test_config_frames_are_ignored(pair):
     assert not hand.servo_on
 
 
-def test_emulator_command_line_refuses_udp_multicast():
+def test_emulator_command_line_refuses_multicast():
     result = subprocess.run(
-        [sys.executable, "-m", "allegro_can_driver.emulator", "--interface", "udp_multicast", "--channel", "x"],
+        [sys.executable, "-m", "allegro_can_driver.emulator", "--interface", MULTICAST_EXAMPLE, "--channel", "x"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -9,6 +9,7 @@ import uuid
 import numpy as np
 import pytest
 
+from allegro_can_driver.bus import MULTICAST_EXAMPLE
 from allegro_can_driver.protocol.conversions import PWM_CLAMPS
 from allegro_description import JOINT_NAMES
 
@@ -199,13 +200,13 @@ def test_parameters_are_validated(ros_process, rclpy_node, spin):
     refused = set_param("max_torque", -1.0)
     assert not refused.successful
     assert "max_torque" in refused.reason
-    assert not set_param("interface", "udp_multicast").successful
+    assert not set_param("interface", MULTICAST_EXAMPLE).successful
     assert not set_param("torque_scale", "big").successful
     assert set_param("max_torque", 0.2).successful
 
 
 def test_bad_start_up_parameters_stop_the_process_with_a_reason(ros_process):
-    proc = ros_process("allegro_can_driver", "driver", params={"interface": "udp_multicast", "channel": "x"})
+    proc = ros_process("allegro_can_driver", "driver", params={"interface": MULTICAST_EXAMPLE, "channel": "x"})
     deadline = time.monotonic() + 30
     while proc.alive() and time.monotonic() < deadline:
         time.sleep(0.1)
