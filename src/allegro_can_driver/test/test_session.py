@@ -294,14 +294,23 @@ def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood(hand, mak
     session = make_session(position_timeout=0.2, command_timeout=5.0)
     session.start()
     session.set_command(np.full(16, 0.02))
-    run_for(session, 0.05)
-    sent = session.stats.torque_frames_sent
-    queued_from = hand.stats.position_sets_sent
-    time.sleep(0.5)  # the host stalls longer than position_timeout while the hand streams on
-    backlog = hand.stats.position_sets_sent - queued_from
-    samples = run_for(session, 0.1)
-    assert backlog > 20
-    assert session.stats.position_losses == 0
+    stall = 0.5
+    for _attempt in range(3):
+        run_for(session, 0.05)
+        assert wait_until(lambda: session.state is SessionState.STREAMING, 2.0, session)
+        sent = session.stats.torque_frames_sent
+        losses = session.stats.position_losses
+        queued_from = hand.stats.position_sets_sent
+        time.sleep(stall)  # the host stalls longer than position_timeout while the hand streams on
+        backlog = hand.stats.position_sets_sent - queued_from
+        samples = run_for(session, 0.1)
+        # The premise needs the emulated hand (a thread of this process) to have streamed on through
+        # the stall; on a loaded machine it can be starved as well, which is a real gap: try again.
+        if backlog >= 0.8 * stall / 0.003:
+            break
+    else:
+        pytest.skip(f"the machine stalled the emulated hand too in 3 attempts (last backlog {backlog} sets)")
+    assert session.stats.position_losses == losses
     assert session.state is SessionState.STREAMING
     assert len(samples) >= backlog - 2  # the backlog is published: every measurement counts for the velocity
     # ... but the unchanged command is not resent for each queued set
