@@ -19,7 +19,6 @@ import os
 import queue
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -32,8 +31,6 @@ import pytest
 
 pytestmark = pytest.mark.vcan
 
-INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
-REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
 ROOT = Path(__file__).resolve().parents[4]
 PROBE_ID = 0x7FF  # recorder start-up probe: device 3 of message 0x1FF, ignored by device 0
 
@@ -58,40 +55,9 @@ INFO_ANSWER = "200#00040001002000"
 SERIAL_ANSWER = "220#454D553030303031"
 
 
-def socketcan_problem(interface: str) -> str | None:
-    """Why ``interface`` cannot carry frames here, or None when it can."""
-    try:
-        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-    except (AttributeError, OSError) as exc:
-        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs these tests in a qemu guest"
-    with sock:
-        try:
-            sock.bind((interface,))
-        except OSError as exc:
-            hint = (
-                "on a lab PC: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
-            )
-            return f"no usable {interface} ({exc}); {hint}"
-    flags = Path("/sys/class/net") / interface / "flags"
-    if flags.exists() and not int(flags.read_text(), 16) & 0x1:
-        return f"{interface} is down: sudo ip link set {interface} up"
-    if shutil.which("candump") is None:
-        return "candump is not installed (Debian package can-utils)"
-    return None
-
-
-def _need(problem: str | None) -> None:
-    if problem is None:
-        return
-    if REQUIRED:
-        pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
-    pytest.skip(problem)
-
-
 @pytest.fixture(scope="module")
-def interface() -> str:
-    _need(socketcan_problem(INTERFACE))
-    return INTERFACE
+def interface(candump_interface: str) -> str:
+    return candump_interface
 
 
 # ---- processes ----------------------------------------------------------------------------------
@@ -421,16 +387,13 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, wire, session_factory):
     assert samples[-1].effort.max() == 0.0
 
 
-def test_a_second_torque_sender_is_detected(hand, wire, session_factory):
+def test_a_second_torque_sender_is_detected(hand, wire, session_factory, cangen):
     from allegro_can_driver.session import SecondSenderError, SessionState
 
     session = session_factory()
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
     # Another program sending set-torque frames for finger 0 every 10 ms: can-utils' cangen.
-    cangen = shutil.which("cangen")
-    if cangen is None:
-        _need("cangen is not installed (Debian package can-utils)")
     other = Lines([cangen, wire.interface, "-I", "180", "-L", "8", "-D", ZERO_TORQUE, "-g", "10"])
     try:
         deadline = time.monotonic() + 20

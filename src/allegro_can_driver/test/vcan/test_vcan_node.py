@@ -8,9 +8,6 @@ vcan0); skips with the reason otherwise, unless BLINDGRASP_VCAN_REQUIRED=1 (then
 
 from __future__ import annotations
 
-import os
-import socket
-
 import numpy as np
 import pytest
 
@@ -18,31 +15,11 @@ from allegro_can_driver.protocol.conversions import PWM_CLAMPS
 from allegro_description import JOINT_NAMES
 
 pytestmark = pytest.mark.vcan
-INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
-REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
-
-
-def _vcan_problem(interface: str) -> str | None:
-    try:
-        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-    except (AttributeError, OSError) as exc:
-        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs this in a qemu guest"
-    with sock:
-        try:
-            sock.bind((interface,))
-        except OSError as exc:
-            return f"cannot open {interface} ({exc}): sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
-    return None
 
 
 @pytest.fixture
-def vcan() -> str:
-    problem = _vcan_problem(INTERFACE)
-    if problem is not None:
-        if REQUIRED:
-            pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
-        pytest.skip(problem)
-    return INTERFACE
+def vcan(vcan_interface: str) -> str:
+    return vcan_interface
 
 
 def test_bench_on_socketcan_reports_every_figure(vcan):

@@ -11,11 +11,9 @@ Run as a script, this file is the peer process of the echo test.
 
 from __future__ import annotations
 
-import os
 import queue
 import random
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -27,44 +25,13 @@ import pytest
 
 pytestmark = pytest.mark.vcan
 
-INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
-REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
 PROBE_ID = 0x7FF  # candump start-up probe, never used by the frames under test
 CAN_EFF_MASK = 0x1FFFFFFF
 
 
-def socketcan_problem(interface: str) -> str | None:
-    """Why ``interface`` cannot carry frames here, or None when it can."""
-    try:
-        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-    except (AttributeError, OSError) as exc:
-        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs these tests in a qemu guest"
-    with sock:
-        try:
-            sock.bind((interface,))
-        except OSError as exc:
-            hint = (
-                "on a lab PC: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
-            )
-            return f"no usable {interface} ({exc}); {hint}"
-    flags = Path("/sys/class/net") / interface / "flags"
-    if flags.exists() and not int(flags.read_text(), 16) & 0x1:
-        return f"{interface} is down: sudo ip link set {interface} up"
-    return None
-
-
-def _need(problem: str | None) -> None:
-    if problem is None:
-        return
-    if REQUIRED:
-        pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
-    pytest.skip(problem)
-
-
 @pytest.fixture
-def interface() -> str:
-    _need(socketcan_problem(INTERFACE))
-    return INTERFACE
+def interface(vcan_interface: str) -> str:
+    return vcan_interface
 
 
 @pytest.fixture
@@ -144,10 +111,9 @@ def _stop(proc: subprocess.Popen[str]) -> None:
             proc.wait()
 
 
-def test_candump_shows_every_frame_in_order(bus, interface, tmp_path):
+def test_candump_shows_every_frame_in_order(bus, candump_interface, tmp_path):
+    interface = candump_interface
     candump = shutil.which("candump")
-    if candump is None:
-        _need("candump is not installed (Debian package can-utils)")
     # To a file, with a large receive buffer (-r) and drop reports (-d): a descheduled candump
     # (the guest's vCPUs are host threads on a shared machine) must not lose frames unseen.
     log = tmp_path / "candump.log"
@@ -238,12 +204,12 @@ def test_frames_of_two_senders_reach_a_third_socket_with_their_ids(interface):
     assert [int.from_bytes(m.data, "little") for m in got[::2]] == list(range(50))
 
 
-def test_a_missing_interface_is_an_error_naming_the_device():
+def test_a_missing_interface_is_an_error_naming_the_device(vcan_interface):
     import can
 
     absent = "vcan97"
     assert not (Path("/sys/class/net") / absent).exists()
-    _need(socketcan_problem(INTERFACE))  # the check means something only where SocketCAN exists
+    # (vcan_interface: the check means something only where SocketCAN exists)
     with pytest.raises(OSError, match="No such device"):
         can.Bus(interface="socketcan", channel=absent)
 

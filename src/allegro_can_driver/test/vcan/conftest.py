@@ -1,0 +1,69 @@
+"""What every vcan test needs: a usable SocketCAN interface, else a skip with the reason.
+
+BLINDGRASP_VCAN_INTERFACE names the interface (default vcan0). Where BLINDGRASP_VCAN_REQUIRED=1
+(the qemu runner sets it) a missing interface is a failure, never a skip.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+from pathlib import Path
+
+import pytest
+
+INTERFACE = os.environ.get("BLINDGRASP_VCAN_INTERFACE", "vcan0")
+REQUIRED = os.environ.get("BLINDGRASP_VCAN_REQUIRED") == "1"
+
+
+def socketcan_problem(interface: str) -> str | None:
+    """Why ``interface`` cannot carry frames here, or None when it can."""
+    try:
+        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except (AttributeError, OSError) as exc:
+        return f"this kernel has no SocketCAN ({exc}); ./blindgrasp test-vcan runs these tests in a qemu guest"
+    with sock:
+        try:
+            sock.bind((interface,))
+        except OSError as exc:
+            hint = (
+                "on a lab PC: sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up"
+            )
+            return f"no usable {interface} ({exc}); {hint}"
+    flags = Path("/sys/class/net") / interface / "flags"
+    if flags.exists() and not int(flags.read_text(), 16) & 0x1:
+        return f"{interface} is down: sudo ip link set {interface} up"
+    return None
+
+
+def need(problem: str | None) -> None:
+    """Skip (or, where required, fail) with the reason when there is a problem."""
+    if problem is None:
+        return
+    if REQUIRED:
+        pytest.fail(f"BLINDGRASP_VCAN_REQUIRED=1 but {problem}")
+    pytest.skip(problem)
+
+
+@pytest.fixture(scope="session")
+def vcan_interface() -> str:
+    """The SocketCAN interface under test, checked once per run."""
+    need(socketcan_problem(INTERFACE))
+    return INTERFACE
+
+
+@pytest.fixture(scope="session")
+def candump_interface(vcan_interface: str) -> str:
+    """The interface, where candump (can-utils) is also there to record it."""
+    need(None if shutil.which("candump") else "candump is not installed (Debian package can-utils)")
+    return vcan_interface
+
+
+@pytest.fixture(scope="session")
+def cangen(candump_interface: str) -> str:
+    """Path of can-utils' cangen (another program sending frames)."""
+    path = shutil.which("cangen")
+    need(None if path else "cangen is not installed (Debian package can-utils)")
+    assert path is not None
+    return path
