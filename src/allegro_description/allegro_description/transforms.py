@@ -24,3 +24,36 @@ def axis_angle_matrix(axis: tuple[float, float, float] | np.ndarray, angle: floa
     a = a / np.linalg.norm(a)
     K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Angles wrapped to (-π, π]."""
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+
+
+def euler_xyz_matrix(angles: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    """R = Rx(α) Ry(β) Rz(γ), the virtual frame's orientation parameterisation; (..., 3) -> (..., 3, 3)."""
+    a = np.asarray(angles, dtype=float)
+    ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
+    cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
+    cg, sg = np.cos(a[..., 2]), np.sin(a[..., 2])
+    r = np.empty((*a.shape[:-1], 3, 3))
+    r[..., 0, 0] = cb * cg
+    r[..., 0, 1] = -cb * sg
+    r[..., 0, 2] = sb
+    r[..., 1, 0] = ca * sg + sa * sb * cg
+    r[..., 1, 1] = ca * cg - sa * sb * sg
+    r[..., 1, 2] = -sa * cb
+    r[..., 2, 0] = sa * sg - ca * sb * cg
+    r[..., 2, 1] = sa * cg + ca * sb * sg
+    r[..., 2, 2] = ca * cb
+    return r
+
+
+def euler_xyz_angles(r: np.ndarray) -> np.ndarray:
+    """Inverse of euler_xyz_matrix: α = atan2(−R23, R33), β = asin(R13), γ = atan2(−R12, R11)."""
+    m = np.asarray(r, dtype=float)
+    alpha = np.arctan2(-m[..., 1, 2], m[..., 2, 2])
+    beta = np.arcsin(np.clip(m[..., 0, 2], -1.0, 1.0))
+    gamma = np.arctan2(-m[..., 0, 1], m[..., 0, 0])
+    return np.stack([alpha, beta, gamma], axis=-1)

@@ -89,6 +89,10 @@ PARAMS: dict[str, Param] = {
     "max_abs_beta": Param(1.3, "largest accepted abs(beta) of a goal (Euler singularity at pi/2) [rad]"),
     "min_cos_beta": Param(0.1, "below this cos(beta) the manipulation wrench is switched off"),
     "max_dt": Param(0.05, "sample gaps longer than this do not advance the controller clock [s]"),
+    "null_space_stiffness": Param(
+        0.0, "K_n: pulls each finger's redundant joint motion to the HOLD posture, no tip force [N m/rad]; 0 = paper"
+    ),
+    "null_space_damping": Param(0.0, "D_n: damping of that null-space motion [N m s/rad]"),
     "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
     "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
@@ -193,6 +197,8 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         max_abs_beta=float(values["max_abs_beta"]),
         min_cos_beta=float(values["min_cos_beta"]),
         max_dt=float(values["max_dt"]),
+        null_space_stiffness=float(values["null_space_stiffness"]),
+        null_space_damping=float(values["null_space_damping"]),
         joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
         attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
     )

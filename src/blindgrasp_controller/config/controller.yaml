@@ -43,6 +43,8 @@ controller:
     max_abs_beta: 1.3
     min_cos_beta: 0.1
     max_dt: 0.05
+    null_space_stiffness: 0.0       # K_n [N m/rad], null-space posture of the redundant joints (ours); 0 = the paper's law
+    null_space_damping: 0.0         # D_n [N m s/rad]
     joint_damping: -1.0             # conventional: < 0 = K_d * 0.1^2 / n
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
     joint_state_timeout: 0.05

@@ -415,3 +415,37 @@ def test_virtual_frame_of_joints_is_what_the_controller_sees():
     q = SPHERE_GRASP + 0.01
     _, info = ProposedController().step(0.0, q, np.zeros(16))
     np.testing.assert_allclose(virtual_frame_of_joints(q), info.x, atol=1e-15)
+
+
+@pytest.mark.parametrize("controller_cls", [ProposedController, ConventionalController])
+def test_null_space_posture_moves_joints_without_tip_force(controller_cls):
+    config = bare(null_space_stiffness=0.2, null_space_damping=0.01)
+    controller = started(controller_cls, config, mode=Mode.HOLD)  # posture := SPHERE_GRASP
+    bent = SPHERE_GRASP.copy()
+    bent[USED_JOINTS] += np.linspace(-0.05, 0.05, 12)
+    qdot = np.zeros(16)
+    qdot[USED_JOINTS] = np.linspace(0.3, -0.2, 12)
+    tau, _ = controller.step(DT, bent, qdot)
+    jac = HandModel().jacobians(bent)
+    for i, f in enumerate(USED):
+        tau_f = tau[USED_JOINTS[4 * i : 4 * i + 4]]
+        assert np.linalg.norm(tau_f) > 1e-4  # there is a posture torque ...
+        np.testing.assert_allclose(jac[f] @ tau_f, 0.0, atol=1e-12)  # ... in the null space of Ĵᵀ: no tip force
+    # Restoring: the torque does negative work against the posture error's null-space part.
+    assert tau[USED_JOINTS] @ (bent - SPHERE_GRASP)[USED_JOINTS] < 0.0
+    # Off by default: the paper's law, to the last bit.
+    plain = started(controller_cls, bare(), mode=Mode.HOLD)
+    assert not np.any(plain.step(DT, bent, qdot)[0])
+    with pytest.raises(ValueError, match="null_space_stiffness"):
+        bare(null_space_stiffness=-1.0)
+
+
+def test_null_space_posture_is_taken_on_entering_hold():
+    controller = started(ProposedController, bare(null_space_stiffness=0.2), mode=Mode.HOLD)
+    moved = SPHERE_GRASP.copy()
+    moved[USED_JOINTS] += 0.03
+    tau, _ = controller.step(DT, moved, np.zeros(16))
+    assert np.linalg.norm(tau) > 1e-4
+    assert controller.set_mode(Mode.HOLD)[0]  # HOLD again: the current posture is the new one
+    tau, _ = controller.step(2 * DT, moved, np.zeros(16))
+    np.testing.assert_allclose(tau, 0.0, atol=1e-12)

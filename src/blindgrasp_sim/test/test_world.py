@@ -235,3 +235,53 @@ def test_a_grasp_that_cannot_be_formed_leaves_the_world_unchanged(world):
     np.testing.assert_array_equal(world.object_state().position, before[1])
     np.testing.assert_array_equal(world.joint_state()[0], before[2])
     assert world.scenario.object.size == (0.0375,)
+
+
+def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_reach():
+    from blindgrasp_sim.physics.grasp import REACH_HEADROOM, motion_margin, solve_grasp, virtual_frame
+    from blindgrasp_sim.physics.kinematics import finger_limits
+
+    scenario = get_scenario("sphere")
+    plan = solve_grasp(scenario.object, scenario.grasp, -0.6, PhysicsSettings().tip_radius)
+    q = plan.q_contact
+    assert motion_margin(q, ()) == np.inf  # nothing asked: only the posture's own margin counts
+    turn = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
+    margin = motion_margin(q, (turn,))
+    assert 0.0 < margin < 0.5
+    # Check it independently: the tip triangle turned by headroom·0.6 rad about its own ρz.
+    tips = fingertip_positions(q)[[FINGERS.index(f) for f in GRASP_FINGERS]]
+    centre, R = virtual_frame(tips)
+    rz = R[:, 2]
+    angle = REACH_HEADROOM * 0.6
+    K = np.array([[0, -rz[2], rz[1]], [rz[2], 0, -rz[0]], [-rz[1], rz[0], 0]])
+    turn_matrix = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    for i, finger in enumerate(GRASP_FINGERS):
+        target = centre + turn_matrix @ (tips[i] - centre)
+        q_end, miss = solve_fingertip_ik(finger, target, q[list(FINGER_JOINTS[finger])])
+        assert miss < 1e-3
+        limits = finger_limits(finger)
+        assert np.all(q_end >= limits[:, 0] - 1e-9) and np.all(q_end <= limits[:, 1] + 1e-9)
+    # 10 cm up is beyond the fingers: a negative score, less negative the farther the tips got.
+    far = motion_margin(q, ((0.0, 0.0, 0.10, 0.0, 0.0, 0.0),))
+    farther = motion_margin(q, ((0.0, 0.0, 0.30, 0.0, 0.0, 0.0),))
+    assert -1.0 <= farther < far < 0.0
+
+
+@pytest.mark.parametrize("name", ["sphere", "cube", "paper-prism"])
+def test_the_chosen_grasp_keeps_joint_range_for_the_scenarios_motions(world, name):
+    from blindgrasp_sim.physics.grasp import motion_margin, solve_grasp
+    from blindgrasp_sim.physics.world import MAX_IK_RESIDUAL, MIN_MOTION_MARGIN
+
+    scenario = get_scenario(name)
+    assert scenario.grasp.reach  # the paper's motions with this object
+    plan = world.plan_grasp(scenario)
+    assert plan.motion_margin >= MIN_MOTION_MARGIN
+    assert plan.motion_margin == pytest.approx(
+        min(plan.limit_margin, motion_margin(plan.q_contact, scenario.grasp.reach)), abs=1e-12
+    )
+    # Larger tilts (farther from the Euler singularity) were passed over for a reason.
+    for tilt in (t for t in scenario.grasp.tilts if abs(t) > abs(plan.tilt) + 1e-9):
+        other = solve_grasp(scenario.object, scenario.grasp, tilt, world.settings.tip_radius)
+        if other.residual <= MAX_IK_RESIDUAL and other.motion_margin >= MIN_MOTION_MARGIN:
+            world._planner._place(scenario, other)
+            assert world._planner.link_clearance() < world.settings.link_clearance

@@ -9,41 +9,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from allegro_description import transforms
+
 FloatArray = NDArray[np.float64]
 
 
-def wrap_angle(angle: ArrayLike) -> FloatArray:
-    """Wrap angles [rad] to (−π, π]."""
-    a = np.asarray(angle, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
-
-
-def matrix_from_euler_xyz(angles: ArrayLike) -> FloatArray:
-    """R = Rx(α) Ry(β) Rz(γ) for angles (..., 3) [rad]; returns (..., 3, 3)."""
-    a = np.asarray(angles, dtype=float)
-    ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
-    cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
-    cg, sg = np.cos(a[..., 2]), np.sin(a[..., 2])
-    r = np.empty((*a.shape[:-1], 3, 3))
-    r[..., 0, 0] = cb * cg
-    r[..., 0, 1] = -cb * sg
-    r[..., 0, 2] = sb
-    r[..., 1, 0] = ca * sg + sa * sb * cg
-    r[..., 1, 1] = ca * cg - sa * sb * sg
-    r[..., 1, 2] = -sa * cb
-    r[..., 2, 0] = sa * sg - ca * sb * cg
-    r[..., 2, 1] = sa * cg + ca * sb * sg
-    r[..., 2, 2] = ca * cb
-    return r
-
-
-def euler_xyz_from_matrix(r: ArrayLike) -> FloatArray:
-    """Inverse of matrix_from_euler_xyz: α = atan2(−R23, R33), β = asin(R13), γ = atan2(−R12, R11)."""
-    m = np.asarray(r, dtype=float)
-    alpha = np.arctan2(-m[..., 1, 2], m[..., 2, 2])
-    beta = np.arcsin(np.clip(m[..., 0, 2], -1.0, 1.0))
-    gamma = np.arctan2(-m[..., 0, 1], m[..., 0, 0])
-    return np.stack([alpha, beta, gamma], axis=-1)
+# One implementation of the XYZ Euler convention for the controller, the simulator and the metrics.
+wrap_angle = transforms.wrap_angle
+matrix_from_euler_xyz = transforms.euler_xyz_matrix
+euler_xyz_from_matrix = transforms.euler_xyz_angles
 
 
 def matrix_from_quaternion(q: ArrayLike) -> FloatArray:

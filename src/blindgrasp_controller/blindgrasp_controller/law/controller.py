@@ -117,6 +117,11 @@ class ControllerConfig:
     joint_damping: float | None = None  # conventional: C [N m s/rad]; None = matched to K_d
     attitude_gain: float | None = None  # conventional: K_o [N m]; None = mean(K_p rotation) / 2
     damping_length: float = 0.1  # nominal lever arm [m] for matching C to K_d (C = K_d ℓ² / n)
+    # Posture of the redundant joints (ours, both laws): 4 joints per finger move a 3-D tip, and the
+    # paper leaves that 1-D null space to viscous friction; torques projected into the null space of
+    # each finger's Ĵᵀ pull it to the posture taken at HOLD without changing the tip forces.
+    null_space_stiffness: float = 0.0  # K_n [N m/rad]; 0 = the paper's law
+    null_space_damping: float = 0.0  # D_n [N m s/rad]
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -133,7 +138,14 @@ class ControllerConfig:
             raise ValueError("tolerance and integral_limit must be >= 0")
         if np.any(self.park_kp < 0.0) or np.any(self.park_kd < 0.0):
             raise ValueError("park gains must be >= 0")
-        for name in ("internal_force_gain", "nominal_object_mass", "dither_frequency", "ramp_duration"):
+        for name in (
+            "internal_force_gain",
+            "nominal_object_mass",
+            "dither_frequency",
+            "ramp_duration",
+            "null_space_stiffness",
+            "null_space_damping",
+        ):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value < 0.0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -216,6 +228,7 @@ class VirtualFrameController:
         self._time = 0.0  # controller clock: sum of valid sample intervals [s]
         self._t_last: float | None = None
         self._last_q: np.ndarray | None = None
+        self._posture: np.ndarray | None = None  # null-space posture of the used joints [rad]
         self._last_x: np.ndarray | None = None
         self._last_singular = False
         self._last_saturated = False
@@ -240,6 +253,9 @@ class VirtualFrameController:
         if self._last_singular:
             return False, "virtual frame orientation is singular (cos beta ~ 0): choose another grasp"
         x = self._last_x
+        if mode == Mode.HOLD or previous == Mode.OFF:
+            assert self._last_q is not None
+            self._posture = self._last_q[self._used_joints].copy()
         if previous == Mode.OFF:
             self.x_initial = x.copy()
             self.goal = x.copy()
@@ -392,6 +408,10 @@ class VirtualFrameController:
             kin=kin, frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
             dt=dt, gated=gated, singular=singular,
         )  # fmt: skip
+        if self._posture is not None and (
+            self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
+        ):
+            task_tau = task_tau + self._null_space_torques(J_t, q[self._used_joints], qdot_used)
         tau = np.zeros(NUM_JOINTS)
         tau[self._used_joints] = task_tau
         if self.config.hand_gravity_compensation:
@@ -422,6 +442,21 @@ class VirtualFrameController:
             fault,
         )  # fmt: skip
         return clipped, info
+
+    def _null_space_torques(self, J_t: np.ndarray, q_used: np.ndarray, qdot_used: np.ndarray) -> np.ndarray:
+        """Σ_i (I - Ĵ_iᵀ (Ĵ_i Ĵ_iᵀ)⁻¹ Ĵ_i)(K_n (q_i* - q_i) - D_n q̇_i): no tip force, only posture."""
+        assert self._posture is not None
+        wanted = (
+            self.config.null_space_stiffness * (self._posture - q_used) - self.config.null_space_damping * qdot_used
+        )
+        out = np.empty_like(wanted)
+        for i in range(len(self._fidx)):
+            rows, cols = slice(3 * i, 3 * i + 3), slice(4 * i, 4 * i + 4)
+            J = J_t[rows, cols]
+            w = wanted[cols]
+            # lstsq: a finger at a kinematic singularity (rank-deficient Ĵ) still gets a projector.
+            out[cols] = w - J.T @ np.linalg.lstsq(J @ J.T, J @ w, rcond=1e-12)[0]
+        return out
 
     def _task_torques(
         self,

@@ -12,37 +12,14 @@ from functools import cached_property
 
 import numpy as np
 
+from allegro_description import transforms
 from allegro_description.joints import FINGERS
 from blindgrasp_controller.hand_model import HandModel, cross, skew
 
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to (-π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
-
-
-def euler_xyz(rot: np.ndarray) -> np.ndarray:
-    """XYZ Euler angles (α, β, γ) of R = Rx(α) Ry(β) Rz(γ)."""
-    return np.array(
-        [
-            np.arctan2(-rot[1, 2], rot[2, 2]),
-            np.arcsin(np.clip(rot[0, 2], -1.0, 1.0)),
-            np.arctan2(-rot[0, 1], rot[0, 0]),
-        ]
-    )
-
-
-def rotation_xyz(gamma: np.ndarray) -> np.ndarray:
-    """R = Rx(α) Ry(β) Rz(γ) for gamma = (α, β, γ)."""
-    a, b, c = gamma
-    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
-    return np.array(
-        [
-            [cb * cc, -cb * sc, sb],
-            [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
-            [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
-        ]
-    )
+# The shared XYZ Euler convention (allegro_description.transforms): R = Rx(α) Ry(β) Rz(γ).
+wrap_angle = transforms.wrap_angle
+euler_xyz = transforms.euler_xyz_angles
+rotation_xyz = transforms.euler_xyz_matrix
 
 
 def s_matrix(gamma: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 
 from allegro_description.geometry import LINK_WIDTH
 from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
+from allegro_description.transforms import euler_xyz_angles, euler_xyz_matrix
 from blindgrasp_sim.physics.kinematics import (
     finger_jacobian,
     finger_limits,
@@ -56,6 +57,10 @@ class GraspSpec:
     grasp_point: tuple[float, float, float] = (0.0, 0.0, 0.0)  # object frame, between the contacts [m]
     finger_spread: float = 0.04  # index-middle contact distance along v [m]
     squeeze_depth: float = 0.008  # how far inside the surface the joint-PD targets lie [m]
+    # Manipulations the grasp is for: virtual-frame displacements Δr (x, y, z [m] in the palm frame,
+    # XYZ Euler increments [rad]) as the controller's reference takes them. Of the candidate tilts
+    # the one whose joints stay farthest inside their limits along all of them wins (motion_margin).
+    reach: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -71,6 +76,7 @@ class GraspPlan:
     contact_normals: np.ndarray  # (3, 3) outward surface normals
     residual: float  # largest tip-centre error of the IK [m]
     limit_margin: float  # smallest distance of a grasp joint from its limits [rad]
+    motion_margin: float  # the same, also along every spec.reach motion (REACH_HEADROOM x) [rad]
 
     @property
     def ring_parked(self) -> np.ndarray:
@@ -234,6 +240,7 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         q_contact[idx] = q[4 * i : 4 * i + 4]
         inside = c + points[i] + (tip_radius - spec.squeeze_depth) * normals[i]
         q_squeeze[idx], _ = solve_fingertip_ik(f, inside, q[4 * i : 4 * i + 4], q[4 * i : 4 * i + 4])
+    motion = min(margin, motion_margin(q_contact, spec.reach)) if spec.reach else margin
     return GraspPlan(
         tilt=tilt,
         q_contact=q_contact,
@@ -244,12 +251,55 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         contact_normals=normals,
         residual=residual,
         limit_margin=margin,
+        motion_margin=motion,
     )
+
+
+# Reach motions are checked 10 % farther than asked: the frame overshoots and the tips roll.
+REACH_HEADROOM = 1.1
+REACH_STEPS = 12  # IK continuation steps along one motion
+REACH_RESIDUAL = 1e-3  # m a tip may miss along a motion before the motion counts as out of reach
+
+
+def virtual_frame(tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(p_a, R_pa) of the controller's virtual frame from (index, middle, thumb) tip centres."""
+    p1, p2, p3 = tips
+    ry = (p1 - p2) / np.linalg.norm(p1 - p2)
+    rz = np.cross(p3 - p1, p2 - p1)
+    rz /= np.linalg.norm(rz)
+    return tips.mean(axis=0), np.column_stack([np.cross(ry, rz), ry, rz])
+
+
+def motion_margin(q: np.ndarray, reach: tuple[tuple[float, ...], ...], headroom: float = REACH_HEADROOM) -> float:
+    """Smallest joint-limit margin [rad] of the grasp fingers while the virtual frame makes each motion.
+
+    The tip triangle moves rigidly with the frame (what the controller asks of the joints), from
+    the posture q along the straight line to x(0) + headroom·Δr, the fingers following by IK. A
+    motion the tips cannot follow to its end (within REACH_RESIDUAL) scores minus the fraction
+    left, so of two grasps that cannot make it the one that gets farther ranks higher.
+    """
+    idx = {f: list(FINGER_JOINTS[f]) for f in GRASP_FINGERS}
+    tips0 = np.array([fingertip_position(f, q[idx[f]]) for f in GRASP_FINGERS])
+    centre0, R0 = virtual_frame(tips0)
+    gamma0 = euler_xyz_angles(R0)
+    local = (tips0 - centre0) @ R0  # tips in the frame
+    worst = np.inf
+    for delta in reach:
+        d = headroom * np.asarray(delta, dtype=float)
+        qs = {f: q[idx[f]].copy() for f in GRASP_FINGERS}
+        for k in range(1, REACH_STEPS + 1):
+            s = k / REACH_STEPS
+            R = euler_xyz_matrix(gamma0 + s * d[3:])
+            targets = centre0 + s * d[:3] + local @ R.T
+            for i, f in enumerate(GRASP_FINGERS):
+                qs[f], miss = solve_fingertip_ik(f, targets[i], qs[f], qs[f])
+                if miss > REACH_RESIDUAL:
+                    return -(1.0 - (k - 1) / REACH_STEPS)
+                limits = finger_limits(f)
+                worst = min(worst, float(np.min(np.minimum(qs[f] - limits[:, 0], limits[:, 1] - qs[f]))))
+    return float(worst)
 
 
 def euler_beta(tips: np.ndarray) -> float:
     """β = asin(ρz_x) of the controller's virtual frame from (index, middle, thumb) tip positions."""
-    p1, p2, p3 = tips
-    rz = np.cross(p3 - p1, p2 - p1)
-    rz /= np.linalg.norm(rz)
-    return float(np.arcsin(np.clip(rz[0], -1.0, 1.0)))
+    return float(euler_xyz_angles(virtual_frame(tips)[1])[1])

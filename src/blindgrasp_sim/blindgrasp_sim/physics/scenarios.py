@@ -43,6 +43,13 @@ class Scenario:
         return replace(self, object=obj, hold_time=hold)
 
 
+# What the paper does with each object (its simulation Δr; the hardware demos' ψ 0.6 rad and z
+# 0.04 m): the grasp is chosen to keep these reachable, as the experimenter who placed the object
+# in the real hand did.
+PAPER_SIM_MOTION = (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
+ROTATE_YAW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
+LIFT = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
+
 SCENARIOS: dict[str, Scenario] = {
     # The paper's simulation object: 0.20 x 0.0354 x 0.0354 m, long axis across the fingers (palm y),
     # grasped 0.05 m off its centre of mass along the long axis (controller.md: p_o far from p_a);
@@ -50,11 +57,11 @@ SCENARIOS: dict[str, Scenario] = {
     "paper-prism": Scenario(
         "paper-prism",
         ObjectSpec("prism", (0.20, 0.0354, 0.0354), mass=0.10),
-        GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(-0.05, 0.0, 0.0)),
+        GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(-0.05, 0.0, 0.0), reach=(PAPER_SIM_MOTION,)),
     ),
     # The paper's hardware objects.
-    "sphere": Scenario("sphere", ObjectSpec("sphere", (0.0375,), mass=0.20), GraspSpec()),
-    "cube": Scenario("cube", ObjectSpec("cube", (0.060,), mass=0.20), GraspSpec()),
+    "sphere": Scenario("sphere", ObjectSpec("sphere", (0.0375,), mass=0.20), GraspSpec(reach=(ROTATE_YAW, LIFT))),
+    "cube": Scenario("cube", ObjectSpec("cube", (0.060,), mass=0.20), GraspSpec(reach=(ROTATE_YAW,))),
     "cylinder": Scenario("cylinder", ObjectSpec("cylinder", (0.03, 0.10), mass=0.10), GraspSpec()),
 }
 

@@ -29,7 +29,7 @@ from blindgrasp_sim.physics.urdf import hand_urdf
 
 CONTROL_PERIOD_NS = 3_000_000  # one 333 Hz control tick
 MAX_IK_RESIDUAL = 5e-4  # m a formed grasp's tip centre may miss its target
-MIN_LIMIT_MARGIN = 0.02  # rad inside the joint limits that a grasp posture should keep
+MIN_MOTION_MARGIN = 0.1  # rad a grasp's joints should keep inside their limits along its reach motions
 # Formed grasps by (object, grasp spec, tip radius, clearance): planning takes seconds, and a plan
 # depends on nothing else (not on gravity, friction or time step), so worlds share them.
 _PLANS: dict[tuple[object, ...], GraspPlan] = {}
@@ -233,19 +233,17 @@ class World:
     def plan_grasp(self, scenario: Scenario) -> GraspPlan:
         """Form the scenario's grasp (grasp.py) and check it against the real collision shapes.
 
-        Candidate pinch tilts are solved from the largest |φ| down; of those whose tips reach the
-        surface (IK residual <= MAX_IK_RESIDUAL) and whose non-tip links and palm keep
-        link_clearance from the object, the first at least MIN_LIMIT_MARGIN inside the joint
-        limits wins (else the first at all): the one farthest from the Euler singularity. Cached.
+        Every candidate pinch tilt is solved; of those whose tips reach the surface (IK residual <=
+        MAX_IK_RESIDUAL) and whose non-tip links and palm keep link_clearance from the object, the
+        one with the largest |φ| (farthest from the Euler singularity) whose joints keep
+        MIN_MOTION_MARGIN inside their limits, in the grasp and along the scenario's reach motions,
+        wins; if none does, the one with the largest motion margin. Cached.
         """
         key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
         if key in _PLANS:
             return _PLANS[key]
-        fallback: GraspPlan | None = None
         failures = []
         best: GraspPlan | None = None
-        # |β| = asin(|cos φ|) falls as |φ| grows: trying the largest tilts first, the first good
-        # grasp is the one farthest from the singularity.
         for tilt in sorted(scenario.grasp.tilts, key=lambda t: -abs(t)):
             plan = solve_grasp(scenario.object, scenario.grasp, tilt, self.settings.tip_radius)
             if plan.residual > MAX_IK_RESIDUAL:
@@ -259,11 +257,11 @@ class World:
             if clearance < self.settings.link_clearance:
                 failures.append(f"tilt {tilt:+.2f}: a link is {clearance * 1e3:.1f} mm from the object")
                 continue
-            if plan.limit_margin >= MIN_LIMIT_MARGIN:
+            if plan.motion_margin >= MIN_MOTION_MARGIN:
                 best = plan
                 break
-            fallback = fallback or plan
-        best = best or fallback
+            if best is None or plan.motion_margin > best.motion_margin:
+                best = plan
         if best is None:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
         _PLANS[key] = best

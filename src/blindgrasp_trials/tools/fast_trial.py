@@ -1,0 +1,217 @@
+"""A trial in one process without ROS: the simulator's World and the controller's law, lockstep.
+
+For parameter studies: the same TrialSpec, the same parameter mapping (runner.sim_parameters /
+runner.controller_parameters over the nodes' defaults) and the same sequence as the runner (HOLD
+on the first answer, through the start-up hold, the reference one tick after the release, TRACK),
+but no bag and no processes, so a 10 s trial takes seconds. Results are a short summary per trial,
+not the recorded trial's metrics; the suites' numbers come from the real runs.
+
+  ./blindgrasp exec python src/blindgrasp_trials/tools/fast_trial.py SUITE [--set k=v ...] [--sim k=v ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from blindgrasp_controller.law import make_controller
+from blindgrasp_controller.params import config_from, defaults
+from blindgrasp_sim.physics import PhysicsSettings, World, get_scenario
+from blindgrasp_trials.runner import controller_parameters, sim_parameters
+from blindgrasp_trials.suites import TrialSpec, get_suite
+
+TRACE = False
+SETTINGS_KEYS = (
+    "viscous_friction",
+    "coulomb_friction",
+    "torque_limit",
+    "tip_friction",
+    "tip_rolling_friction",
+    "tip_spinning_friction",
+)
+
+
+@dataclass
+class Summary:
+    """What a fast trial shows."""
+
+    name: str
+    dropped_at: float | None
+    final_error: list[float]
+    tolerance: list[float]
+    first_in: float | None
+    settled: float | None
+    peak_abs_error: list[float]
+    saturated_fraction: float
+    min_limit_margin: float
+    min_contacts: int
+
+    def line(self) -> str:
+        """One line of text."""
+        e = self.final_error
+        state = f"LOST {self.dropped_at:.2f}s" if self.dropped_at is not None else "held"
+        first = "-" if self.first_in is None else f"{self.first_in:.2f}"
+        settled = "-" if self.settled is None else f"{self.settled:.2f}"
+        return (
+            f"{self.name:34s} {state:11s} in@{first:>5s} settled@{settled:>5s} "
+            f"e=({e[0] * 1e3:+.1f},{e[1] * 1e3:+.1f},{e[2] * 1e3:+.1f})mm "
+            f"({e[3]:+.3f},{e[4]:+.3f},{e[5]:+.3f})rad sat {self.saturated_fraction * 100:.0f}% "
+            f"margin {self.min_limit_margin:.3f} contacts>={self.min_contacts}"
+        )
+
+
+def world_for(spec: TrialSpec) -> tuple[World, Any]:
+    """The World and scenario the simulator node would build for this trial."""
+    params = sim_parameters(spec)
+    kwargs = {k: params[k] for k in SETTINGS_KEYS if k in params}
+    if "joint_armature" in params:
+        kwargs["joint_armature"] = tuple(params["joint_armature"])
+    else:
+        kwargs["joint_armature"] = (0.01,)
+    world = World(PhysicsSettings(**kwargs))
+    overrides: dict[str, Any] = {}
+    for key in ("mass", "friction", "hold_time"):
+        if key in params:
+            overrides[key] = params[key]
+    if "object_size" in params:
+        overrides["size"] = tuple(params["object_size"])
+    if "com_offset" in params:
+        overrides["com_offset"] = tuple(params["com_offset"])
+    return world, get_scenario(spec.scenario).with_overrides(**overrides)
+
+
+def run(spec: TrialSpec) -> Summary:
+    """Run one trial in process and summarise it."""
+    from blindgrasp_sim.physics.kinematics import finger_limits  # noqa: PLC0415
+
+    values = defaults()
+    values.update(controller_parameters(spec))
+    law = make_controller(values["controller"], config_from(values))
+    world, scenario = world_for(spec)
+    limits = np.vstack([finger_limits(f) for f in ("index", "middle", "ring", "thumb")])
+    used = np.r_[0:8, 12:16]
+    with world:
+        world.reset(scenario)
+        q, qd, _ = world.joint_state()
+        law.step(world.time, q, qd)
+        world.step(np.zeros(16))
+        q, qd, _ = world.joint_state()
+        law.step(world.time, q, qd)
+        ok, message = law.set_mode(1, reset_integrator=True)
+        if not ok:
+            raise RuntimeError(message)
+        while world.held:
+            q, qd, _ = world.joint_state()
+            effort, _ = law.step(world.time, q, qd)
+            world.step(effort)
+        result = law.set_reference(0, spec.reference[:3], spec.reference[3:], spec.tolerance, spec.ramp_time)
+        if not result.accepted:
+            raise RuntimeError(result.message)
+        goal = result.reference_goal
+        law.set_mode(2)
+        t0 = world.time
+        ticks = round(spec.duration / 0.003)
+        errors, times, saturated, margins, contacts = [], [], 0, [], []
+        dropped_at = None
+        for _ in range(ticks):
+            q, qd, _ = world.joint_state()
+            effort, info = law.step(world.time, q, qd)
+            e = info.x - goal
+            e[3:] = (e[3:] + np.pi) % (2 * np.pi) - np.pi
+            errors.append(e)
+            times.append(world.time - t0)
+            saturated += info.saturated_joints > 0
+            joint_margin = np.minimum(q - limits[:, 0], limits[:, 1] - q)
+            margins.append(float(np.min(joint_margin[used])))
+            if TRACE and len(times) % 167 == 1:
+                j = int(used[np.argmin(joint_margin[used])])
+                print(
+                    f"  t={times[-1]:5.2f} worst joint {j} q={q[j]:+.3f} margin {joint_margin[j]:.3f} "
+                    f"e={np.round(e, 3).tolist()}",
+                    flush=True,
+                )
+                print(
+                    f"     integ {np.round(info.integrator, 3).tolist()} u_m {np.round(info.manipulation_wrench, 3).tolist()} "
+                    f"frozen {info.integrator_frozen} forces {[round(c.normal_force, 2) for c in world.contacts()]}"
+                )
+                import pybullet as pb
+
+                touching = sorted(
+                    {
+                        (pt[3], round(pt[9], 2))
+                        for pt in pb.getContactPoints(world.hand, world.obj, physicsClientId=world.client)
+                    }
+                )
+                print(f"     links touching the object (link, N): {touching}")
+            world.step(effort)
+            state = world.object_state()
+            contacts.append(state.contacts)
+            if state.dropped:
+                dropped_at = state.drop_time - t0
+                break
+    err = np.array(errors)
+    t = np.array(times)
+    tol = np.asarray(spec.tolerance)
+    inside = np.all(np.abs(err) <= tol, axis=1)
+    first = float(t[np.argmax(inside)]) if inside.any() else None
+    settled = None
+    if dropped_at is None and inside[-1]:
+        outside = np.nonzero(~inside)[0]
+        settled = 0.0 if outside.size == 0 else float(t[min(outside[-1] + 1, len(t) - 1)])
+    return Summary(
+        spec.name,
+        dropped_at,
+        err[-1].tolist(),
+        tol.tolist(),
+        first,
+        settled,
+        np.max(np.abs(err), axis=0).tolist(),
+        saturated / len(t),
+        float(min(margins)),
+        int(min(contacts)),
+    )
+
+
+def _parse(items: list[str]) -> dict[str, Any]:
+    out = {}
+    for item in items:
+        key, _, raw = item.partition("=")
+        out[key] = json.loads(raw)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run a suite's trials (or some of them) in process, in parallel."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("suite")
+    parser.add_argument("--only", nargs="*", default=[], help="trial name substrings")
+    parser.add_argument("--set", nargs="*", default=[], help="TrialSpec field=JSON")
+    parser.add_argument("--ctl", nargs="*", default=[], help="controller parameter=JSON")
+    parser.add_argument("--sim", nargs="*", default=[], help="simulator parameter=JSON")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--trace", action="store_true", help="print the worst joint margin every 0.5 s")
+    args = parser.parse_args(argv)
+    global TRACE  # noqa: PLW0603 - a study script's switch
+    TRACE = args.trace
+    specs = []
+    for spec in get_suite(args.suite).trials:
+        if args.only and not any(s in spec.name for s in args.only):
+            continue
+        changes = _parse(args.set)
+        controller = {**spec.controller_params, **_parse(args.ctl)}
+        sim = {**spec.sim_params, **_parse(args.sim)}
+        specs.append(spec.with_changes(controller_params=controller, sim_params=sim, **changes))
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for summary in pool.map(run, specs):
+            print(summary.line(), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
