@@ -260,7 +260,8 @@ def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_r
         q_end, miss = solve_fingertip_ik(finger, target, q[list(FINGER_JOINTS[finger])])
         assert miss < 1e-3
         limits = finger_limits(finger)
-        assert np.all(q_end >= limits[:, 0] - 1e-9) and np.all(q_end <= limits[:, 1] + 1e-9)
+        assert np.all(q_end >= limits[:, 0] - 1e-9)
+        assert np.all(q_end <= limits[:, 1] + 1e-9)
     # 10 cm up is beyond the fingers: a negative score, less negative the farther the tips got.
     far = motion_margin(q, ((0.0, 0.0, 0.10, 0.0, 0.0, 0.0),))
     farther = motion_margin(q, ((0.0, 0.0, 0.30, 0.0, 0.0, 0.0),))

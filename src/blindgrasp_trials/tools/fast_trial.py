@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pybullet as pb
 
 from blindgrasp_controller.law import make_controller
 from blindgrasp_controller.params import config_from, defaults
@@ -130,25 +131,7 @@ def run(spec: TrialSpec) -> Summary:
             joint_margin = np.minimum(q - limits[:, 0], limits[:, 1] - q)
             margins.append(float(np.min(joint_margin[used])))
             if TRACE and len(times) % 167 == 1:
-                j = int(used[np.argmin(joint_margin[used])])
-                print(
-                    f"  t={times[-1]:5.2f} worst joint {j} q={q[j]:+.3f} margin {joint_margin[j]:.3f} "
-                    f"e={np.round(e, 3).tolist()}",
-                    flush=True,
-                )
-                print(
-                    f"     integ {np.round(info.integrator, 3).tolist()} u_m {np.round(info.manipulation_wrench, 3).tolist()} "
-                    f"frozen {info.integrator_frozen} forces {[round(c.normal_force, 2) for c in world.contacts()]}"
-                )
-                import pybullet as pb
-
-                touching = sorted(
-                    {
-                        (pt[3], round(pt[9], 2))
-                        for pt in pb.getContactPoints(world.hand, world.obj, physicsClientId=world.client)
-                    }
-                )
-                print(f"     links touching the object (link, N): {touching}")
+                _trace(world, times[-1], q=q, margin=joint_margin, used=used, e=e, info=info)
             world.step(effort)
             state = world.object_state()
             contacts.append(state.contacts)
@@ -176,6 +159,19 @@ def run(spec: TrialSpec) -> Summary:
         float(min(margins)),
         int(min(contacts)),
     )
+
+
+def _trace(
+    world: World, t: float, q: np.ndarray, margin: np.ndarray, used: np.ndarray, e: np.ndarray, info: Any
+) -> None:
+    """Every 0.5 s: error, the joint nearest a limit, integrator, and which hand links touch the object."""
+    j = int(used[np.argmin(margin[used])])
+    touching = sorted(
+        {(pt[3], round(pt[9], 2)) for pt in pb.getContactPoints(world.hand, world.obj, physicsClientId=world.client)}
+    )
+    print(f"  t={t:5.2f} e={np.round(e, 3).tolist()} joint {j} at {q[j]:+.3f}, margin {margin[j]:.3f}")
+    print(f"     ∫e {np.round(info.integrator, 3).tolist()} u_m {np.round(info.manipulation_wrench, 3).tolist()}")
+    print(f"     (link, N) on the object: {touching}", flush=True)
 
 
 def _parse(items: list[str]) -> dict[str, Any]:
