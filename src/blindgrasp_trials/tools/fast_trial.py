@@ -162,7 +162,7 @@ def run(spec: TrialSpec) -> Summary:
 
 
 def _trace(
-    world: World, t: float, q: np.ndarray, margin: np.ndarray, used: np.ndarray, e: np.ndarray, info: Any
+    world: World, t: float, *, q: np.ndarray, margin: np.ndarray, used: np.ndarray, e: np.ndarray, info: Any
 ) -> None:
     """Every 0.5 s: error, the joint nearest a limit, integrator, and which hand links touch the object."""
     j = int(used[np.argmin(margin[used])])
