@@ -34,6 +34,14 @@ JOINT_ARMATURE = 0.01  # kg·m² per joint
 # friction is below them. 0.02 N·m: a third of the smallest a_j.
 DEMO_COULOMB_FRICTION = 0.02  # N·m
 DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": DEMO_COULOMB_FRICTION}
+# The demos' controller (ours, README "Results"): without a posture for each finger's redundant
+# joint, the thumb's null-space motion runs joint 14 into its limit during the 0.6 rad turn (the
+# same tip position is reachable 0.2 rad inside it); on the hand, joint friction holds that motion.
+# K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ).
+DEMO_CONTROLLER: dict[str, Any] = {"null_space_stiffness": 0.05, "null_space_damping": 0.002}
+# Demo length after the command (ours): the sphere rotations settle at ≈ 9.6 s in simulation; 15 s
+# shows they stay (the paper's hardware: 4.56 s and 3.74 s).
+DEMO_DURATION = 15.0
 # The paper's simulation has only viscous joint friction (τ_e = −0.001 q̇): no Coulomb friction.
 PAPER_SIM_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": 0.0}
 # The ε-rule gains come from a continuous-time model; at T = 3 ms their rotational derivative gain
@@ -218,8 +226,9 @@ def demo_trials() -> tuple[TrialSpec, ...]:
         "gain_profile": "paper_hardware",
         "mass_estimate": 0.10,
         "dither": True,
-        "duration": 8.0,
+        "duration": DEMO_DURATION,
         "sim_params": DEMO_SIM,
+        "controller_params": DEMO_CONTROLLER,
     }
     rotate = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
     lift = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)

@@ -11,6 +11,7 @@ def test_paper_sim_is_the_issue_list() -> None:
         assert t.scenario == "paper-prism"
         assert t.reference == (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
         assert t.duration == 10.0
+        assert "null_space_stiffness" not in t.controller_params  # the paper's plain law
         assert t.gain_profile == "paper_simulation"
         assert t.mass_estimate == 0.0
         # The simulated hand's armature; the rotational K_d scaled for 333 Hz; no Coulomb friction.
@@ -39,6 +40,9 @@ def test_paper_demos_are_the_four_hardware_demonstrations() -> None:
         assert "kd_scale" not in t.controller_params
         assert t.sim_params["joint_armature"] == [0.01]
         assert 0.0 < t.sim_params["coulomb_friction"] < 0.064  # below every dither amplitude
+        # Ours: a null-space posture for the redundant joints, and time to settle.
+        assert t.controller_params["null_space_stiffness"] > 0.0
+        assert t.duration >= 12.0
     assert trials[0].tolerance[2] == 0.008
     assert trials[0].tolerance[5] == 0.06
     assert trials[3].tolerance[2] == 0.004
