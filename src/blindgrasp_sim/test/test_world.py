@@ -262,27 +262,42 @@ def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_r
         limits = finger_limits(finger)
         assert np.all(q_end >= limits[:, 0] - 1e-9)
         assert np.all(q_end <= limits[:, 1] + 1e-9)
+    # The 0.04 m lift is within the joints' reach, but carried along, the sphere meets the index's
+    # middle link a third of the way up (what the lift demo shows): with the object it is blocked.
+    lift = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
+    assert motion_margin(q, (lift,)) > 0.1
+    carried = (scenario.object, plan.object_position, plan.object_rotation)
+    assert motion_margin(q, (lift,), obj=carried, tip_radius=PhysicsSettings().tip_radius) < 0.0
+    assert motion_margin(q, (turn,), obj=carried, tip_radius=PhysicsSettings().tip_radius) == pytest.approx(margin)
     # 10 cm up is beyond the fingers: a negative score, less negative the farther the tips got.
     far = motion_margin(q, ((0.0, 0.0, 0.10, 0.0, 0.0, 0.0),))
     farther = motion_margin(q, ((0.0, 0.0, 0.30, 0.0, 0.0, 0.0),))
     assert -1.0 <= farther < far < 0.0
 
 
-@pytest.mark.parametrize("name", ["sphere", "cube", "paper-prism"])
-def test_the_chosen_grasp_keeps_joint_range_for_the_scenarios_motions(world, name):
+# What the planner finds for the paper's motions (sim README, "Grasp formation"): the prism's
+# Δr and the sphere's 0.6 rad turn keep the joints 0.1 rad inside their limits and the links off
+# the object; the sphere's 0.04 m lift and the cube's turn run a link into the object on the way.
+REACHABLE = {"paper-prism": (True,), "sphere": (True, False), "cube": (False,)}
+
+
+@pytest.mark.parametrize("name", list(REACHABLE))
+def test_the_chosen_grasp_is_the_one_that_keeps_the_scenarios_motions(world, name):
     from blindgrasp_sim.physics.grasp import motion_margin, solve_grasp
     from blindgrasp_sim.physics.world import MAX_IK_RESIDUAL, MIN_MOTION_MARGIN
 
     scenario = get_scenario(name)
-    assert scenario.grasp.reach  # the paper's motions with this object
     plan = world.plan_grasp(scenario)
-    assert plan.motion_margin >= MIN_MOTION_MARGIN
-    assert plan.motion_margin == pytest.approx(
-        min(plan.limit_margin, motion_margin(plan.q_contact, scenario.grasp.reach)), abs=1e-12
-    )
-    # Larger tilts (farther from the Euler singularity) were passed over for a reason.
+    assert tuple(m >= MIN_MOTION_MARGIN for m in plan.motion_margins) == REACHABLE[name]
+    carried = (scenario.object, plan.object_position, plan.object_rotation)
+    for delta, margin in zip(scenario.grasp.reach, plan.motion_margins, strict=True):
+        alone = motion_margin(plan.q_contact, (delta,), obj=carried, tip_radius=world.settings.tip_radius)
+        assert margin == pytest.approx(min(plan.limit_margin, alone), abs=1e-12)
+    # No reachable candidate with a larger tilt (farther from the Euler singularity) does more.
     for tilt in (t for t in scenario.grasp.tilts if abs(t) > abs(plan.tilt) + 1e-9):
         other = solve_grasp(scenario.object, scenario.grasp, tilt, world.settings.tip_radius)
-        if other.residual <= MAX_IK_RESIDUAL and other.motion_margin >= MIN_MOTION_MARGIN:
+        if other.residual <= MAX_IK_RESIDUAL and other.reachable(MIN_MOTION_MARGIN) >= plan.reachable(
+            MIN_MOTION_MARGIN
+        ):
             world._planner._place(scenario, other)
             assert world._planner.link_clearance() < world.settings.link_clearance

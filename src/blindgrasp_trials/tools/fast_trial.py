@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,8 @@ from blindgrasp_sim.physics import PhysicsSettings, World, get_scenario
 from blindgrasp_trials.runner import controller_parameters, sim_parameters
 from blindgrasp_trials.suites import TrialSpec, get_suite
 
-TRACE = False
+TRACE = 0  # ticks between state prints; 0 = none
+TILTS: tuple[float, ...] = ()  # candidate pinch tilts replacing the scenario's; () = the scenario's
 SETTINGS_KEYS = (
     "viscous_friction",
     "coulomb_friction",
@@ -84,7 +85,10 @@ def world_for(spec: TrialSpec) -> tuple[World, Any]:
         overrides["size"] = tuple(params["object_size"])
     if "com_offset" in params:
         overrides["com_offset"] = tuple(params["com_offset"])
-    return world, get_scenario(spec.scenario).with_overrides(**overrides)
+    scenario = get_scenario(spec.scenario).with_overrides(**overrides)
+    if TILTS:
+        scenario = replace(scenario, grasp=replace(scenario.grasp, tilts=TILTS))
+    return world, scenario
 
 
 def run(spec: TrialSpec) -> Summary:
@@ -130,7 +134,7 @@ def run(spec: TrialSpec) -> Summary:
             saturated += info.saturated_joints > 0
             joint_margin = np.minimum(q - limits[:, 0], limits[:, 1] - q)
             margins.append(float(np.min(joint_margin[used])))
-            if TRACE and len(times) % 167 == 1:
+            if TRACE and len(times) % TRACE == 1:
                 _trace(world, times[-1], q=q, margin=joint_margin, used=used, e=e, info=info)
             world.step(effort)
             state = world.object_state()
@@ -164,14 +168,17 @@ def run(spec: TrialSpec) -> Summary:
 def _trace(
     world: World, t: float, *, q: np.ndarray, margin: np.ndarray, used: np.ndarray, e: np.ndarray, info: Any
 ) -> None:
-    """Every 0.5 s: error, the joint nearest a limit, integrator, and which hand links touch the object."""
+    """Every TRACE ticks: error, the joint nearest a limit, integrator, and which hand links touch the object."""
     j = int(used[np.argmin(margin[used])])
     touching = sorted(
         {(pt[3], round(pt[9], 2)) for pt in pb.getContactPoints(world.hand, world.obj, physicsClientId=world.client)}
     )
     print(f"  t={t:5.2f} e={np.round(e, 3).tolist()} joint {j} at {q[j]:+.3f}, margin {margin[j]:.3f}")
     print(f"     ∫e {np.round(info.integrator, 3).tolist()} u_m {np.round(info.manipulation_wrench, 3).tolist()}")
-    print(f"     (link, N) on the object: {touching}", flush=True)
+    print(f"     (link, N) on the object: {touching}; tau sat {info.saturated_joints}")
+    slips = [round(c.slip_speed * 1e3, 1) for c in world.contacts()]
+    tau = np.round(info.tau_unsaturated[used], 2).tolist()
+    print(f"     tip slip mm/s {slips} tau (used joints) {tau}", flush=True)
 
 
 def _parse(items: list[str]) -> dict[str, Any]:
@@ -191,10 +198,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ctl", nargs="*", default=[], help="controller parameter=JSON")
     parser.add_argument("--sim", nargs="*", default=[], help="simulator parameter=JSON")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--trace", action="store_true", help="print the worst joint margin every 0.5 s")
+    parser.add_argument("--tilts", type=float, nargs="*", default=[], help="candidate pinch tilts [rad]")
+    parser.add_argument("--trace", type=int, default=0, metavar="TICKS", help="print the state every TICKS ticks")
     args = parser.parse_args(argv)
-    global TRACE  # noqa: PLW0603 - a study script's switch
+    global TRACE, TILTS  # noqa: PLW0603 - a study script's switches
     TRACE = args.trace
+    TILTS = tuple(args.tilts)
     specs = []
     for spec in get_suite(args.suite).trials:
         if args.only and not any(s in spec.name for s in args.only):

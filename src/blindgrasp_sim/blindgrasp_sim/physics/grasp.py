@@ -76,7 +76,16 @@ class GraspPlan:
     contact_normals: np.ndarray  # (3, 3) outward surface normals
     residual: float  # largest tip-centre error of the IK [m]
     limit_margin: float  # smallest distance of a grasp joint from its limits [rad]
-    motion_margin: float  # the same, also along every spec.reach motion (REACH_HEADROOM x) [rad]
+    motion_margins: tuple[float, ...] = ()  # the same, also along each spec.reach motion (motion_margin)
+
+    @property
+    def motion_margin(self) -> float:
+        """The smallest of limit_margin and every motion's margin [rad]."""
+        return min((self.limit_margin, *self.motion_margins))
+
+    def reachable(self, needed: float) -> int:
+        """How many of the reach motions keep at least `needed` [rad] inside the joint limits."""
+        return sum(m >= needed for m in self.motion_margins)
 
     @property
     def ring_parked(self) -> np.ndarray:
@@ -240,7 +249,10 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         q_contact[idx] = q[4 * i : 4 * i + 4]
         inside = c + points[i] + (tip_radius - spec.squeeze_depth) * normals[i]
         q_squeeze[idx], _ = solve_fingertip_ik(f, inside, q[4 * i : 4 * i + 4], q[4 * i : 4 * i + 4])
-    motion = min(margin, motion_margin(q_contact, spec.reach)) if spec.reach else margin
+    carried = (obj, c, R_obj)
+    per_motion = tuple(
+        min(margin, motion_margin(q_contact, (delta,), obj=carried, tip_radius=tip_radius)) for delta in spec.reach
+    )
     return GraspPlan(
         tilt=tilt,
         q_contact=q_contact,
@@ -251,7 +263,7 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         contact_normals=normals,
         residual=residual,
         limit_margin=margin,
-        motion_margin=motion,
+        motion_margins=per_motion,
     )
 
 
@@ -270,13 +282,22 @@ def virtual_frame(tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tips.mean(axis=0), np.column_stack([np.cross(ry, rz), ry, rz])
 
 
-def motion_margin(q: np.ndarray, reach: tuple[tuple[float, ...], ...], headroom: float = REACH_HEADROOM) -> float:
+def motion_margin(
+    q: np.ndarray,
+    reach: tuple[tuple[float, ...], ...],
+    headroom: float = REACH_HEADROOM,
+    obj: tuple[ObjectSpec, np.ndarray, np.ndarray] | None = None,
+    tip_radius: float = 0.0,
+) -> float:
     """Smallest joint-limit margin [rad] of the grasp fingers while the virtual frame makes each motion.
 
     The tip triangle moves rigidly with the frame (what the controller asks of the joints), from
-    the posture q along the straight line to x(0) + headroom·Δr, the fingers following by IK. A
-    motion the tips cannot follow to its end (within REACH_RESIDUAL) scores minus the fraction
-    left, so of two grasps that cannot make it the one that gets farther ranks higher.
+    the posture q along the straight line to x(0) + headroom·Δr, the fingers following by IK. With
+    obj = (spec, centre, rotation) the object moves with the frame too, and a finger link box
+    reaching it (a link's centre line nearer than half the box diagonal) blocks the motion there:
+    the object would roll onto the link. A motion blocked or out of reach (a tip missing its
+    target by REACH_RESIDUAL) before its end scores minus the fraction left, so of two grasps that
+    cannot make it the one that gets farther ranks higher.
     """
     idx = {f: list(FINGER_JOINTS[f]) for f in GRASP_FINGERS}
     tips0 = np.array([fingertip_position(f, q[idx[f]]) for f in GRASP_FINGERS])
@@ -290,14 +311,37 @@ def motion_margin(q: np.ndarray, reach: tuple[tuple[float, ...], ...], headroom:
         for k in range(1, REACH_STEPS + 1):
             s = k / REACH_STEPS
             R = euler_xyz_matrix(gamma0 + s * d[3:])
-            targets = centre0 + s * d[:3] + local @ R.T
+            centre = centre0 + s * d[:3]
+            targets = centre + local @ R.T
             for i, f in enumerate(GRASP_FINGERS):
                 qs[f], miss = solve_fingertip_ik(f, targets[i], qs[f], qs[f])
-                if miss > REACH_RESIDUAL:
+                if miss > REACH_RESIDUAL or (
+                    obj is not None
+                    and _link_touches(obj, f, qs[f], tip_radius=tip_radius, start=(centre0, R0), now=(centre, R))
+                ):
                     return -(1.0 - (k - 1) / REACH_STEPS)
                 limits = finger_limits(f)
                 worst = min(worst, float(np.min(np.minimum(qs[f] - limits[:, 0], limits[:, 1] - qs[f]))))
     return float(worst)
+
+
+def _link_touches(
+    obj: tuple[ObjectSpec, np.ndarray, np.ndarray],
+    finger: str,
+    q_finger: np.ndarray,
+    *,
+    tip_radius: float,
+    start: tuple[np.ndarray, np.ndarray],
+    now: tuple[np.ndarray, np.ndarray],
+) -> bool:
+    """Whether a link box of the finger reaches the object carried rigidly with the frame from start to now."""
+    spec, position0, rotation0 = obj
+    (centre0, R0), (centre, R) = start, now
+    turn = R @ R0.T
+    position = centre + turn @ (position0 - centre0)
+    rotation = turn @ rotation0
+    points, _ = link_sample_points(finger, q_finger, 3, tip_radius)  # the points the grasp keeps clear
+    return bool(np.any(signed_distance(spec, (points - position) @ rotation) < LINK_WIDTH / 2.0))
 
 
 def euler_beta(tips: np.ndarray) -> float:

@@ -30,6 +30,7 @@ from blindgrasp_sim.physics.urdf import hand_urdf
 CONTROL_PERIOD_NS = 3_000_000  # one 333 Hz control tick
 MAX_IK_RESIDUAL = 5e-4  # m a formed grasp's tip centre may miss its target
 MIN_MOTION_MARGIN = 0.1  # rad a grasp's joints should keep inside their limits along its reach motions
+MIN_LIMIT_MARGIN = 0.02  # rad inside the joint limits that a grasp posture should keep
 # Formed grasps by (object, grasp spec, tip radius, clearance): planning takes seconds, and a plan
 # depends on nothing else (not on gravity, friction or time step), so worlds share them.
 _PLANS: dict[tuple[object, ...], GraspPlan] = {}
@@ -235,16 +236,18 @@ class World:
 
         Every candidate pinch tilt is solved; of those whose tips reach the surface (IK residual <=
         MAX_IK_RESIDUAL) and whose non-tip links and palm keep link_clearance from the object, the
-        one with the largest |φ| (farthest from the Euler singularity) whose joints keep
-        MIN_MOTION_MARGIN inside their limits, in the grasp and along the scenario's reach motions,
-        wins; if none does, the one with the largest motion margin. Cached.
+        winner makes the most of the scenario's reach motions with MIN_MOTION_MARGIN to spare (the
+        fingers within their limits and their links off the object, grasp.motion_margin), then
+        keeps MIN_LIMIT_MARGIN inside the joint limits in the grasp itself, then has the largest
+        |φ| (the farthest from the Euler singularity). Cached.
         """
         key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
         if key in _PLANS:
             return _PLANS[key]
         failures = []
         best: GraspPlan | None = None
-        for tilt in sorted(scenario.grasp.tilts, key=lambda t: -abs(t)):
+        best_score: tuple[int, bool, float] | None = None
+        for tilt in scenario.grasp.tilts:
             plan = solve_grasp(scenario.object, scenario.grasp, tilt, self.settings.tip_radius)
             if plan.residual > MAX_IK_RESIDUAL:
                 failures.append(f"tilt {tilt:+.2f}: unreachable ({plan.residual * 1e3:.1f} mm)")
@@ -257,11 +260,9 @@ class World:
             if clearance < self.settings.link_clearance:
                 failures.append(f"tilt {tilt:+.2f}: a link is {clearance * 1e3:.1f} mm from the object")
                 continue
-            if plan.motion_margin >= MIN_MOTION_MARGIN:
-                best = plan
-                break
-            if best is None or plan.motion_margin > best.motion_margin:
-                best = plan
+            score = (plan.reachable(MIN_MOTION_MARGIN), plan.limit_margin >= MIN_LIMIT_MARGIN, abs(tilt))
+            if best_score is None or score > best_score:
+                best, best_score = plan, score
         if best is None:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
         _PLANS[key] = best
