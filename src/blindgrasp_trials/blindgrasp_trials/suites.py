@@ -37,7 +37,8 @@ DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_frictio
 # The demos' controller (ours, README "Results"): without a posture for each finger's redundant
 # joint, the thumb's null-space motion runs joint 14 into its limit during the 0.6 rad turn (the
 # same tip position is reachable 0.2 rad inside it); on the hand, joint friction holds that motion.
-# K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ).
+# K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ); stiffer (0.2,
+# 0.5) lost the 0.20 kg prism in paper-sim.
 DEMO_CONTROLLER: dict[str, Any] = {"null_space_stiffness": 0.05, "null_space_damping": 0.002}
 # Demo length after the command (ours): the sphere rotations settle at ≈ 9.6 s in simulation; 15 s
 # shows they stay (the paper's hardware: 4.56 s and 3.74 s).
@@ -50,11 +51,22 @@ PAPER_SIM_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_fr
 # so the rotational K_d is scaled (ours, README), to λ·T ≈ 0.6. Translation and K_p, K_i unchanged.
 PAPER_SIM_KD_ROTATION_SCALE = 0.1
 # The paper's simulation is the plain law: no tolerance gating of the integrator (that is a
-# hardware measure), no dither, no weight feed-forward.
+# hardware measure), no dither, no weight feed-forward. Ours: the null-space posture of the demos
+# for both controllers (without it the thumb's distal joint runs into its limit during Δr).
 PAPER_SIM_CONTROLLER: dict[str, Any] = {
     "tolerance_gating": False,
     "kd_scale": [1.0, 1.0, 1.0] + [PAPER_SIM_KD_ROTATION_SCALE] * 3,
+    "null_space_stiffness": 0.05,
+    "null_space_damping": 0.002,
 }
+# The paper's simulation contacts roll without slipping (controller.md). pybullet's contacts slip
+# at the friction limit, and with μ = 1 (tip 1.0 x object 1.0) the 0.20 kg prism's weight on its
+# 5 cm lever needs more tangential force than k_f = 80 N/m squeezes out of μ: the index tip slides
+# along the prism from the first ramp step. μ = 3 (object friction 3.0, ours) stands in for the
+# no-slip contact; sensitivity in the README.
+PAPER_SIM_FRICTION = 3.0
+# Reference ramp of the paper's simulation Δr (ours: a step saturates the joints in pybullet).
+PAPER_SIM_RAMP = 1.5  # s
 
 
 def _six(name: str, value: tuple[float, ...]) -> tuple[float, ...]:
@@ -171,7 +183,8 @@ def _paper_sim() -> Suite:
                     mass_estimate=0.0,  # the paper's simulation has no weight feed-forward
                     dither=False,
                     tolerance=PAPER_SIM_TOLERANCE,
-                    ramp_time=1.0,  # ours: steps saturate the joints in pybullet (controller.md)
+                    ramp_time=PAPER_SIM_RAMP,
+                    friction=PAPER_SIM_FRICTION,
                     label=f"{mass:.2f} kg {controller}",
                     paper=PAPER_SIM_RESULTS[controller, mass],
                     controller_params=dict(PAPER_SIM_CONTROLLER),
@@ -202,7 +215,8 @@ def _epsilon_sweep() -> Suite:
             epsilon=eps,
             gain_profile="paper_simulation",
             tolerance=PAPER_SIM_TOLERANCE,
-            ramp_time=1.0,
+            ramp_time=PAPER_SIM_RAMP,
+            friction=PAPER_SIM_FRICTION,
             label=f"ε = {eps:g}",
             paper="smaller ε: less overshoot, faster settling",
             controller_params=dict(PAPER_SIM_CONTROLLER),

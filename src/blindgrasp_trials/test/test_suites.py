@@ -11,7 +11,9 @@ def test_paper_sim_is_the_issue_list() -> None:
         assert t.scenario == "paper-prism"
         assert t.reference == (0.0, -0.01, -0.02, 0.0, 0.0, 0.0)
         assert t.duration == 10.0
-        assert "null_space_stiffness" not in t.controller_params  # the paper's plain law
+        # Ours: μ = 3 for the paper's no-slip contacts; the same null-space posture for both laws.
+        assert t.friction == 3.0
+        assert t.controller_params["null_space_stiffness"] == 0.05
         assert t.gain_profile == "paper_simulation"
         assert t.mass_estimate == 0.0
         # The simulated hand's armature; the rotational K_d scaled for 333 Hz; no Coulomb friction.
