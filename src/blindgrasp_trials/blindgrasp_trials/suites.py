@@ -47,8 +47,8 @@ DEMO_DURATION = 15.0
 PAPER_SIM_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": 0.0}
 # The ε-rule gains come from a continuous-time model; at T = 3 ms their rotational derivative gain
 # (0.16–1.26 N·m·s/rad for ε = 0.16–0.008) through the grasp's ~2 cm lever arms is
-# sampled-data unstable even with the armature (λ·T ≈ 6 for the paper's ε on the prism grasp),
-# so the rotational K_d is scaled (ours, README), to λ·T ≈ 0.6. Translation and K_p, K_i unchanged.
+# sampled-data unstable even with the armature (λ·T ≈ 7 for the paper's ε on the prism grasp),
+# so the rotational K_d is scaled (ours, README), to λ·T ≈ 0.7. Translation and K_p, K_i unchanged.
 PAPER_SIM_KD_ROTATION_SCALE = 0.1
 # The paper's simulation is the plain law: no tolerance gating of the integrator (that is a
 # hardware measure), no dither, no weight feed-forward. Ours: the null-space posture of the demos
