@@ -425,6 +425,9 @@ class TinyTxQueueBus(VirtualBus):
         super().send(msg, timeout)
 
 
+# A host stall during the 0.3 s (seen in a loaded CI run) records "no position set" as the last error
+# after the ENOBUFS one: the machine's gap, not the case under test, so the test runs again.
+@pytest.mark.flaky(reruns=2)
 def test_enobufs_is_counted_and_the_session_carries_on(hand, channel):
     bus = TinyTxQueueBus(channel, every=7)
     session = HandSession(bus, SessionConfig())

@@ -84,6 +84,15 @@ class SimNode(Node):
             tip_spinning_friction=self.get_parameter("tip_spinning_friction").value,
         )
         self.world = World(settings)
+        # The start-up grasp is formed (seconds) before any topic or service is offered: a client
+        # that sees the services can be served at once.
+        scenario = get_scenario(self.get_parameter("scenario").value).with_overrides(
+            mass=_positive_or_none(self.get_parameter("mass").value),
+            friction=_positive_or_none(self.get_parameter("friction").value),
+            hold_time=_non_negative_or_none(self.get_parameter("hold_time").value),
+            **self._shape_overrides(),
+        )
+        plan = self.world.reset(scenario)
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
         self.lockstep_timeout: float = self.get_parameter("lockstep_timeout").value
         self.paced_answer_window: float = self.get_parameter("paced_answer_window").value
@@ -115,13 +124,6 @@ class SimNode(Node):
         self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        scenario = get_scenario(self.get_parameter("scenario").value).with_overrides(
-            mass=_positive_or_none(self.get_parameter("mass").value),
-            friction=_positive_or_none(self.get_parameter("friction").value),
-            hold_time=_non_negative_or_none(self.get_parameter("hold_time").value),
-            **self._shape_overrides(),
-        )
-        plan = self.world.reset(scenario)
         self.get_logger().info(
             f"scenario {scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, pinch tilt "
             f"{plan.tilt:+.2f} rad, held {scenario.hold_time:.2f} s; mode {self.mode}"

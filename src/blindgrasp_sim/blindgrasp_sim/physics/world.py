@@ -247,7 +247,10 @@ class World:
         failures = []
         best: GraspPlan | None = None
         best_score: tuple[int, bool, float] | None = None
-        for tilt in scenario.grasp.tilts:
+        perfect = (len(scenario.grasp.reach), True)
+        # Largest |φ| first: a candidate that makes every motion with the posture margin cannot be
+        # beaten by the smaller tilts after it (planning them all takes seconds per object).
+        for tilt in sorted(scenario.grasp.tilts, key=lambda t: -abs(t)):
             plan = solve_grasp(scenario.object, scenario.grasp, tilt, self.settings.tip_radius)
             if plan.residual > MAX_IK_RESIDUAL:
                 failures.append(f"tilt {tilt:+.2f}: unreachable ({plan.residual * 1e3:.1f} mm)")
@@ -263,6 +266,8 @@ class World:
             score = (plan.reachable(MIN_MOTION_MARGIN), plan.limit_margin >= MIN_LIMIT_MARGIN, abs(tilt))
             if best_score is None or score > best_score:
                 best, best_score = plan, score
+            if score[:2] == perfect:
+                break
         if best is None:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
         _PLANS[key] = best
