@@ -2,25 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
-import pytest
 
 from blindgrasp_trials.suites import TrialSpec, get_suite
-
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "fast_trial.py"
-
-
-@pytest.fixture(scope="module")
-def fast_trial():
-    spec = importlib.util.spec_from_file_location("fast_trial", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["fast_trial"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_the_world_is_the_one_the_simulator_node_would_build(fast_trial):
