@@ -29,7 +29,16 @@ from allegro_description.joints import JOINT_NAMES
 from blindgrasp_msgs.msg import ContactState, FingertipContact, ObjectState
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
-from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, PhysicsSettings, World, get_scenario
+from blindgrasp_sim.parameters import (
+    DEFAULT_JOINT_ARMATURE,
+    WORLD_PARAMETERS,
+    non_negative_or_none,
+    physics_settings,
+    positive_or_none,
+    shape_overrides,
+    start_scenario,
+)
+from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, World, get_scenario
 
 MODES = ("lockstep", "paced")
 SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
@@ -37,21 +46,8 @@ SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timer
 TICK = CONTROL_PERIOD_NS * 1e-9
 PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-# Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
-# for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
-DEFAULT_JOINT_ARMATURE = 0.01
 # Set at start-up only: they define the world.
-STARTUP_ONLY = (
-    "gravity",
-    "physics_step",
-    "viscous_friction",
-    "coulomb_friction",
-    "joint_armature",
-    "torque_limit",
-    "tip_friction",
-    "tip_rolling_friction",
-    "tip_spinning_friction",
-)
+STARTUP_ONLY = WORLD_PARAMETERS
 
 
 def to_time(ns: int) -> Time:
@@ -71,26 +67,15 @@ class SimNode(Node):
         super().__init__("blindgrasp_sim", **kwargs)
         self._declare_parameters()
         self.mode: str = self.get_parameter("mode").value
-        settings = PhysicsSettings(
-            physics_step=self.get_parameter("physics_step").value,
-            substeps=round(TICK / self.get_parameter("physics_step").value),
-            gravity=tuple(self.get_parameter("gravity").value),
-            viscous_friction=self.get_parameter("viscous_friction").value,
-            coulomb_friction=self.get_parameter("coulomb_friction").value,
-            joint_armature=tuple(self.get_parameter("joint_armature").value),
-            torque_limit=self.get_parameter("torque_limit").value,
-            tip_friction=self.get_parameter("tip_friction").value,
-            tip_rolling_friction=self.get_parameter("tip_rolling_friction").value,
-            tip_spinning_friction=self.get_parameter("tip_spinning_friction").value,
-        )
+        settings = physics_settings({name: self.get_parameter(name).value for name in WORLD_PARAMETERS})
         self.world = World(settings)
         # The start-up grasp is formed (seconds) before any topic or service is offered: a client
         # that sees the services can be served at once.
-        scenario = get_scenario(self.get_parameter("scenario").value).with_overrides(
-            mass=_positive_or_none(self.get_parameter("mass").value),
-            friction=_positive_or_none(self.get_parameter("friction").value),
-            hold_time=_non_negative_or_none(self.get_parameter("hold_time").value),
-            **self._shape_overrides(),
+        scenario = start_scenario(
+            {
+                name: self.get_parameter(name).value
+                for name in ("scenario", "mass", "friction", "hold_time", "object_size", "com_offset")
+            }
         )
         plan = self.world.reset(scenario)
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
@@ -135,11 +120,7 @@ class SimNode(Node):
 
     def _shape_overrides(self) -> dict[str, Any]:
         """object_size (unless it is [<= 0]) and com_offset parameters for the next reset."""
-        size = [float(v) for v in self.get_parameter("object_size").value]
-        changes: dict[str, Any] = {"com_offset": tuple(float(v) for v in self.get_parameter("com_offset").value)}
-        if not (len(size) == 1 and size[0] <= 0.0):
-            changes["size"] = tuple(size)
-        return changes
+        return shape_overrides({name: self.get_parameter(name).value for name in ("object_size", "com_offset")})
 
     def _declare_parameters(self) -> None:
         names: list[str] = []
@@ -321,10 +302,10 @@ class SimNode(Node):
                 raise ValueError("mass, friction and hold_time must be finite")
             # A request field > 0 wins, else the node parameter (if set), else the scenario's value.
             scenario = base.with_overrides(
-                mass=_positive_or_none(request.mass) or _positive_or_none(self.get_parameter("mass").value),
-                friction=_positive_or_none(request.friction) or _positive_or_none(self.get_parameter("friction").value),
-                hold_time=_positive_or_none(request.hold_time)
-                or _non_negative_or_none(self.get_parameter("hold_time").value),
+                mass=positive_or_none(request.mass) or positive_or_none(self.get_parameter("mass").value),
+                friction=positive_or_none(request.friction) or positive_or_none(self.get_parameter("friction").value),
+                hold_time=positive_or_none(request.hold_time)
+                or non_negative_or_none(self.get_parameter("hold_time").value),
                 **self._shape_overrides(),
             )
             next_ns = self.stamp_ns + CONTROL_PERIOD_NS
@@ -465,14 +446,6 @@ class SimNode(Node):
         self._cmd_executor.shutdown()
         self._cmd_node.destroy_node()
         super().destroy_node()
-
-
-def _positive_or_none(value: float) -> float | None:
-    return value if value > 0.0 else None
-
-
-def _non_negative_or_none(value: float) -> float | None:
-    return value if value >= 0.0 else None
 
 
 def main(args: list[str] | None = None) -> None:

@@ -23,20 +23,13 @@ import pybullet as pb
 
 from blindgrasp_controller.law import make_controller
 from blindgrasp_controller.params import config_from, defaults
-from blindgrasp_sim.physics import PhysicsSettings, World, get_scenario
+from blindgrasp_sim.parameters import physics_settings, start_scenario
+from blindgrasp_sim.physics import Scenario, World
 from blindgrasp_trials.runner import controller_parameters, sim_parameters
 from blindgrasp_trials.suites import TrialSpec, get_suite
 
 TRACE = 0  # ticks between state prints; 0 = none
 TILTS: tuple[float, ...] = ()  # candidate pinch tilts replacing the scenario's; () = the scenario's
-SETTINGS_KEYS = (
-    "viscous_friction",
-    "coulomb_friction",
-    "torque_limit",
-    "tip_friction",
-    "tip_rolling_friction",
-    "tip_spinning_friction",
-)
 
 
 @dataclass
@@ -68,27 +61,13 @@ class Summary:
         )
 
 
-def world_for(spec: TrialSpec) -> tuple[World, Any]:
+def world_for(spec: TrialSpec) -> tuple[World, Scenario]:
     """The World and scenario the simulator node would build for this trial."""
     params = sim_parameters(spec)
-    kwargs = {k: params[k] for k in SETTINGS_KEYS if k in params}
-    if "joint_armature" in params:
-        kwargs["joint_armature"] = tuple(params["joint_armature"])
-    else:
-        kwargs["joint_armature"] = (0.01,)
-    world = World(PhysicsSettings(**kwargs))
-    overrides: dict[str, Any] = {}
-    for key in ("mass", "friction", "hold_time"):
-        if key in params:
-            overrides[key] = params[key]
-    if "object_size" in params:
-        overrides["size"] = tuple(params["object_size"])
-    if "com_offset" in params:
-        overrides["com_offset"] = tuple(params["com_offset"])
-    scenario = get_scenario(spec.scenario).with_overrides(**overrides)
+    scenario = start_scenario(params)
     if TILTS:
         scenario = replace(scenario, grasp=replace(scenario.grasp, tilts=TILTS))
-    return world, scenario
+    return World(physics_settings(params)), scenario
 
 
 def run(spec: TrialSpec) -> Summary:

@@ -1,0 +1,73 @@
+"""From the simulator node's parameter values to the world and scenario they select (no rclpy).
+
+One mapping for the node and for anything that builds the same world in process (the trials'
+fast_trial study tool): names and meanings are the node's (config/sim.yaml); a value left out
+keeps the node's default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from blindgrasp_sim.physics import CONTROL_PERIOD_NS, PhysicsSettings, Scenario, get_scenario
+
+# Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
+# for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
+DEFAULT_JOINT_ARMATURE = 0.01
+DEFAULT_SCENARIO = "sphere"
+# The parameters that define the world: set at start-up only.
+WORLD_PARAMETERS = (
+    "gravity",
+    "physics_step",
+    "viscous_friction",
+    "coulomb_friction",
+    "joint_armature",
+    "torque_limit",
+    "tip_friction",
+    "tip_rolling_friction",
+    "tip_spinning_friction",
+)
+_TUPLES = ("gravity", "joint_armature")
+
+
+def physics_settings(values: Mapping[str, Any]) -> PhysicsSettings:
+    """PhysicsSettings from world parameter values (others are ignored); ValueError if invalid."""
+    kwargs: dict[str, Any] = {"joint_armature": (DEFAULT_JOINT_ARMATURE,)}
+    for name in WORLD_PARAMETERS:
+        if name in values:
+            kwargs[name] = tuple(values[name]) if name in _TUPLES else values[name]
+    if "physics_step" in kwargs:
+        kwargs["substeps"] = round(CONTROL_PERIOD_NS * 1e-9 / kwargs["physics_step"])
+    return PhysicsSettings(**kwargs)
+
+
+def positive_or_none(value: float) -> float | None:
+    """The value if > 0, else None ("keep the scenario's")."""
+    return value if value > 0.0 else None
+
+
+def non_negative_or_none(value: float) -> float | None:
+    """The value if >= 0, else None ("keep the scenario's")."""
+    return value if value >= 0.0 else None
+
+
+def shape_overrides(values: Mapping[str, Any]) -> dict[str, Any]:
+    """object_size (unless absent or [<= 0]) and com_offset as Scenario.with_overrides arguments."""
+    changes: dict[str, Any] = {}
+    if "com_offset" in values:
+        changes["com_offset"] = tuple(float(v) for v in values["com_offset"])
+    size = [float(v) for v in values.get("object_size", [-1.0])]
+    if not (len(size) == 1 and size[0] <= 0.0):
+        changes["size"] = tuple(size)
+    return changes
+
+
+def start_scenario(values: Mapping[str, Any]) -> Scenario:
+    """The start-up scenario: `scenario` with mass, friction (> 0), hold_time (>= 0) and shape overrides."""
+    return get_scenario(values.get("scenario", DEFAULT_SCENARIO)).with_overrides(
+        mass=positive_or_none(values.get("mass", 0.0)),
+        friction=positive_or_none(values.get("friction", 0.0)),
+        hold_time=non_negative_or_none(values.get("hold_time", -1.0)),
+        **shape_overrides(values),
+    )
