@@ -36,6 +36,9 @@ def test_bench_on_socketcan_reports_every_figure(vcan):
 
 @pytest.mark.integration
 @pytest.mark.slow  # ≈90 s under qemu TCG: three Python/ROS processes start
+# Seen once in 5 fresh-clone CI runs (2026-12-12): the driver exited 1 on Ctrl-C in the guest, cause
+# not known (its log was lost; the failure message now carries both logs). Run again once meanwhile.
+@pytest.mark.flaky(reruns=1)
 def test_driver_node_and_emulator_processes_over_socketcan(vcan, ros_process, rclpy_node, spin):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -71,5 +74,6 @@ def test_driver_node_and_emulator_processes_over_socketcan(vcan, ros_process, rc
     assert spin(rclpy_node, echoed, timeout=60), logs()
     assert hand.alive()
     assert driver.alive()
-    assert driver.stop() == 0  # Ctrl-C: zero torque, servo off, streaming off, exit 0
+    code = driver.stop()
+    assert code == 0, f"driver exit code {code} on Ctrl-C\n{logs()}"  # zero torque, servo off, streaming off
     assert "emulated Allegro V4" in hand.output()
