@@ -242,7 +242,9 @@ def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_r
     from blindgrasp_sim.physics.kinematics import finger_limits
 
     scenario = get_scenario("sphere")
-    plan = solve_grasp(scenario.object, scenario.grasp, -0.6, PhysicsSettings().tip_radius)
+    # The grasp where the rest postures reach (the scenario's own is placed, see below).
+    reached = dataclasses.replace(scenario.grasp, placement=None)
+    plan = solve_grasp(scenario.object, reached, -0.6, PhysicsSettings().tip_radius)
     q = plan.q_contact
     assert motion_margin(q, ()) == np.inf  # nothing asked: only the posture's own margin counts
     turn = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
@@ -276,9 +278,10 @@ def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_r
 
 
 # What the planner finds for the paper's motions (sim README, "Grasp formation"): the prism's
-# Δr and the sphere's 0.6 rad turn keep the joints 0.1 rad inside their limits and the links off
-# the object; the sphere's 0.04 m lift and the cube's turn run a link into the object on the way.
-REACHABLE = {"paper-prism": (True,), "sphere": (True, False), "cube": (False,)}
+# Δr keeps the joints 0.1 rad inside their limits and the links off the object. The placed sphere
+# and cube make their motions with less room (0.04-0.05 rad) but without a link meeting them.
+REACHABLE = {"paper-prism": (True,), "sphere": (False, False), "cube": (False,)}
+COMPLETED = {"paper-prism": (True,), "sphere": (True, True), "cube": (True,)}
 
 
 @pytest.mark.parametrize("name", list(REACHABLE))
@@ -289,6 +292,7 @@ def test_the_chosen_grasp_is_the_one_that_keeps_the_scenarios_motions(world, nam
     scenario = get_scenario(name)
     plan = world.plan_grasp(scenario)
     assert tuple(m >= MIN_MOTION_MARGIN for m in plan.motion_margins) == REACHABLE[name]
+    assert tuple(m > 0.0 for m in plan.motion_margins) == COMPLETED[name]
     carried = (scenario.object, plan.object_position, plan.object_rotation)
     for delta, margin in zip(scenario.grasp.reach, plan.motion_margins, strict=True):
         alone = motion_margin(plan.q_contact, (delta,), obj=carried, tip_radius=world.settings.tip_radius)
@@ -301,3 +305,46 @@ def test_the_chosen_grasp_is_the_one_that_keeps_the_scenarios_motions(world, nam
         ):
             world._planner._place(scenario, other)
             assert world._planner.link_clearance() < world.settings.link_clearance
+
+
+def test_a_placed_object_stays_put_and_each_finger_takes_its_roomiest_posture():
+    from blindgrasp_sim.physics.grasp import PLACED_RESTS, solve_grasp
+    from blindgrasp_sim.physics.kinematics import finger_limits, link_sample_points
+    from blindgrasp_sim.physics.world import MAX_IK_RESIDUAL
+
+    scenario = get_scenario("sphere")
+    tip_radius = PhysicsSettings().tip_radius
+    spec = scenario.grasp
+    assert spec.placement is not None
+    plan = solve_grasp(scenario.object, spec, spec.tilts[0], tip_radius)
+    np.testing.assert_array_equal(plan.object_position, spec.placement)
+    assert plan.residual < 2e-4
+    tips = fingertip_positions(plan.q_contact)[[FINGERS.index(f) for f in GRASP_FINGERS]]
+    local = (tips - plan.object_position) @ plan.object_rotation
+    np.testing.assert_allclose(signed_distance(scenario.object, local), tip_radius, atol=3e-4)
+    for i, finger in enumerate(GRASP_FINGERS):
+        idx = list(FINGER_JOINTS[finger])
+        chosen = plan.q_contact[idx]
+        points, _ = link_sample_points(finger, chosen, 3, tip_radius)
+        assert np.min(signed_distance(scenario.object, (points - plan.object_position) @ plan.object_rotation)) > 0.013
+        limits = finger_limits(finger)
+
+        def room(q, limits=limits):
+            return float(np.min(np.minimum(q - limits[:, 0], limits[:, 1] - q)))
+
+        # No other start reaches the contact with more room to the limits and its links clear.
+        for rest in PLACED_RESTS:
+            other, miss = solve_fingertip_ik(finger, tips[i], rest[4 * i : 4 * i + 4], rest[4 * i : 4 * i + 4])
+            other_points, _ = link_sample_points(finger, other, 3, tip_radius)
+            clear = np.min(
+                signed_distance(scenario.object, (other_points - plan.object_position) @ plan.object_rotation)
+            )
+            if miss < 2e-4 and clear > 0.0154:
+                assert room(other) <= room(chosen) + 1e-3  # the same posture, reached from another start
+    # Where the rest postures put the sphere (placement None), the lift is blocked; placed, it is not.
+    reached = solve_grasp(scenario.object, dataclasses.replace(spec, placement=None), -0.6, tip_radius)
+    assert reached.motion_margins[1] < 0.0 < plan.motion_margins[1]
+    assert reached.residual < MAX_IK_RESIDUAL
+    # A placement out of the fingers' reach is reported by the residual, not hidden.
+    far = solve_grasp(scenario.object, dataclasses.replace(spec, placement=(0.25, 0.0, 0.0)), 0.4, tip_radius)
+    assert far.residual > MAX_IK_RESIDUAL

@@ -40,6 +40,10 @@ DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_frictio
 # K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ); stiffer (0.2,
 # 0.5) lost the 0.20 kg prism in paper-sim.
 DEMO_CONTROLLER: dict[str, Any] = {"null_space_stiffness": 0.05, "null_space_damping": 0.002}
+# The demos' objects "have high friction coefficients to prevent slip" (the paper). Object
+# friction 2.0 (μ = 2 with the tips' 1.0, ours): with μ = 1 the cube's index and middle slide
+# toward each other on its face under the squeeze, and the grasp map's lever arm with them.
+DEMO_FRICTION = 2.0
 # Demo length after the command (ours): the sphere rotations settle at ≈ 9.6 s in simulation; 15 s
 # shows they stay (the paper's hardware: 4.56 s and 3.74 s).
 DEMO_DURATION = 15.0
@@ -241,6 +245,7 @@ def demo_trials() -> tuple[TrialSpec, ...]:
         "mass_estimate": 0.10,
         "dither": True,
         "duration": DEMO_DURATION,
+        "friction": DEMO_FRICTION,
         "sim_params": DEMO_SIM,
         "controller_params": DEMO_CONTROLLER,
     }

@@ -57,6 +57,9 @@ class GraspSpec:
     grasp_point: tuple[float, float, float] = (0.0, 0.0, 0.0)  # object frame, between the contacts [m]
     finger_spread: float = 0.04  # index-middle contact distance along v [m]
     squeeze_depth: float = 0.008  # how far inside the surface the joint-PD targets lie [m]
+    # Where the experimenter puts the object: its centre in the palm frame [m]. None: where the
+    # fingers' rest postures reach (solve_grasp solves for it).
+    placement: tuple[float, float, float] | None = None
     # Manipulations the grasp is for: virtual-frame displacements Δr (x, y, z [m] in the palm frame,
     # XYZ Euler increments [rad]) as the controller's reference takes them. Of the candidate tilts
     # the one whose joints stay farthest inside their limits along all of them wins (motion_margin).
@@ -144,10 +147,6 @@ def finger_spread(obj: ObjectSpec, spec: GraspSpec, extent_u: float, extent_v: f
     return min(max(min(spec.finger_spread, cone), 2.0 * tip_radius + 0.004), fits)
 
 
-def _stacked_rest() -> np.ndarray:
-    return np.concatenate([FINGER_REST, FINGER_REST, THUMB_REST])
-
-
 def _fixed_obstacle_points(tip_radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Points the object must keep clear of whatever the grasp: palm faces and the parked ring finger.
 
@@ -168,20 +167,33 @@ def _fixed_obstacle_points(tip_radius: float) -> tuple[np.ndarray, np.ndarray]:
     return points, clearance
 
 
-def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 150) -> GraspPlan:
-    """Place the object and the three tips together (see module docstring) for one tilt.
+def clear_of_palm_and_ring(obj: ObjectSpec, centre: np.ndarray, rotation: np.ndarray, tip_radius: float) -> bool:
+    """Whether an object at centre/rotation (palm frame) keeps its clearance from the palm and the parked ring."""
+    points, clearance = _fixed_obstacle_points(tip_radius)
+    return bool(np.all(signed_distance(obj, (points - centre) @ rotation) >= clearance))
 
-    Besides the 9 tip equations, every link sample point closer to the object than LINK_CLEARANCE
-    (and every palm/ring point closer than its clearance) adds a row that pushes it out: a
-    damped-least-squares solve with an active set of distance constraints. Every reachable
-    candidate of the four scenarios converges within 120 iterations; 150 bound the time spent on
-    an unreachable one.
-    """
-    R_obj, points, normals = contact_targets(obj, spec, tilt, tip_radius)
-    offsets = points + tip_radius * normals  # tip centres relative to the object centre
+
+# Starting and null-space postures tried for a placed object (solve_grasp): the natural one, a
+# finger hooked at its middle and distal joints, one reaching out from its base.
+PLACED_RESTS = (
+    np.concatenate([FINGER_REST, FINGER_REST, THUMB_REST]),
+    np.array([0.0, 0.3, 0.9, 0.9, 0.0, 0.3, 0.9, 0.9, 1.0, 0.8, 0.9, 0.9]),
+    np.array([0.0, 1.0, 0.4, 0.3, 0.0, 1.0, 0.4, 0.3, 1.3, 0.2, 0.3, 1.2]),
+)
+PLACED_RESIDUAL = 2e-4  # m a placed finger's tip may miss its contact
+
+
+def _solve_contacts(
+    obj: ObjectSpec,
+    R_obj: np.ndarray,
+    offsets: np.ndarray,
+    tip_radius: float,
+    iterations: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(q of index, middle, thumb (12,), object centre (3,)) with the tips at centre + offsets."""
     limits = np.vstack([finger_limits(f) for f in GRASP_FINGERS])
-    rest = _stacked_rest()
     fixed_points, fixed_clearance = _fixed_obstacle_points(tip_radius)
+    rest = PLACED_RESTS[0]
     q = rest.copy()
     tips = np.array([fingertip_position(f, q[4 * i : 4 * i + 4]) for i, f in enumerate(GRASP_FINGERS)])
     c = np.mean(tips - offsets, axis=0)
@@ -236,6 +248,69 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         step *= min(1.0, 0.1 / max(float(np.max(np.abs(step[:12]))), 1e-12))
         q = np.clip(q + step[:12], limits[:, 0], limits[:, 1])
         c = c + step[12:]
+    return q, c
+
+
+def _best_finger(
+    candidates: list[np.ndarray],
+    *,
+    obj: ObjectSpec,
+    placed: tuple[np.ndarray, np.ndarray],
+    finger_index: int,
+    tip_radius: float,
+    target: np.ndarray,
+) -> np.ndarray:
+    """Of one finger's candidate postures, the one on its contact, clear of the object, farthest from its limits.
+
+    None of them qualifying, the one nearest its contact (the plan's residual then says so).
+    """
+    finger = GRASP_FINGERS[finger_index]
+    centre, R_obj = placed
+    limits = finger_limits(finger)
+
+    def rank(q_finger: np.ndarray) -> tuple[bool, float]:
+        miss = float(np.linalg.norm(fingertip_position(finger, q_finger) - target))
+        points, _ = link_sample_points(finger, q_finger, 3, tip_radius)
+        clear = float(np.min(signed_distance(obj, (points - centre) @ R_obj))) >= LINK_CLEARANCE - 1e-4
+        if miss > PLACED_RESIDUAL or not clear:
+            return False, -miss
+        return True, float(np.min(np.minimum(q_finger - limits[:, 0], limits[:, 1] - q_finger)))
+
+    return max(candidates, key=rank)
+
+
+def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 150) -> GraspPlan:
+    """Place the object and the three tips together (see module docstring) for one tilt.
+
+    Besides the 9 tip equations, every link sample point closer to the object than LINK_CLEARANCE
+    (and every palm/ring point closer than its clearance) adds a row that pushes it out: a
+    damped-least-squares solve with an active set of distance constraints. Every reachable
+    candidate of the four scenarios converges within 120 iterations; 150 bound the time spent on
+    an unreachable one.
+
+    With spec.placement the object stays where it was put and the fingers are independent: each
+    finger's IK starts from every posture of PLACED_RESTS, and of the solutions on the contact
+    with the links clear of the object the one with the most room to its joint limits is kept (a
+    hooked and a straight finger can both reach one point).
+    """
+    R_obj, points, normals = contact_targets(obj, spec, tilt, tip_radius)
+    offsets = points + tip_radius * normals  # tip centres relative to the object centre
+    limits = np.vstack([finger_limits(f) for f in GRASP_FINGERS])
+    if spec.placement is None:
+        q, c = _solve_contacts(obj, R_obj, offsets, tip_radius, iterations)
+    else:
+        c = np.asarray(spec.placement, dtype=float)
+        fingers = []
+        for i, f in enumerate(GRASP_FINGERS):
+            target = c + offsets[i]
+            starts = [rest[4 * i : 4 * i + 4] for rest in PLACED_RESTS]
+            candidates = [solve_fingertip_ik(f, target, start, start)[0] for start in starts]
+            fingers.append(
+                _best_finger(
+                    candidates, obj=obj, placed=(c, R_obj), finger_index=i, tip_radius=tip_radius, target=target
+                )
+            )
+        q = np.concatenate(fingers)
     tips = np.array([fingertip_position(f, q[4 * i : 4 * i + 4]) for i, f in enumerate(GRASP_FINGERS)])
     residual = float(np.max(np.linalg.norm(c + offsets - tips, axis=1)))
     margin = float(np.min(np.minimum(q - limits[:, 0], limits[:, 1] - q)))

@@ -60,8 +60,22 @@ SCENARIOS: dict[str, Scenario] = {
         GraspSpec(object_rpy=(0.0, 0.0, math.pi / 2), grasp_point=(-0.05, 0.0, 0.0), reach=(PAPER_SIM_MOTION,)),
     ),
     # The paper's hardware objects.
-    "sphere": Scenario("sphere", ObjectSpec("sphere", (0.0375,), mass=0.20), GraspSpec(reach=(ROTATE_YAW, LIFT))),
-    "cube": Scenario("cube", ObjectSpec("cube", (0.060,), mass=0.20), GraspSpec(reach=(ROTATE_YAW,))),
+    # Placed where the search over object positions (blindgrasp_trials/tools/grasp_search.py) found the one grasp
+    # that both turns it 0.6 rad and lifts it 0.04 m with no finger link meeting it: the fingers
+    # hooked over its top, the thumb under it. The reach of the rest postures puts it 1.4 cm
+    # higher, where the index's middle link meets it a third of the way up the lift.
+    "sphere": Scenario(
+        "sphere",
+        ObjectSpec("sphere", (0.0375,), mass=0.20),
+        GraspSpec(tilts=(0.4,), placement=(0.07, 0.02, 0.0), reach=(ROTATE_YAW, LIFT)),
+    ),
+    # Placed likewise: where the rest postures put it, the face the thumb presses turns onto the
+    # thumb's distal link 40 % of the way through the 0.6 rad turn.
+    "cube": Scenario(
+        "cube",
+        ObjectSpec("cube", (0.060,), mass=0.20),
+        GraspSpec(tilts=(0.4,), placement=(0.09, 0.03, -0.01), reach=(ROTATE_YAW,)),
+    ),
     "cylinder": Scenario("cylinder", ObjectSpec("cylinder", (0.03, 0.10), mass=0.10), GraspSpec()),
 }
 

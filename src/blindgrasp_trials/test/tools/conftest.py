@@ -30,3 +30,8 @@ def fast_trial() -> ModuleType:
 @pytest.fixture(scope="module")
 def sampled_stability() -> ModuleType:
     return _load("sampled_stability")
+
+
+@pytest.fixture(scope="module")
+def grasp_search() -> ModuleType:
+    return _load("grasp_search")

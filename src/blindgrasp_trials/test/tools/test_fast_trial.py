@@ -24,7 +24,7 @@ def test_the_world_is_the_one_the_simulator_node_would_build(fast_trial):
 def test_a_short_trial_takes_the_reference_through_the_law_and_holds(fast_trial):
     delta = (0.0, 0.0, 0.004, 0.0, 0.0, 0.0)
     spec = TrialSpec(
-        name="short", scenario="sphere", reference=delta, duration=0.6, ramp_time=0.3, hold_time=0.2,
+        name="short", scenario="sphere", reference=delta, duration=2.0, ramp_time=0.3, hold_time=0.2,
         tolerance=(0.002, 0.002, 0.002, 0.05, 0.05, 0.05),
     )  # fmt: skip
     summary = fast_trial.run(spec)
