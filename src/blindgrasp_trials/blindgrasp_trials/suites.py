@@ -44,7 +44,7 @@ DEMO_CONTROLLER: dict[str, Any] = {"null_space_stiffness": 0.05, "null_space_dam
 # friction 2.0 (μ = 2 with the tips' 1.0, ours): with μ = 1 the cube's index and middle slide
 # toward each other on its face under the squeeze, and the grasp map's lever arm with them.
 DEMO_FRICTION = 2.0
-# Demo length after the command (ours): the sphere rotations settle at ≈ 9.6 s in simulation; 15 s
+# Demo length after the command (ours): the sphere rotations settle at ≈ 10 s in simulation; 15 s
 # shows they stay (the paper's hardware: 4.56 s and 3.74 s).
 DEMO_DURATION = 15.0
 # The paper's simulation has only viscous joint friction (τ_e = −0.001 q̇): no Coulomb friction.
