@@ -173,10 +173,11 @@ def clear_of_palm_and_ring(obj: ObjectSpec, centre: np.ndarray, rotation: np.nda
     return bool(np.all(signed_distance(obj, (points - centre) @ rotation) >= clearance))
 
 
+NATURAL_REST = np.concatenate([FINGER_REST, FINGER_REST, THUMB_REST])  # index, middle, thumb
 # Starting and null-space postures tried for a placed object (solve_grasp): the natural one, a
 # finger hooked at its middle and distal joints, one reaching out from its base.
 PLACED_RESTS = (
-    np.concatenate([FINGER_REST, FINGER_REST, THUMB_REST]),
+    NATURAL_REST,
     np.array([0.0, 0.3, 0.9, 0.9, 0.0, 0.3, 0.9, 0.9, 1.0, 0.8, 0.9, 0.9]),
     np.array([0.0, 1.0, 0.4, 0.3, 0.0, 1.0, 0.4, 0.3, 1.3, 0.2, 0.3, 1.2]),
 )
@@ -193,7 +194,7 @@ def _solve_contacts(
     """(q of index, middle, thumb (12,), object centre (3,)) with the tips at centre + offsets."""
     limits = np.vstack([finger_limits(f) for f in GRASP_FINGERS])
     fixed_points, fixed_clearance = _fixed_obstacle_points(tip_radius)
-    rest = PLACED_RESTS[0]
+    rest = NATURAL_REST
     q = rest.copy()
     tips = np.array([fingertip_position(f, q[4 * i : 4 * i + 4]) for i, f in enumerate(GRASP_FINGERS)])
     c = np.mean(tips - offsets, axis=0)
