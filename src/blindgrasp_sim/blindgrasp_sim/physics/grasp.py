@@ -61,8 +61,8 @@ class GraspSpec:
     # fingers' rest postures reach (solve_grasp solves for it).
     placement: tuple[float, float, float] | None = None
     # Manipulations the grasp is for: virtual-frame displacements Δr (x, y, z [m] in the palm frame,
-    # XYZ Euler increments [rad]) as the controller's reference takes them. Of the candidate tilts
-    # the one whose joints stay farthest inside their limits along all of them wins (motion_margin).
+    # XYZ Euler increments [rad]) as the controller's reference takes them. Each is scored by
+    # motion_margin; World.plan_grasp ranks the candidate tilts by them.
     reach: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
 

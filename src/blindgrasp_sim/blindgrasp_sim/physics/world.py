@@ -234,12 +234,13 @@ class World:
     def plan_grasp(self, scenario: Scenario) -> GraspPlan:
         """Form the scenario's grasp (grasp.py) and check it against the real collision shapes.
 
-        Every candidate pinch tilt is solved; of those whose tips reach the surface (IK residual <=
-        MAX_IK_RESIDUAL) and whose non-tip links and palm keep link_clearance from the object, the
-        winner makes the most of the scenario's reach motions with MIN_MOTION_MARGIN to spare (the
-        fingers within their limits and their links off the object, grasp.motion_margin), then
-        keeps MIN_LIMIT_MARGIN inside the joint limits in the grasp itself, then has the largest
-        |φ| (the farthest from the Euler singularity). Cached.
+        Every candidate pinch tilt is solved (at the scenario's placement, if it has one); of those
+        whose tips reach the surface (IK residual <= MAX_IK_RESIDUAL) and whose non-tip links and
+        palm keep link_clearance from the object, the winner makes the most of the scenario's reach
+        motions with MIN_MOTION_MARGIN to spare (the fingers within their limits and their links
+        off the object, grasp.motion_margin), then keeps MIN_LIMIT_MARGIN inside the joint limits
+        in the grasp itself, then has the largest |φ| (the farthest from the Euler singularity).
+        Cached.
         """
         key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
         if key in _PLANS:
