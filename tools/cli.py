@@ -45,7 +45,8 @@ def cmd_setup(args: argparse.Namespace) -> int:
     started = time.monotonic()
     changed = workspace.setup(force=args.force)
     state = "done" if changed else "up to date"
-    log(f"setup {state} ({time.monotonic() - started:.1f} s, ROS from {workspace.ros_mode()})")
+    parts = ", ".join(workspace.requirement_selection())
+    log(f"setup {state} ({time.monotonic() - started:.1f} s, ROS from {workspace.ros_mode()}, requirements: {parts})")
     return 0
 
 
@@ -164,6 +165,8 @@ def _run_vcan_guest(
 
 def cmd_test(args: argparse.Namespace) -> int:
     _ready()
+    if workspace.requirement_selection() != workspace.REQ_PARTS:
+        log("BLINDGRASP_REQUIREMENTS leaves parts out: tests that import them fail (unset it for all)")
     extra = list(args.pytest_args)
     mode, reason = _vcan_part(extra)
     timeout = _guest_timeout()
@@ -229,7 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="blindgrasp", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("setup", help="create/update the virtual environment (idempotent)")
+    p = sub.add_parser("setup", help="create/update the virtual environment (idempotent; see BLINDGRASP_REQUIREMENTS)")
     p.add_argument("--force", action="store_true", help="reinstall even when nothing changed")
     p.set_defaults(func=cmd_setup)
 

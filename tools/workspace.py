@@ -9,6 +9,11 @@ Two ways to get ROS 2 Jazzy:
 
 ``BLINDGRASP_ROS=venv|system`` overrides the automatic choice (system when
 ``/opt/ros/jazzy/setup.bash`` exists).
+
+The stack's own requirements come in parts (``requirements/{hardware,sim,analysis,dev}.txt``;
+``stack.txt`` includes them all). The set-up installs all of them unless
+``BLINDGRASP_REQUIREMENTS`` names a subset, e.g. ``hardware`` on a lab PC that only drives the
+real hand (no pybullet, no matplotlib) or ``hardware,dev`` to run the driver's tests there too.
 """
 
 from __future__ import annotations
@@ -33,9 +38,12 @@ VENV = Path(os.environ.get("BLINDGRASP_VENV", str(ROOT / ".venv")))
 INSTALL = ROOT / "install"
 BUILD = ROOT / "build"
 LOG = ROOT / "log"
-REQ_ROS = ROOT / "requirements" / "ros-wheels.txt"
-REQ_STACK = ROOT / "requirements" / "stack.txt"
-CONSTRAINTS = ROOT / "requirements" / "constraints.txt"
+REQ_DIR = ROOT / "requirements"
+REQ_ROS = REQ_DIR / "ros-wheels.txt"
+REQ_STACK = REQ_DIR / "stack.txt"
+CONSTRAINTS = REQ_DIR / "constraints.txt"
+# The parts of stack.txt, in install order; hardware is in every selection.
+REQ_PARTS = ("hardware", "sim", "analysis", "dev")
 SETUP_STAMP = VENV / ".blindgrasp-setup.json"
 BUILD_STAMP = INSTALL / ".blindgrasp-build.json"
 # Bumped whenever the fix-up steps below change, so existing venvs get them.
@@ -43,6 +51,9 @@ SETUP_LOGIC_VERSION = 3
 
 WHEEL_PYTHON_INCLUDE = "/opt/python/cp311-cp311/include/python3.11"
 WHEEL_NUMPY_INCLUDE = "/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"
+# Pythons with a pybullet wheel on the package index (3.2.7: cp311 only); elsewhere pip compiles it.
+PYBULLET_WHEEL_PYTHONS = ((3, 11),)
+APT_BUILD_TOOLS = "build-essential python3-dev"
 
 
 class WorkspaceError(RuntimeError):
@@ -70,14 +81,75 @@ def venv_python() -> Path:
 def _digest(paths: Sequence[Path], extra: str = "") -> str:
     h = hashlib.sha256(extra.encode())
     for path in paths:
-        h.update(str(path.relative_to(ROOT)).encode())
+        h.update(str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path).encode())
         h.update(path.read_bytes() if path.exists() else b"<missing>")
     return h.hexdigest()
 
 
-def _setup_digest(mode: str) -> str:
-    files = [REQ_STACK, CONSTRAINTS] + ([REQ_ROS] if mode == "venv" else [])
-    return _digest(files, f"{mode}:{SETUP_LOGIC_VERSION}:{sys.version}:{SYSTEM_ROS}")
+def requirement_selection() -> tuple[str, ...]:
+    """Parts of the stack's requirements to install: ``BLINDGRASP_REQUIREMENTS`` (default all)."""
+    text = os.environ.get("BLINDGRASP_REQUIREMENTS", "").strip().lower()
+    if text in ("", "all", "stack"):
+        return REQ_PARTS
+    names = {n.strip() for n in text.replace("+", ",").split(",") if n.strip()}
+    unknown = sorted(names - {*REQ_PARTS, "all"})
+    if unknown:
+        raise WorkspaceError(
+            f"BLINDGRASP_REQUIREMENTS: unknown part(s) {', '.join(unknown)};"
+            f" use 'all' or a comma-separated subset of {', '.join(REQ_PARTS)}"
+        )
+    if "all" in names:
+        return REQ_PARTS
+    return tuple(p for p in REQ_PARTS if p == "hardware" or p in names)
+
+
+def requirement_files(path: Path, _seen: set[Path] | None = None) -> list[Path]:
+    """``path`` and every file it includes (``-r``/``-c``, recursively), as pip resolves them."""
+    seen = set() if _seen is None else _seen
+    path = path.resolve()
+    if path in seen:
+        return []
+    seen.add(path)
+    found = [path]
+    if not path.is_file():
+        return found  # hashed as <missing>; pip reports the error
+    for raw in path.read_text().splitlines():
+        words = raw.split("#", 1)[0].split()
+        if not words:
+            continue
+        first, rest = words[0], words[1:]
+        for option in ("-r", "--requirement", "-c", "--constraint"):
+            if first == option and rest:
+                target = rest[0]
+            elif first.startswith(option + "=") and option.startswith("--"):
+                target = first.split("=", 1)[1]
+            elif option in ("-r", "-c") and first.startswith(option) and len(first) > 2:
+                target = first[2:]
+            else:
+                continue
+            found += requirement_files(path.parent / target, seen)
+            break
+    return found
+
+
+def _setup_files(mode: str) -> list[Path]:
+    """Every requirement file the set-up may read: all of requirements/ and whatever they include."""
+    roots = [*sorted(REQ_DIR.glob("*.txt")), REQ_STACK, CONSTRAINTS] + ([REQ_ROS] if mode == "venv" else [])
+    seen: set[Path] = set()
+    files = [f for root in roots for f in requirement_files(root, seen)]
+    return sorted(files, key=lambda f: str(f.relative_to(ROOT)) if f.is_relative_to(ROOT) else str(f))
+
+
+def _setup_digest(mode: str, selection: Sequence[str] | None = None) -> str:
+    parts = ",".join(requirement_selection() if selection is None else selection)
+    return _digest(_setup_files(mode), f"{mode}:{SETUP_LOGIC_VERSION}:{sys.version}:{SYSTEM_ROS}:{parts}")
+
+
+def stack_requirement_args(selection: Sequence[str]) -> list[str]:
+    """The pip arguments of the stack's own requirements: stack.txt itself, or the selected parts."""
+    if tuple(selection) == REQ_PARTS:
+        return ["-r", str(REQ_STACK)]
+    return [arg for part in selection for arg in ("-r", str(REQ_DIR / f"{part}.txt"))]
 
 
 def _read_json(path: Path) -> dict[str, object]:
@@ -120,7 +192,8 @@ def _run(cmd: Sequence[str], env: Mapping[str, str] | None = None, quiet: bool =
 def setup(force: bool = False) -> bool:
     """Create or update the virtual environment; return True when something was done."""
     mode = ros_mode()
-    digest = _setup_digest(mode)
+    selection = requirement_selection()
+    digest = _setup_digest(mode, selection)
     if not force and _read_json(SETUP_STAMP).get("digest") == digest and venv_python().exists():
         return False
     with _lock("setup"):
@@ -131,8 +204,17 @@ def setup(force: bool = False) -> bool:
                 f"the ros-jazzy wheels are built for CPython 3.11; this is {sys.version.split()[0]}."
                 " Run ./blindgrasp with python3.11."
             )
+        compile_pybullet = "sim" in selection and _pybullet_needs_compiling()
+        if compile_pybullet:
+            problem = source_build_problem()
+            if problem:
+                raise WorkspaceError(problem)
         started = time.monotonic()
         log(f"setting up {VENV} (ROS from {'the ros-jazzy wheels' if mode == 'venv' else SYSTEM_ROS})")
+        if selection != REQ_PARTS:
+            log(f"requirements: {', '.join(selection)} only (BLINDGRASP_REQUIREMENTS); `test` needs all")
+        if compile_pybullet:
+            log(f"pybullet has no wheel for Python {sys.version.split()[0]}: pip compiles it (several minutes)")
         if not venv_python().exists():
             venv_args = [sys.executable, "-m", "venv"]
             if mode == "system":
@@ -141,16 +223,70 @@ def setup(force: bool = False) -> bool:
         pip = [str(venv_python()), "-m", "pip", "--disable-pip-version-check"]
         env = _pip_env()
         if mode == "venv":
-            reqs = ["-c", str(CONSTRAINTS), "-r", str(REQ_ROS), "-r", str(REQ_STACK)]
+            reqs = ["-c", str(CONSTRAINTS), "-r", str(REQ_ROS), *stack_requirement_args(selection)]
         else:
-            reqs = ["-r", str(REQ_STACK)]  # numpy, rclpy and colcon come from apt
+            reqs = stack_requirement_args(selection)  # numpy, rclpy and colcon come from apt
         _run([*pip, "install", "--quiet", *reqs], env=env, quiet=True)
         if mode == "venv":
             rewritten = fix_wheel_cmake_paths()
             log(f"rewrote the wheel builder's include paths in {rewritten} CMake files")
-        SETUP_STAMP.write_text(json.dumps({"digest": digest, "mode": mode, "seconds": time.monotonic() - started}))
+        stamp = {"digest": digest, "mode": mode, "requirements": list(selection), "seconds": time.monotonic() - started}
+        SETUP_STAMP.write_text(json.dumps(stamp))
         log(f"set-up done in {time.monotonic() - started:.0f} s")
         return True
+
+
+def _pinned_version(name: str) -> str | None:
+    """The ``==`` pin of ``name`` in the stack's requirements (any part), or None."""
+    for path in requirement_files(REQ_STACK):
+        for raw in path.read_text().splitlines() if path.is_file() else []:
+            spec = raw.split("#", 1)[0].replace(" ", "")
+            if spec.lower().startswith(name.lower() + "=="):
+                return spec.split("==", 1)[1]
+    return None
+
+
+def _pybullet_needs_compiling() -> bool:
+    """True when pip would build pybullet from source: no wheel for this Python, pin not installed."""
+    if sys.version_info[:2] in PYBULLET_WHEEL_PYTHONS:
+        return False
+    if not venv_python().exists():
+        return True
+    probe = subprocess.run(
+        [str(venv_python()), "-c", "import importlib.metadata as m; print(m.version('pybullet'))"],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=_pip_env(),
+    )
+    return probe.returncode != 0 or probe.stdout.strip() != _pinned_version("pybullet")
+
+
+def missing_build_tools() -> list[str]:
+    """What compiling a C/C++ extension for this interpreter lacks: the compilers pip uses, Python.h."""
+    missing = []
+    for var, kind, fallback in (("CC", "C", "cc"), ("CXX", "C++", "c++")):
+        command = (os.environ.get(var) or sysconfig.get_config_var(var) or fallback).split()
+        exe = command[0] if command else fallback
+        if shutil.which(exe) is None:
+            missing.append(f"a {kind} compiler ({exe})")
+    header = Path(python_include()) / "Python.h"
+    if not header.is_file():
+        missing.append(f"the Python headers ({header})")
+    return missing
+
+
+def source_build_problem() -> str | None:
+    """Why pybullet cannot be compiled here (the message names the apt packages), or None."""
+    missing = missing_build_tools()
+    if not missing:
+        return None
+    return (
+        f"pybullet {_pinned_version('pybullet')} has no wheel for Python {sys.version.split()[0]}, so pip"
+        f" would compile it from source, and {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'}"
+        f" missing. Install what is missing with `sudo apt install {APT_BUILD_TOOLS}`, or set up without the"
+        " simulator: BLINDGRASP_REQUIREMENTS=hardware (add ,dev for the tests, ,analysis for report/plots)"
+    )
 
 
 def _pip_env() -> dict[str, str]:
