@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>blindgrasp_bringup</exec_depend>  <!-- node names, launch files -->
   <exec_depend>allegro_description</exec_depend>
   <exec_depend>blindgrasp_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -45,6 +45,7 @@ PALM_MASS = 0.4154
 FINGERTIP_RADIUS = 0.012
 LINK_WIDTH = 0.0196
 TORQUE_LIMIT = 0.65  # N m, the paper's per-motor limit (spec sheet: 0.70)
+MAX_MOTOR_TORQUE = 0.70  # N m, the spec sheet's maximum motor torque: no limit parameter may exceed it
 
 _Z: Vec3 = (0.0, 0.0, 1.0)
 _Y: Vec3 = (0.0, 1.0, 0.0)

@@ -31,7 +31,15 @@ from sensor_msgs.msg import JointState
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
-from blindgrasp_controller.params import MODEL_PARAMS, PARAMS, STARTUP_MODES, config_from, model_from
+from blindgrasp_controller.params import (
+    MODEL_PARAMS,
+    NODE_NAME,
+    PARAMS,
+    STARTUP_MODES,
+    config_from,
+    model_from,
+    normalized_startup_mode,
+)
 from blindgrasp_msgs.msg import ControllerState
 from blindgrasp_msgs.srv import SetControllerMode, SetReference
 
@@ -93,16 +101,20 @@ class ControllerNode(Node):
     """Thin ROS wrapper around a :class:`VirtualFrameController`."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("controller", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         for name, param in PARAMS.items():
-            descriptor = ParameterDescriptor(description=param.description, read_only=False)
+            # startup_mode takes YAML's bool reading of a bare OFF as well as the string.
+            descriptor = ParameterDescriptor(
+                description=param.description, read_only=False, dynamic_typing=name == "startup_mode"
+            )
             self.declare_parameter(name, param.default, descriptor)
         self._values = {name: self.get_parameter(name).value for name in PARAMS}
         config = config_from(self._values)  # invalid start-up parameters end the node with the reason
         self._controller: VirtualFrameController = make_controller(
             self._values["controller"], config, model_from(self._values)
         )
-        self._startup_mode = STARTUP_MODES[self._values["startup_mode"]]
+        self._startup_mode = STARTUP_MODES[normalized_startup_mode(self._values["startup_mode"])]
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._effort_pub = self.create_publisher(JointState, "effort_commands", PUB_QOS)
@@ -120,6 +132,7 @@ class ControllerNode(Node):
         self._last_rx: Time | None = None  # node-clock receive time of the last valid joint state
         self._last_rx_wall: float | None = None
         self._stale = True
+        self._clock_stopped = False  # use_sim_time and no joint state for clock_wall_timeout wall seconds
         self._stats = _Stats()
         self._last_info: StepInfo | None = None
         self.get_logger().info(
@@ -165,6 +178,7 @@ class ControllerNode(Node):
         if self._stale and self._cycle > 0:
             self.get_logger().info("joint states resumed")
         self._stale = False
+        self._clock_stopped = False
         self._cycle += 1
         if period > 0.0:
             self._stats.periods.append(period)
@@ -211,10 +225,22 @@ class ControllerNode(Node):
         timeout = self._values["joint_state_timeout"]
         now = self.get_clock().now()
         stale = self._last_rx is None or (now - self._last_rx).nanoseconds * 1e-9 > timeout
-        if not stale:
+        # On simulated time a stalled or killed simulator also stops the clock: a wall-clock guard.
+        clock_stopped = (
+            self._sim_time
+            and self._last_rx_wall is not None
+            and time.perf_counter() - self._last_rx_wall > self._values["clock_wall_timeout"]
+        )
+        if not (stale or clock_stopped):
             return
-        if not self._stale and self._last_rx is not None:
+        if clock_stopped and not self._clock_stopped:
+            self.get_logger().warning(
+                f"no joint state for {self._values['clock_wall_timeout']} wall s and the simulated clock stands "
+                f"still at {now.nanoseconds * 1e-9:.3f} s (simulator stalled, paused or gone): publishing zero effort"
+            )
+        elif not self._stale and self._last_rx is not None and not clock_stopped:
             self.get_logger().warning(f"no valid joint state for {timeout} s: publishing zero effort")
+        self._clock_stopped = bool(clock_stopped)
         self._stale = True
         command = JointState()
         command.header.stamp = now.to_msg()
@@ -266,6 +292,8 @@ class ControllerNode(Node):
         for param in params:
             if param.name in PARAMS:
                 values[param.name] = param.value
+            elif param.name == "use_sim_time":
+                self._sim_time = bool(param.value)
         changed = {p.name for p in params if p.name in PARAMS}
         not_runtime = {name for name in changed if not PARAMS[name].runtime}
         if not_runtime:
@@ -293,7 +321,12 @@ class ControllerNode(Node):
         missed = sum(1 for p in self._stats.periods if p > 1.5 * NOMINAL_PERIOD)
         saturated = float(np.mean(self._stats.saturated)) if self._stats.saturated else 0.0
         status = DiagnosticStatus(name=f"{self.get_name()}: control loop", hardware_id="allegro_hand_v4")
-        if self._stale:
+        if self._clock_stopped:
+            status.level, status.message = (
+                DiagnosticStatus.WARN,
+                "simulated clock stands still, no joint states: commanding zero effort",
+            )
+        elif self._stale:
             status.level, status.message = DiagnosticStatus.WARN, "no valid joint states: commanding zero effort"
         elif self._last_info is not None and self._last_info.singular:
             status.level, status.message = DiagnosticStatus.ERROR, "virtual frame singular: manipulation off"

@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import FINGERS
+from blindgrasp_bringup.graph import CONTROLLER
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law.controller import (
     CONTROLLERS,
@@ -33,9 +35,14 @@ from blindgrasp_controller.law.gains import (
     epsilon_rule,
 )
 
+NODE_NAME = CONTROLLER.name  # the key of config/controller.yaml and the name every launch file gives it
 GAIN_PROFILES = (*PROFILES, "custom", "custom_epsilon")
 STARTUP_MODES = {"OFF": Mode.OFF, "HOLD": Mode.HOLD, "TRACK": Mode.TRACK}
 EXECUTORS = ("events", "single_threaded")
+# Upper bounds of the safety parameters: a value past them would switch the safety off.
+MAX_JOINT_STATE_TIMEOUT = 0.5  # s of stale joint states before zero effort
+MAX_WATCHDOG_PERIOD = 0.1  # s
+MAX_CLOCK_WALL_TIMEOUT = 60.0  # wall s a simulated clock may stand still before zero effort
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,9 @@ PARAMS: dict[str, Param] = {
     "kd_scale": Param(_ONES6, "per-axis factor on the selected profile's K_d (e.g. 0.1 for pybullet at 333 Hz)"),
     "internal_force_gain": Param(80.0, "k_f of the squeeze u_f [N/m]"),
     "fingers": Param(["index", "middle", "thumb"], "fingers in contact; the first three define the frame", False),
-    "startup_mode": Param("OFF", "mode taken on the first valid joint state: OFF, HOLD or TRACK", False),
+    "startup_mode": Param(
+        "OFF", "mode taken on the first valid joint state: OFF, HOLD or TRACK (any case; YAML's false = OFF)", False
+    ),
     "nominal_object_mass": Param(0.1, "m_hat_o of the object-weight feed-forward, proposed law only [kg]"),
     "gravity": Param([0.0, 0.0, -9.81], "gravity vector in the palm frame [m/s^2]"),
     "hand_gravity_compensation": Param(True, "add the model's hand gravity torques (both laws)"),
@@ -77,7 +86,7 @@ PARAMS: dict[str, Param] = {
     "tolerance_gating": Param(True, "freeze the integrator and stop the dither inside the tolerance"),
     "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on abs(K_i int e) [N x3, N m x3]"),
     "freeze_integrator_on_saturation": Param(True, "do not grow the integral while a joint torque is clipped"),
-    "torque_limit": Param(0.65, "per-joint torque limit applied last [N m]"),
+    "torque_limit": Param(0.65, f"per-joint torque limit applied last, (0, {MAX_MOTOR_TORQUE}] [N m]"),
     "torque_limits": Param([0.0], "optional 16 per-joint limits [N m] (overrides torque_limit when 16 given)"),
     "park_position": Param(DEFAULT_PARK_POSITION[:4].tolist(), "posture of each unused finger, joints 0..3 [rad]"),
     "park_kp": Param(DEFAULT_PARK_KP[:4].tolist(), "joint stiffness of an unused finger [N m/rad]"),
@@ -98,8 +107,15 @@ PARAMS: dict[str, Param] = {
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
     "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),
     "model_link_masses": Param([0.0], "controller model: 20 values, 4 links + tip per finger [kg]"),
-    "joint_state_timeout": Param(0.05, "joint states older than this: publish zero effort [s]"),
-    "watchdog_period": Param(0.01, "period of the stale-input check [s]", False),
+    "joint_state_timeout": Param(
+        0.05, f"joint states older than this: publish zero effort, (0, {MAX_JOINT_STATE_TIMEOUT}] [s]"
+    ),
+    "clock_wall_timeout": Param(
+        1.0,
+        "with use_sim_time: wall seconds without a joint state (a stalled or killed simulator freezes the "
+        f"node clock) before zero effort and a WARN, (0, {MAX_CLOCK_WALL_TIMEOUT}] [s]",
+    ),
+    "watchdog_period": Param(0.01, f"period of the stale-input check, (0, {MAX_WATCHDOG_PERIOD}] [s]", False),
     "diagnostics_period": Param(1.0, "period of /diagnostics [s]", False),
     "executor": Param("events", "events (rclpy.experimental.EventsExecutor) or single_threaded", False),
 }
@@ -115,8 +131,31 @@ def _vector(values: Mapping[str, Any], name: str, size: int) -> np.ndarray:
     return arr
 
 
+def _check_gain_sets(values: Mapping[str, Any]) -> None:
+    """Every gain set, in use or not: a profile switch later must find valid numbers."""
+    for name in ("kp", "ki", "kd", "kp_scale", "ki_scale", "kd_scale"):
+        if np.any(_vector(values, name, 6) < 0.0):
+            raise ValueError(f"{name} must be >= 0")
+    for name in ("m_bar", "k1", "k2"):
+        if np.any(_vector(values, name, 6) <= 0.0):
+            raise ValueError(f"{name} must be > 0")
+    epsilon = float(values["epsilon"])
+    if not (np.isfinite(epsilon) and epsilon > 0.0):
+        raise ValueError(f"epsilon must be finite and > 0, got {epsilon}")
+
+
+def normalized_startup_mode(value: Any) -> str:
+    """OFF, HOLD or TRACK from a parameter value: any case, and YAML's reading of a bare OFF (false)."""
+    if value is False:
+        return "OFF"  # `-p startup_mode:=OFF` reaches the node as a bool
+    if isinstance(value, str) and value.upper() in STARTUP_MODES:
+        return value.upper()
+    raise ValueError(f"startup_mode {value!r} is not one of {sorted(STARTUP_MODES)}")
+
+
 def gains_from(values: Mapping[str, Any]) -> PidGains:
     """The PID gains a parameter set selects."""
+    _check_gain_sets(values)
     profile = values["gain_profile"]
     if profile in PROFILES:
         base = PROFILES[profile]
@@ -152,13 +191,18 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
     """A validated ControllerConfig from parameter values (raises ValueError with the reason)."""
     if values["controller"] not in CONTROLLERS:
         raise ValueError(f"controller {values['controller']!r} is not one of {sorted(CONTROLLERS)}")
-    if values["startup_mode"] not in STARTUP_MODES:
-        raise ValueError(f"startup_mode {values['startup_mode']!r} is not one of {sorted(STARTUP_MODES)}")
+    normalized_startup_mode(values["startup_mode"])
     if values["executor"] not in EXECUTORS:
         raise ValueError(f"executor {values['executor']!r} is not one of {EXECUTORS}")
-    for name in ("joint_state_timeout", "watchdog_period", "diagnostics_period"):
-        if not np.isfinite(values[name]) or values[name] <= 0.0:
-            raise ValueError(f"{name} must be > 0")
+    for name, upper in (
+        ("joint_state_timeout", MAX_JOINT_STATE_TIMEOUT),
+        ("clock_wall_timeout", MAX_CLOCK_WALL_TIMEOUT),
+        ("watchdog_period", MAX_WATCHDOG_PERIOD),
+        ("diagnostics_period", 60.0),
+    ):
+        value = float(values[name])
+        if not (np.isfinite(value) and 0.0 < value <= upper):
+            raise ValueError(f"{name} must be in (0, {upper}] s, got {value}: a larger value switches the guard off")
     fingers = tuple(values["fingers"])
     unused = [f for f in FINGERS if f not in fingers]
     park = {key: np.zeros(16) for key in ("park_position", "park_kp", "park_kd")}
@@ -168,9 +212,17 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
             start = 4 * FINGERS.index(f)
             arr[start : start + 4] = four
     limits = np.asarray(values["torque_limits"], dtype=float)
-    torque_limit = limits if limits.size == 16 else float(values["torque_limit"])
+    torque_limit = limits if limits.size == 16 else np.asarray(float(values["torque_limit"]))
     if limits.size not in (0, 1, 16):
         raise ValueError(f"torque_limits must have 16 values (or be empty), got {limits.size}")
+    if not (
+        np.all(np.isfinite(torque_limit)) and np.all(torque_limit > 0.0) and np.all(torque_limit <= MAX_MOTOR_TORQUE)
+    ):
+        name = "torque_limits" if limits.size == 16 else "torque_limit"
+        raise ValueError(
+            f"{name} must be in (0, {MAX_MOTOR_TORQUE}] N m (the V4's maximum motor torque), "
+            f"got {torque_limit.tolist()}"
+        )
     return ControllerConfig(
         gains=gains_from(values),
         fingers=fingers,
@@ -186,7 +238,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         dither_frequency=float(values["dither_frequency"]),
         dither_amplitude=_vector(values, "dither_amplitude", 16),
         dither_offset=_vector(values, "dither_offset", 16),
-        torque_limit=torque_limit,  # type: ignore[arg-type]
+        torque_limit=torque_limit,
         park_position=park["park_position"],
         park_kp=park["park_kp"],
         park_kd=park["park_kd"],

@@ -179,6 +179,10 @@ def test_bad_references_are_refused_and_change_nothing():
         ([0, 0, 0], [0, 0, 0], None, np.inf, "duration"),
         ([0, 0, 0], [0, 0, 0], None, 1e4, "max_ramp_duration"),
         ([0, 0], [0, 0, 0], None, None, "translation"),
+        ([0, 0, 0], [0, 0, 6.0], None, None, "max_rotation"),  # not wrapped to -0.28 first
+        ([0, 0, 0], [0, 0, 0], [0.008] * 5 + [4e-322], None, "element missing"),  # short array, padded
+        ([0, 0, 4e-322], [0, 0, 0], None, None, "element missing"),
+        ([0, 0, 0], [0, 0, 0], [0.2] * 3 + [0.06] * 3, None, "exceeds max_translation"),
     ]
     for translation, rotation, tolerance, duration, text in cases:
         result = controller.set_reference(Frame.INITIAL, translation, rotation, tolerance=tolerance, duration=duration)

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PAPER_SIMULATION
-from blindgrasp_controller.params import PARAMS, config_from, defaults, gains_from, model_from
+from blindgrasp_controller.params import (
+    PARAMS,
+    config_from,
+    defaults,
+    gains_from,
+    model_from,
+    normalized_startup_mode,
+)
 
 
 def values(**changes):
@@ -69,11 +76,40 @@ def test_model_overrides():
         ("fingers", ["index", "pinky", "thumb"], "fingers"),
         ("park_kp", [0.3] * 3, "park_kp"),
         ("nominal_object_mass", -1.0, "nominal_object_mass"),
+        # Limits that must not be switched off: bounded by what the V4 takes.
+        ("torque_limit", 1e9, r"torque_limit must be in \(0, 0.7\]"),
+        ("torque_limit", 0.71, "maximum motor torque"),
+        ("torque_limits", [0.65] * 15 + [5.0], "torque_limits must be in"),
+        ("joint_state_timeout", 1e9, "switches the guard off"),
+        ("clock_wall_timeout", 1e9, "clock_wall_timeout"),
+        ("watchdog_period", 5.0, "watchdog_period"),
+        # Gain sets not in use (the default profile is paper_hardware) are validated too.
+        ("ki", [0.5] * 5 + [float("nan")], "ki contains NaN"),
+        ("kd", [-1.0] * 6, "kd must be >= 0"),
+        ("m_bar", [0.0] * 6, "m_bar must be > 0"),
+        ("epsilon", float("nan"), "epsilon"),
+        ("startup_mode", True, "startup_mode"),
     ],
 )
 def test_bad_parameters_are_refused_with_the_reason(name, value, text):
     kwargs = {name: value}
-    if name == "kp":
-        kwargs["gain_profile"] = "custom"
     with pytest.raises(ValueError, match=text):
         config_from(values(**kwargs))
+
+
+def test_a_nan_gain_of_an_unused_profile_is_refused():
+    assert defaults()["gain_profile"] == "paper_hardware"
+    with pytest.raises(ValueError, match="kp contains NaN"):
+        config_from(values(kp=[float("nan")] * 6))
+
+
+@pytest.mark.parametrize(("given", "mode"), [(False, "OFF"), ("OFF", "OFF"), ("off", "OFF"), ("Hold", "HOLD")])
+def test_startup_mode_survives_ros_yaml(given, mode):
+    """`-p startup_mode:=OFF` reaches the node as the bool false (YAML 1.1); any case is taken."""
+    config_from(values(startup_mode=given))
+    assert normalized_startup_mode(given) == mode
+
+
+def test_the_largest_accepted_limits_are_the_v4s():
+    config = config_from(values(torque_limit=0.7, joint_state_timeout=0.5, clock_wall_timeout=60.0))
+    np.testing.assert_allclose(config.torque_limit, 0.7)

@@ -23,14 +23,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
+from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import JOINT_NAMES
-from blindgrasp_msgs.msg import ContactState, FingertipContact, ObjectState
+from blindgrasp_msgs.msg import ContactState, ControllerState, FingertipContact, ObjectState
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.parameters import (
     DEFAULT_JOINT_ARMATURE,
+    NODE_NAME,
     WORLD_PARAMETERS,
     non_negative_or_none,
     physics_settings,
@@ -64,7 +66,7 @@ class SimNode(Node):
     """pybullet Allegro hand + object; publishes at every control tick, takes effort commands."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("blindgrasp_sim", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self._declare_parameters()
         self.mode: str = self.get_parameter("mode").value
         settings = physics_settings({name: self.get_parameter(name).value for name in WORLD_PARAMETERS})
@@ -84,6 +86,13 @@ class SimNode(Node):
         self.paused: bool = self.get_parameter("start_paused").value
         self._time_offset_ns = 0  # simulated time never jumps back: resets continue the clock
         self._answered = False
+        # Until the controller takes the grasp (HOLD or TRACK on controller_state) the world stands
+        # still at the formed grasp while time runs on: a person may take seconds to type set_mode.
+        self.wait_for_grasp: bool = self.get_parameter("wait_for_grasp").value
+        self.waiting = self.wait_for_grasp
+        self._grasp_armed = True  # a controller seen in HOLD/TRACK must pass through OFF first (after a reset)
+        self._controller_mode: int | None = None
+        self._state_stamp_ns = -1  # stamp of the newest controller_state
         self.lockstep_timeouts = 0
         self._next_wall = time.monotonic()
         self._diag_ticks = 0
@@ -96,9 +105,20 @@ class SimNode(Node):
         self.contact_pub = self.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
         # The effort subscription lives on a node of its own with its own executor, so the loop can
-        # wait for the tick's command anywhere, also inside the step service's callback.
-        self._cmd_node = Node(f"{self.get_name()}_commands", namespace=self.get_namespace(), context=self.context)
-        self._cmd_node.create_subscription(JointState, "effort_commands", self._on_command, COMMAND_QOS)
+        # wait for the tick's command anywhere, also inside the step service's callback. It ignores
+        # the process's arguments (a launch file's name:= would rename it too: two nodes, one name)
+        # and subscribes to the names as this node resolves them (remaps and namespace included).
+        self._cmd_node = Node(
+            f"{self.get_name()}_commands",
+            context=self.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+        )
+        self._cmd_node.create_subscription(
+            JointState, self.resolve_topic_name("effort_commands"), self._on_command, COMMAND_QOS
+        )
+        self._state_topic = self.resolve_topic_name("controller_state")
+        self._cmd_node.create_subscription(ControllerState, self._state_topic, self._on_controller_state, PUBLISHER_QOS)
         self._cmd_executor = EventsExecutor(context=self.context)
         self._cmd_executor.add_node(self._cmd_node)
         self._executor: SingleThreadedExecutor | None = None
@@ -106,6 +126,7 @@ class SimNode(Node):
         self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
         self.create_service(SetBool, "pause", self._on_pause)
         self.create_service(StepSimulation, "step", self._on_step)
+        self.create_service(Trigger, "start", self._on_start)
         self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -113,6 +134,11 @@ class SimNode(Node):
             f"scenario {scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, pinch tilt "
             f"{plan.tilt:+.2f} rad, held {scenario.hold_time:.2f} s; mode {self.mode}"
             + (", paused" if self.paused else "")
+            + (
+                "; the world stands still at the grasp until the controller takes it (set_mode HOLD) or `start`"
+                if self.waiting
+                else ""
+            )
         )
         self.publish_state()
 
@@ -148,6 +174,12 @@ class SimNode(Node):
         )
         declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
         declare("start_paused", False, "start paused (advance with the step service)")
+        declare(
+            "wait_for_grasp",
+            True,
+            "after start-up and each reset the world stands still at the formed grasp (time runs on) until the "
+            "controller reports HOLD or TRACK on controller_state, or the start service is called",
+        )
         declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
         declare("physics_step", 0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)")
         declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
@@ -192,7 +224,9 @@ class SimNode(Node):
             len(value) not in (1, 16) or not all(math.isfinite(v) and v >= 0.0 for v in value)
         ):
             return f"joint_armature needs 1 or 16 finite values >= 0 [kg·m²], got {list(value)}"
-        if name in ("torque_limit", "tip_friction") and not (math.isfinite(value) and value > 0.0):
+        if name == "torque_limit" and not (math.isfinite(value) and 0.0 < value <= MAX_MOTOR_TORQUE):
+            return f"torque_limit must be in (0, {MAX_MOTOR_TORQUE}] N·m (the V4's maximum motor torque), got {value}"
+        if name == "tip_friction" and not (math.isfinite(value) and value > 0.0):
             return f"{name} must be finite and > 0"
         if name in ("object_size", "com_offset") and not all(math.isfinite(v) for v in value):
             return f"{name} must be finite"
@@ -218,6 +252,10 @@ class SimNode(Node):
                 self.paced_answer_window = param.value
             elif param.name == "command_timeout":
                 self.commands.timeout = param.value
+            elif param.name == "wait_for_grasp":
+                self.wait_for_grasp = param.value
+                if not param.value:
+                    self.waiting = False
         return SetParametersResult(successful=True)
 
     # -- time and publishing ---------------------------------------------------------------------
@@ -259,7 +297,7 @@ class SimNode(Node):
         ) = map(float, o.orientation)
         obj.twist.linear.x, obj.twist.linear.y, obj.twist.linear.z = map(float, o.linear_velocity)
         obj.twist.angular.x, obj.twist.angular.y, obj.twist.angular.z = map(float, o.angular_velocity)
-        obj.held = o.held
+        obj.held = o.held or self.waiting
         obj.dropped = o.dropped
         obj.drop_time = o.drop_time + self._time_offset_ns * 1e-9 if o.dropped else -1.0
         obj.contacts = o.contacts
@@ -277,7 +315,12 @@ class SimNode(Node):
         self.contact_pub.publish(contacts)
 
     def advance(self) -> None:
-        """Apply the command in force for one tick, then publish the new state."""
+        """Apply the command in force for one tick (or, waiting for the grasp, only let time pass), then publish."""
+        if self.waiting:
+            self._time_offset_ns += CONTROL_PERIOD_NS
+            self._diag_ticks += 1
+            self.publish_state()
+            return
         effort = self.commands.effort(self.sim_time)
         self.world.step(effort)
         self._diag_ticks += 1
@@ -292,6 +335,32 @@ class SimNode(Node):
             return
         if stamp == self.stamp_ns:
             self._answered = True
+
+    def _on_controller_state(self, msg: ControllerState) -> None:
+        self._state_stamp_ns = from_time(msg.header.stamp)
+        self._controller_mode = int(msg.mode)
+        if msg.mode == ControllerState.MODE_OFF:
+            self._grasp_armed = True
+        elif self.waiting and self._grasp_armed:
+            self._begin(
+                f"the controller took the grasp ({'HOLD' if msg.mode == ControllerState.MODE_HOLD else 'TRACK'})"
+            )
+
+    def _begin(self, why: str) -> None:
+        """End the wait: the physics runs from this tick on, the start-up hold lasts hold_time."""
+        self.waiting = False
+        hold = self.world.scenario.hold_time if self.world.scenario else 0.0
+        self.get_logger().info(f"{why} at t = {self.sim_time:.3f} s: the object is let go in {hold:.2f} s")
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if not self.waiting:
+            response.success = False
+            response.message = f"not waiting: the physics has been running (t = {self.sim_time:.3f} s)"
+            return response
+        self._begin("start service")
+        response.success = True
+        response.message = f"physics running from t = {self.sim_time:.3f} s"
+        return response
 
     def _on_reset(self, request: ResetScenario.Request, response: ResetScenario.Response) -> ResetScenario.Response:
         name = request.scenario or (self.world.scenario.name if self.world.scenario else "sphere")
@@ -316,13 +385,22 @@ class SimNode(Node):
             return response
         self._time_offset_ns = next_ns
         self.commands.clear()
+        self.waiting = self.wait_for_grasp
+        # A controller still in HOLD or TRACK holds the old grasp's x(0): it must pass through OFF.
+        self._grasp_armed = self._controller_mode in (None, ControllerState.MODE_OFF)
         self.publish_state()
         response.success = True
         response.message = (
             f"{scenario.name}: {scenario.object.shape} {list(scenario.object.size)} m, {scenario.object.mass:.3f} kg, "
             f"CoM offset {list(scenario.object.com_offset)} m, friction "
-            f"{scenario.object.friction:.2f}, held until t = {self.sim_time + scenario.hold_time:.3f} s, "
-            f"pinch tilt {plan.tilt:+.2f} rad"
+            f"{scenario.object.friction:.2f}, pinch tilt {plan.tilt:+.2f} rad, "
+            + (
+                f"the world stands still until the controller takes the grasp "
+                f"({'set_mode OFF, then HOLD' if not self._grasp_armed else 'set_mode HOLD'}) or `start`, then the "
+                f"object is held {scenario.hold_time:.3f} s more"
+                if self.waiting
+                else f"held until t = {self.sim_time + scenario.hold_time:.3f} s"
+            )
         )
         self.get_logger().info(f"reset: {response.message}")
         return response
@@ -379,7 +457,8 @@ class SimNode(Node):
             "commands_accepted": str(self.commands.accepted),
             "commands_rejected": str(self.commands.rejected),
             "lockstep_timeouts": str(self.lockstep_timeouts),
-            "object_held": str(o.held),
+            "waiting_for_grasp": str(self.waiting),
+            "object_held": str(o.held or self.waiting),
             "object_dropped": str(o.dropped),
             "contacts": str(o.contacts),
         }
@@ -393,7 +472,7 @@ class SimNode(Node):
     def _wait(self, deadline: float, for_answer: bool, serve: bool) -> bool:
         """Spin until the tick's command came (for_answer) or the wall deadline; True if answered."""
         while rclpy.ok(context=self.context):
-            if for_answer and self._answered:
+            if for_answer and self._answered and self._state_seen():
                 return True
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
@@ -403,6 +482,15 @@ class SimNode(Node):
             if serve and self._executor is not None:
                 self._executor.spin_once(timeout_sec=0.0)
         return False
+
+    def _state_seen(self) -> bool:
+        """Waiting for the grasp in lockstep: this tick's controller_state is in too (if a controller publishes one).
+
+        The tick on which the physics starts then depends on the stamps only, not on the machine load.
+        """
+        if not self.waiting or self.mode != "lockstep" or self._state_stamp_ns >= self.stamp_ns:
+            return True
+        return self._cmd_node.count_publishers(self._state_topic) == 0
 
     def tick(self, serve: bool = True) -> None:
         """Wait as the mode says (lockstep: for the answer; paced: for the wall period), then advance.

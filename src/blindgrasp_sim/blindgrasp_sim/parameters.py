@@ -10,12 +10,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from blindgrasp_bringup.graph import SIM
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, PhysicsSettings, Scenario, get_scenario
 
 # Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
 # for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
 DEFAULT_JOINT_ARMATURE = 0.01
 DEFAULT_SCENARIO = "sphere"
+NODE_NAME = SIM.name  # the key of config/sim.yaml and the name every launch file gives it
 # The parameters that define the world: set at start-up only.
 WORLD_PARAMETERS = (
     "gravity",

@@ -12,6 +12,7 @@ blindgrasp_sim:
     paced_answer_window: 0.002  # paced, behind wall time: wall s a tick still waits for the answer
     command_timeout: 0.05     # simulated s a good command is held, then zero
     start_paused: false
+    wait_for_grasp: true      # the world stands still at the grasp until the controller reports HOLD/TRACK (or the start service)
     diagnostics_period: 1.0   # wall s
     physics_step: 0.001       # s (start-up only)
     gravity: [0.0, 0.0, -9.81]  # m/s², palm frame (start-up only)

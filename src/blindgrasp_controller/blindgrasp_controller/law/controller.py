@@ -27,6 +27,9 @@ from blindgrasp_controller.law.frame import (
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
 from blindgrasp_controller.law.reference import QuinticRamp
 
+# Smaller non-zero request values are no motion or tolerance a hand can show: they are refused.
+MIN_MEANINGFUL_VALUE = 1e-9
+
 
 class Mode(IntEnum):
     """Controller modes (values match blindgrasp_msgs ControllerState.MODE_*)."""
@@ -304,6 +307,23 @@ class VirtualFrameController:
             return refuse(f"refused: {exc}")
         if duration is not None and not np.isfinite(duration):
             return refuse("refused: duration is NaN or inf")
+        given = np.concatenate([delta, tol if tol is not None else np.zeros(6)])
+        tiny = given[(given != 0.0) & (np.abs(given) < MIN_MEANINGFUL_VALUE)]
+        if tiny.size:
+            # Jazzy's messages do not check array lengths unless ROS_PYTHON_CHECK_FIELDS=1: a short
+            # array reaches the server padded with whatever memory followed it.
+            return refuse(
+                f"refused: {tiny[0]:.3g} is no meaningful translation, rotation or tolerance (|v| < "
+                f"{MIN_MEANINGFUL_VALUE:g}): is an element missing from the request? (ROS_PYTHON_CHECK_FIELDS=1 "
+                "makes a Python client check array lengths)"
+            )
+        if tol is not None and (
+            np.any(tol[:3] > self.config.max_translation) or np.any(tol[3:] > self.config.max_rotation)
+        ):
+            return refuse(
+                f"refused: tolerance {tol.tolist()} exceeds max_translation {self.config.max_translation} m "
+                f"or max_rotation {self.config.max_rotation} rad"
+            )
         if self.mode == Mode.OFF:
             return refuse("refused: controller is OFF; switch to HOLD or TRACK first (that captures x(0))")
         if frame == Frame.INITIAL:
@@ -312,13 +332,18 @@ class VirtualFrameController:
             goal = self.goal + delta
         else:
             goal = delta.copy()
+        # A relative rotation is checked as given, before wrapping: 6.0 (a typo of 0.6) is no -0.28.
+        if frame == Frame.ABSOLUTE:
+            turn = np.abs(wrap_angle(goal[3:] - self.x_initial[3:]))
+        else:
+            base = self.x_initial if frame == Frame.INITIAL else self.goal
+            turn = np.abs(wrap_angle(base[3:] - self.x_initial[3:]) + delta[3:])
         goal[3:] = wrap_angle(goal[3:])
         offset = np.linalg.norm(goal[:3] - self.x_initial[:3])
         if offset > self.config.max_translation:
             return refuse(
                 f"refused: translation {offset:.4f} m from x(0) exceeds max_translation {self.config.max_translation} m"
             )
-        turn = np.abs(wrap_angle(goal[3:] - self.x_initial[3:]))
         if np.any(turn > self.config.max_rotation):
             return refuse(
                 f"refused: rotation {np.max(turn):.3f} rad from x(0) exceeds max_rotation "

@@ -1,0 +1,1 @@
+"""The blindgrasp node graph as data, and the launch files built from it."""

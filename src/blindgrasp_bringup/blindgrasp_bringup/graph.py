@@ -1,0 +1,194 @@
+"""The stack's node graph as data: node names, executables, parameter files and every launch file.
+
+One table, read by the nodes (their names), the launch files (``launching.py`` turns a
+:class:`Launch` into launch actions) and the tests (which start the same nodes as processes with
+exactly these parameters). Pure Python: no rclpy, no launch, so it is importable and tested on a
+machine without ROS.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the stack: where it is installed and the name its parameter file is keyed by."""
+
+    package: str
+    executable: str
+    name: str
+    config: str  # file name in share/<package>/config/; its top-level key is `name`
+    lifecycle: bool = False
+
+
+CONTROLLER = NodeSpec("blindgrasp_controller", "controller", "controller", "controller.yaml")
+SIM = NodeSpec("blindgrasp_sim", "sim", "blindgrasp_sim", "sim.yaml")
+DRIVER = NodeSpec("allegro_can_driver", "driver", "allegro_can_driver", "driver.yaml", lifecycle=True)
+NODES: dict[str, NodeSpec] = {spec.name: spec for spec in (CONTROLLER, SIM, DRIVER)}
+
+
+@dataclass(frozen=True)
+class Arg:
+    """A launch argument; `kind` is the type of the parameter it sets (launch arguments are strings)."""
+
+    name: str
+    default: str
+    description: str
+    kind: type = str
+
+    def value(self, text: str) -> Any:
+        """The parameter value a launch argument's text gives (as launch_ros' ParameterValue does)."""
+        if self.kind is bool:
+            lowered = text.strip().lower()
+            if lowered not in ("true", "false", "1", "0"):
+                raise ValueError(f"launch argument {self.name} must be true or false, got {text!r}")
+            return lowered in ("true", "1")
+        return self.kind(text)
+
+
+@dataclass(frozen=True)
+class LaunchedNode:
+    """A node in a launch file: parameter overrides (values or Args) on top of its config file."""
+
+    spec: NodeSpec
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    when: tuple[str, bool] | None = None  # started only when this boolean argument has this value
+
+
+@dataclass(frozen=True)
+class Launch:
+    """One launch file: its package, arguments and nodes."""
+
+    package: str
+    file: str
+    args: tuple[Arg, ...]
+    nodes: tuple[LaunchedNode, ...]
+
+    def arg(self, name: str) -> Arg:
+        for arg in self.args:
+            if arg.name == name:
+                return arg
+        raise KeyError(f"{self.file} has no argument {name!r}")
+
+
+@dataclass(frozen=True)
+class ResolvedNode:
+    """A node as a launch file starts it for given argument values."""
+
+    spec: NodeSpec
+    namespace: str
+    parameters: dict[str, Any]  # on top of the node's config file
+
+
+NAMESPACE = Arg("namespace", "", "namespace of the hand's topics and services (empty: none)")
+_USE_SIM = Arg("use_sim", "true", "the simulator (true) or the Allegro V4 over CAN (false)", bool)
+_SCENARIO = Arg("scenario", "sphere", "simulator scenario: paper-prism, sphere, cube, cylinder")
+_CHANNEL = Arg("channel", "can0", "SocketCAN channel of the hand")
+_LAW = Arg("controller", "proposed", "control law: proposed | conventional")
+_GAINS = Arg("gain_profile", "paper_hardware", "gain profile of the controller")
+_SIM_MODE = Arg("sim_mode", "paced", "simulator clocking: paced (wall time) | lockstep")
+_MODE = Arg("mode", "lockstep", "simulator clocking: lockstep | paced")
+_DITHER = Arg("dither_enabled", "true", "static-friction dither (the paper's hardware runs)", bool)
+_USE_SIM_TIME = Arg("use_sim_time", "false", "true with the simulator", bool)
+_EMULATE = Arg("emulate", "false", "virtual bus + in-process hand emulator (no hardware)", bool)
+_AUTOSTART = Arg("autostart", "false", "configure and activate at start (else: ros2 lifecycle set)", bool)
+
+# The paper-demos settings (blindgrasp_trials.suites; a test keeps them equal): the bring-up a
+# person types service calls into runs what the recorded demos run.
+DEMO_SIM: dict[str, Any] = {"friction": 2.0, "coulomb_friction": 0.02, "joint_armature": [0.01]}
+DEMO_CONTROLLER: dict[str, Any] = {
+    "dither_enabled": True,
+    "null_space_stiffness": 0.05,
+    "null_space_damping": 0.002,
+    "nominal_object_mass": 0.1,
+}
+
+LAUNCHES: dict[str, Launch] = {
+    launch.file: launch
+    for launch in (
+        Launch(
+            "blindgrasp_bringup",
+            "bringup_launch.py",
+            (_USE_SIM, _SCENARIO, _SIM_MODE, _CHANNEL, _LAW, _GAINS, NAMESPACE),
+            (
+                LaunchedNode(SIM, {"scenario": _SCENARIO, "mode": _SIM_MODE, **DEMO_SIM}, ("use_sim", True)),
+                LaunchedNode(DRIVER, {"channel": _CHANNEL, "autostart": True}, ("use_sim", False)),
+                LaunchedNode(
+                    CONTROLLER,
+                    {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": _USE_SIM, **DEMO_CONTROLLER},
+                ),
+            ),
+        ),
+        Launch(
+            "blindgrasp_sim",
+            "sim_launch.py",
+            (_MODE, _SCENARIO, NAMESPACE),
+            (LaunchedNode(SIM, {"mode": _MODE, "scenario": _SCENARIO}),),
+        ),
+        Launch(
+            "blindgrasp_controller",
+            "controller_launch.py",
+            (_LAW, _GAINS, _DITHER, _USE_SIM_TIME, NAMESPACE),
+            (
+                LaunchedNode(
+                    CONTROLLER,
+                    {"controller": _LAW, "gain_profile": _GAINS, "dither_enabled": _DITHER, "use_sim_time": _USE_SIM_TIME},
+                ),
+            ),
+        ),
+        Launch(
+            "allegro_can_driver",
+            "driver_launch.py",
+            (_EMULATE, _CHANNEL, _AUTOSTART, NAMESPACE),
+            (
+                LaunchedNode(DRIVER, {"channel": _CHANNEL, "autostart": _AUTOSTART}, ("emulate", False)),
+                LaunchedNode(
+                    DRIVER, {"interface": "virtual", "emulate_hand": True, "autostart": _AUTOSTART}, ("emulate", True)
+                ),
+            ),
+        ),
+    )
+}
+
+
+def resolve(launch: Launch, given: Mapping[str, str] | None = None) -> list[ResolvedNode]:
+    """The nodes a launch file starts for these argument values (defaults for the rest)."""
+    given = dict(given or {})
+    unknown = set(given) - {arg.name for arg in launch.args}
+    if unknown:
+        raise KeyError(f"{launch.file} has no argument(s) {sorted(unknown)}")
+    text = {arg.name: given.get(arg.name, arg.default) for arg in launch.args}
+    nodes = []
+    for item in launch.nodes:
+        if item.when is not None and launch.arg(item.when[0]).value(text[item.when[0]]) != item.when[1]:
+            continue
+        parameters = {
+            key: launch.arg(value.name).value(text[value.name]) if isinstance(value, Arg) else value
+            for key, value in item.overrides.items()
+        }
+        namespace = text.get(NAMESPACE.name, "")
+        nodes.append(ResolvedNode(item.spec, namespace, parameters))
+    return nodes
+
+
+def condition_cases(launch: Launch) -> list[dict[str, str]]:
+    """Every combination of the boolean arguments the launch file's conditions read."""
+    names = sorted({item.when[0] for item in launch.nodes if item.when is not None})
+    return [dict(zip(names, values, strict=True)) for values in itertools.product(("true", "false"), repeat=len(names))]
+
+
+def ros_arguments(node: ResolvedNode, config_path: str, overrides_path: str) -> list[str]:
+    """The ``--ros-args`` a launch file's Node action gives this node (its parameters in overrides_path)."""
+    args = ["--ros-args", "-r", f"__node:={node.spec.name}"]
+    if node.namespace:
+        args += ["-r", f"__ns:=/{node.namespace.strip('/')}"]
+    return [*args, "--params-file", config_path, "--params-file", overrides_path]
+
+
+def overrides_file(node: ResolvedNode) -> dict[str, Any]:
+    """The content of the parameter file launch_ros writes for a Node's dict parameters."""
+    return {"/**": {"ros__parameters": dict(node.parameters)}}

@@ -1,0 +1,53 @@
+"""Launch actions from the node graph (graph.py): what every launch file of the stack returns.
+
+Imports launch and launch_ros, which a lab PC with ROS from apt has and the package index has not.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition, UnlessCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+from blindgrasp_bringup.graph import LAUNCHES, NAMESPACE, Arg, Launch, NodeSpec
+
+
+def config_path(spec: NodeSpec) -> str:
+    """The node's installed parameter file."""
+    return os.path.join(get_package_share_directory(spec.package), "config", spec.config)
+
+
+def _value(value: Any) -> Any:
+    if not isinstance(value, Arg):
+        return value
+    text = LaunchConfiguration(value.name)
+    return text if value.kind is str else ParameterValue(text, value_type=value.kind)
+
+
+def description(file: str) -> LaunchDescription:
+    """The LaunchDescription of one launch file of graph.LAUNCHES."""
+    launch: Launch = LAUNCHES[file]
+    entities: list[Any] = [
+        DeclareLaunchArgument(arg.name, default_value=arg.default, description=arg.description) for arg in launch.args
+    ]
+    for item in launch.nodes:
+        kwargs: dict[str, Any] = {
+            "package": item.spec.package,
+            "executable": item.spec.executable,
+            "name": item.spec.name,
+            "namespace": LaunchConfiguration(NAMESPACE.name),
+            "output": "screen",
+            "parameters": [config_path(item.spec), {key: _value(v) for key, v in item.overrides.items()}],
+        }
+        if item.when is not None:
+            condition = IfCondition if item.when[1] else UnlessCondition
+            kwargs["condition"] = condition(LaunchConfiguration(item.when[0]))
+        entities.append((LifecycleNode if item.spec.lifecycle else Node)(**kwargs))
+    return LaunchDescription(entities)

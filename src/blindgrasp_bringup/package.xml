@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>blindgrasp_bringup</name>
+  <version>0.1.0</version>
+  <description>The node graph of the blindgrasp stack as data (node names, executables, parameter files, launch arguments), the launch files built from it, and the lab-PC bring-up.</description>
+  <maintainer email="blindgrasp@example.org">blindgrasp team</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- The node packages exec_depend on this one (they take their node names from its table), so it
+       cannot declare them back without a cycle: its launch files find their executables at run time. -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
