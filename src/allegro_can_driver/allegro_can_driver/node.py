@@ -18,8 +18,10 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import Node, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -29,7 +31,15 @@ from allegro_can_driver.bus import FORBIDDEN_INTERFACES, open_bus
 from allegro_can_driver.command import CommandError, efforts_in_driver_order
 from allegro_can_driver.emulator import EmulatedHand, JointModel
 from allegro_can_driver.protocol.bus_errors import BusState
-from allegro_can_driver.session import HandSession, JointSample, SecondSenderError, SessionConfig, SessionState
+from allegro_can_driver.session import (
+    SESSION_BOUNDS,
+    Bound,
+    HandSession,
+    JointSample,
+    SecondSenderError,
+    SessionConfig,
+    SessionState,
+)
 from allegro_description import JOINT_NAMES
 
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -63,6 +73,19 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 }
 # Applied to a running session at once; every other parameter takes effect at the next configure.
 LIVE_PARAMETERS = ("torque_scale", "max_torque", "command_timeout")
+# Parameter name: its SessionConfig field, for the parameters bounded there (SESSION_BOUNDS).
+SESSION_FIELDS = {
+    "torque_scale": "pwm_per_nm",
+    "max_torque": "max_torque_nm",
+    "command_timeout": "command_timeout",
+    "position_timeout": "position_timeout",
+    "reconnect_period": "reconnect_period",
+    "startup_timeout": "startup_timeout",
+    "second_sender_listen": "second_sender_listen",
+}
+# The bounds of the parameters, by parameter name (refusals name the parameter the user set).
+PARAMETER_BOUNDS: dict[str, Bound] = {name: SESSION_BOUNDS[field] for name, field in SESSION_FIELDS.items()}
+RCLError: type[Exception] = rclpy_implementation.RCLError
 
 
 def session_config(values: dict[str, Any]) -> SessionConfig:
@@ -87,6 +110,8 @@ def session_config(values: dict[str, Any]) -> SessionConfig:
 
 def validate_parameters(values: dict[str, Any]) -> None:
     """ValueError naming the problem, for a parameter set the driver must not run with."""
+    for name, bound in PARAMETER_BOUNDS.items():
+        bound.check(name, values[name])
     session_config(values)
     if values["interface"] in FORBIDDEN_INTERFACES:
         raise ValueError(f"interface {values['interface']!r} is not allowed")
@@ -107,8 +132,11 @@ class AllegroDriver(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("allegro_can_driver", **kwargs)
         for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+            bound = PARAMETER_BOUNDS.get(name)
+            description = text if bound is None else f"{text}; in {bound}"
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
         validate_parameters(self._values())  # bad start-up parameters: fail loudly at construction
+        self._guard_change_state()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.session: HandSession | None = None
         self.emulator: EmulatedHand | None = None
@@ -154,6 +182,33 @@ class AllegroDriver(Node):
         return SetParametersResult(successful=True)
 
     # ---- lifecycle ----------------------------------------------------------------------------------
+    def _guard_change_state(self) -> None:
+        """Answer an invalid ``~/change_state`` request with success=false instead of dying.
+
+        rclpy's service callback looks a transition requested by id up with no check, so an id that is
+        not valid in the current state (``configure`` while active, 5 while active, 99) raises
+        RCLError out of the executor and the process exits (rclpy 7.1). rclpy keeps the callback on
+        its Service object; it is wrapped here, so a valid request still goes through rclpy alone.
+        """
+        service = getattr(self, "_service_change_state", None)  # None: no lifecycle services
+        if service is None:
+            return
+        rclpy_callback = service.callback
+
+        def change_state(request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
+            try:
+                return rclpy_callback(request, response)
+            except RCLError as exc:
+                transition = request.transition
+                self.get_logger().warning(
+                    f"change_state refused: transition id {transition.id} label {transition.label!r} is not "
+                    f"valid from state {self._state_machine.current_state[1]!r} ({str(exc).strip()})"
+                )
+                response.success = False
+                return response
+
+        service.callback = change_state
+
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         """Open the bus (and the in-process emulator), check for another sender, read info and serial."""
         values = self._values()

@@ -40,9 +40,10 @@ from allegro_can_driver.protocol.bus_errors import BusState, error_classes, next
 from allegro_can_driver.protocol.conversions import (
     DEFAULT_MAX_TORQUE_NM,
     DEFAULT_PWM_PER_NM,
+    MAX_PWM_PER_NM,
     NUM_JOINTS,
     RAD_PER_COUNT,
-    check_scale,
+    SPEC_MAX_TORQUE_NM,
     nm_to_pwm,
 )
 from allegro_can_driver.protocol.ids import NUM_FINGERS, check_device_id
@@ -72,6 +73,55 @@ class SecondSenderError(SessionError):
     """Another program is sending torque frames to this hand: refuse to run."""
 
 
+@dataclass(frozen=True)
+class Bound:
+    """The interval a number of the configuration must lie in, and why (README, "Limits")."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+    low_inclusive: bool = False  # (low, high] by default; [low, high] when True
+
+    def __str__(self) -> str:
+        return f"{'[' if self.low_inclusive else '('}{self.low:g}, {self.high:g}] {self.unit}"
+
+    def contains(self, value: float) -> bool:
+        """True if ``value`` is a finite number inside the interval (NaN and ±inf never are)."""
+        if not math.isfinite(value):
+            return False
+        above = value >= self.low if self.low_inclusive else value > self.low
+        return above and value <= self.high
+
+    def check(self, name: str, value: float) -> float:
+        """``value`` as a float, or ValueError naming ``name``, the interval and the reason."""
+        if not self.contains(value):
+            raise ValueError(f"{name} must be in {self} ({self.why}), got {value!r}")
+        return float(value)
+
+
+# Every number that limits the torque or runs a watchdog has an upper bound: a huge value would switch
+# the limit or the watchdog off. The reasons are the README's "Limits" section in short.
+SESSION_BOUNDS: dict[str, Bound] = {
+    "pwm_per_nm": Bound(
+        0.0,
+        MAX_PWM_PER_NM,
+        "PWM/N·m",
+        "10x the vendor's 1200; past it every PWM clamp is reached below 0.056 N·m, 8 % of the V4's 0.70 N·m",
+    ),
+    "max_torque_nm": Bound(0.0, SPEC_MAX_TORQUE_NM, "N·m", "the V4 spec sheet's maximum motor torque"),
+    "command_timeout": Bound(0.0, 0.5, "s", "the longest a command may be held before zero torque"),
+    "position_timeout": Bound(
+        0.0, 1.0, "s", "a hand that stopped streaming gets servo off from the reconnect only after this"
+    ),
+    "reconnect_period": Bound(
+        0.01, 5.0, "s", "faster floods the bus with start-up frames; slower leaves a lost hand alone", True
+    ),
+    "startup_timeout": Bound(0.0, 10.0, "s", "configure blocks the node's executor for this long at most"),
+    "second_sender_listen": Bound(0.0, 1.0, "s", "configure blocks the node's executor for this long", True),
+}
+
+
 @dataclass
 class SessionConfig:
     """Parameters of a session; see the README's parameter table for the meaning of each."""
@@ -94,18 +144,20 @@ class SessionConfig:
     def validate(self) -> SessionConfig:
         """Return self, or ValueError naming the first bad field."""
         check_device_id(self.device_id)
-        check_scale(self.pwm_per_nm)
-        positive = ("command_timeout", "position_timeout", "reconnect_period", "startup_timeout")
-        for name in positive:
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"{name} must be a finite positive number of seconds, got {value!r}")
-        for name in ("max_torque_nm", "second_sender_listen", "info_period", "velocity_cutoff_hz"):
+        for name, bound in SESSION_BOUNDS.items():
+            bound.check(name, getattr(self, name))
+        for name in ("info_period", "velocity_cutoff_hz"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
         if not 1 <= self.position_period_ms <= 100:
             raise ValueError(f"position_period_ms must be 1..100, got {self.position_period_ms}")
+        if self.position_timeout < 2 * self.position_period_ms / 1000.0:
+            # One late set must not count as a lost hand (each reconnect attempt sends servo off).
+            raise ValueError(
+                f"position_timeout must be at least two position periods ({2 * self.position_period_ms} ms), "
+                f"got {self.position_timeout!r} s"
+            )
         for name in ("temperature_period_ms", "status_period_ms"):
             if not 0 <= getattr(self, name) <= 0xFFFF:
                 raise ValueError(f"{name} must be 0..65535 ms")
@@ -217,7 +269,10 @@ class HandSession:
         The frames are built here, not in the cycle, so the cycle only sends. ValueError (and the
         previous command kept) for a wrong shape or a non-finite value.
         """
-        pwm = nm_to_pwm(effort_nm, self.config.pwm_per_nm, self.config.max_torque_nm)
+        effort = np.asarray(effort_nm, dtype=np.float64)
+        if effort.shape == (NUM_JOINTS,) and not np.all(np.isfinite(effort)):
+            raise ValueError("torques must be finite")  # refused, previous kept (nm_to_pwm would saturate ±inf)
+        pwm = nm_to_pwm(effort, self.config.pwm_per_nm, self.config.max_torque_nm)
         applied = pwm / self.config.pwm_per_nm
         self._command = (self._torque_frames(pwm), applied, self._clock() if now is None else now)
         return applied

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import time
 import uuid
 
@@ -15,6 +16,21 @@ from allegro_description import JOINT_NAMES
 
 pytestmark = pytest.mark.integration
 NODE = "allegro_can_driver"
+
+
+# (parameter, value) pairs that would switch a torque limit or a watchdog off.
+SWITCHED_OFF = [
+    ("max_torque", 1e9),
+    ("max_torque", 0.71),
+    ("torque_scale", 1e9),
+    ("torque_scale", math.inf),
+    ("command_timeout", 1e9),
+    ("command_timeout", 0.51),
+    ("position_timeout", 1e9),
+    ("reconnect_period", 1e9),
+    ("startup_timeout", 1e9),
+    ("second_sender_listen", 1e9),
+]
 
 
 def driver_params(**extra):
@@ -184,6 +200,42 @@ def test_lifecycle_transitions_gate_streaming_and_commands(ros_process, rclpy_no
     assert proc.stop() == 0
 
 
+def test_an_invalid_transition_is_refused_and_the_driver_keeps_running(ros_process, rclpy_node, spin):
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    proc = ros_process("allegro_can_driver", "driver", params=driver_params(autostart=True))
+    probe = Probe(rclpy_node)
+    change = rclpy_node.create_client(ChangeState, f"/{NODE}/change_state")
+    get = rclpy_node.create_client(GetState, f"/{NODE}/get_state")
+    assert spin(rclpy_node, lambda: change.service_is_ready() and get.service_is_ready(), timeout=30), proc.output()
+    assert spin(rclpy_node, lambda: len(probe.states) >= 10, timeout=30), proc.output()
+
+    def transition(tid):
+        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        assert spin(rclpy_node, future.done, timeout=10), proc.output()
+        return future.result().success
+
+    def state():
+        future = get.call_async(GetState.Request())
+        assert spin(rclpy_node, future.done, timeout=10), proc.output()
+        return future.result().current_state.label
+
+    # Not valid while active: configure, 5 (unconfigured-shutdown), an id no transition has.
+    for tid in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN, 99):
+        assert transition(tid) is False, tid
+        assert proc.alive(), proc.output()
+    assert state() == "active"
+    count = len(probe.states)
+    assert spin(rclpy_node, lambda: len(probe.states) > count + 20, timeout=10), proc.output()  # still streaming
+    assert transition(Transition.TRANSITION_DEACTIVATE) is True  # valid requests still go through
+    assert state() == "inactive"
+    assert transition(Transition.TRANSITION_DEACTIVATE) is False  # and again while inactive
+    assert state() == "inactive"
+    assert "change_state refused" in proc.output()
+    assert proc.stop() == 0
+
+
 def test_parameters_are_validated(ros_process, rclpy_node, spin):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -203,6 +255,25 @@ def test_parameters_are_validated(ros_process, rclpy_node, spin):
     assert not set_param("interface", MULTICAST_EXAMPLE).successful
     assert not set_param("torque_scale", "big").successful
     assert set_param("max_torque", 0.2).successful
+    # Values that would switch a limit or a watchdog off are refused live as well, with the bound.
+    for name, value in SWITCHED_OFF:
+        refused = set_param(name, value)
+        assert not refused.successful, (name, value)
+        assert f"{name} must be in" in refused.reason, refused.reason
+    assert set_param("max_torque", 0.7).successful  # the V4 spec sheet's maximum motor torque
+    assert set_param("command_timeout", 0.5).successful
+    assert proc.alive()
+
+
+@pytest.mark.parametrize(("name", "value"), [("max_torque", 1e9), ("torque_scale", 1e9), ("command_timeout", 1e9)])
+def test_unbounded_start_up_values_stop_the_process_with_the_bound(ros_process, name, value):
+    proc = ros_process("allegro_can_driver", "driver", params=driver_params(**{name: value}))
+    deadline = time.monotonic() + 30
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not proc.alive()
+    assert proc.proc.returncode != 0
+    assert f"{name} must be in" in proc.output()
 
 
 def test_bad_start_up_parameters_stop_the_process_with_a_reason(ros_process):

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from allegro_can_driver.protocol.conversions import (
+    DEFAULT_MAX_TORQUE_NM,
+    DEFAULT_PWM_PER_NM,
     PWM_CLAMPS,
     RAD_PER_COUNT,
     clamp_pwm,
@@ -55,12 +57,53 @@ def test_newton_metre_limit_then_scale_then_round():
     assert pwm_to_nm(pwm, 1200.0)[5] == pytest.approx(0.3)
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_non_finite_torques_are_refused(bad):
+# Scale and N·m limit pairs whose product overflows int64 (or float64, to inf) before the clamps.
+HUGE = [(1e300, DEFAULT_MAX_TORQUE_NM), (DEFAULT_PWM_PER_NM, 1e300), (1e300, 1e300), (1e19, 1.0), (1e300, math.inf)]
+
+
+@pytest.mark.parametrize(("scale", "limit"), HUGE)
+def test_huge_scales_and_limits_give_the_clamp_with_the_commanded_sign(scale, limit):
+    # Was: rint(...).astype(int64) wrapped to INT64_MIN, which the clamp turned into full negative PWM.
+    tau = np.array([1.0, -1.0, 20.0, -20.0] * 4)
+    tau[8:] *= 1e300  # huge torques too
+    pwm = nm_to_pwm(tau, pwm_per_nm=scale, max_torque_nm=limit)
+    np.testing.assert_array_equal(np.sign(pwm), np.sign(tau))
+    np.testing.assert_array_equal(np.abs(pwm), PWM_CLAMPS)
+
+
+def test_a_huge_scale_saturates_even_tiny_torques_with_their_sign():
+    tau = np.array([1e-6, -1e-6, 1e-200, -1e-200] * 4)
+    pwm = nm_to_pwm(tau, pwm_per_nm=1e300)
+    np.testing.assert_array_equal(np.sign(pwm), np.sign(tau))
+    np.testing.assert_array_equal(np.abs(pwm), PWM_CLAMPS)
+
+
+@pytest.mark.parametrize(("scale", "limit"), [(DEFAULT_PWM_PER_NM, DEFAULT_MAX_TORQUE_NM), *HUGE])
+def test_infinite_torques_give_the_clamp_with_their_sign(scale, limit):
+    tau = np.array([math.inf, -math.inf] * 8)
+    pwm = nm_to_pwm(tau, pwm_per_nm=scale, max_torque_nm=limit)
+    np.testing.assert_array_equal(np.sign(pwm), np.sign(tau))
+    np.testing.assert_array_equal(np.abs(pwm), PWM_CLAMPS)  # every limit·scale here is past every clamp
+
+
+def test_zero_torque_is_zero_pwm_at_any_scale_and_limit():
+    tau = np.array([0.0, -0.0] * 8)
+    for scale, limit in HUGE:
+        assert not nm_to_pwm(tau, pwm_per_nm=scale, max_torque_nm=limit).any()
+
+
+def test_nan_torques_are_refused():
     tau = np.zeros(16)
-    tau[3] = bad
-    with pytest.raises(ValueError, match="finite"):
+    tau[3] = math.nan
+    with pytest.raises(ValueError, match="NaN"):
         nm_to_pwm(tau)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 0.0, -1.0])
+def test_scales_that_are_not_finite_and_positive_are_refused(bad):
+    # An infinite scale would make 0 N·m times inf = NaN: refused rather than guessed.
+    with pytest.raises(ValueError, match="scale"):
+        nm_to_pwm(np.zeros(16), pwm_per_nm=bad)
 
 
 def test_wrong_shapes_and_scales_are_refused():
@@ -70,9 +113,20 @@ def test_wrong_shapes_and_scales_are_refused():
         nm_to_pwm(np.zeros(16), pwm_per_nm=0.0)
     with pytest.raises(ValueError, match="limit"):
         nm_to_pwm(np.zeros(16), max_torque_nm=-1.0)
+    with pytest.raises(ValueError, match="limit"):
+        nm_to_pwm(np.zeros(16), max_torque_nm=math.nan)
     with pytest.raises(ValueError, match="16"):
         clamp_pwm([0] * 4)
 
 
 def test_clamp_pwm():
     assert clamp_pwm([10_000] * 16).tolist() == PWM_CLAMPS.tolist()
+
+
+def test_clamp_pwm_keeps_the_sign_of_huge_and_infinite_values():
+    values = np.array([1e300, -1e300, math.inf, -math.inf] * 4)
+    pwm = clamp_pwm(values)
+    np.testing.assert_array_equal(np.sign(pwm), np.sign(values))
+    np.testing.assert_array_equal(np.abs(pwm), PWM_CLAMPS)
+    with pytest.raises(ValueError, match="NaN"):
+        clamp_pwm([math.nan] * 16)

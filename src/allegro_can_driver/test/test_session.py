@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import math
 import threading
 import time
 import uuid
@@ -14,9 +15,16 @@ from can.interfaces.virtual import VirtualBus
 
 from allegro_can_driver.emulator import EmulatedHand
 from allegro_can_driver.protocol import codec
-from allegro_can_driver.protocol.conversions import PWM_CLAMPS, RAD_PER_COUNT
+from allegro_can_driver.protocol.conversions import MAX_PWM_PER_NM, PWM_CLAMPS, RAD_PER_COUNT, SPEC_MAX_TORQUE_NM
 from allegro_can_driver.protocol.ids import MessageId, split_id
-from allegro_can_driver.session import HandSession, SecondSenderError, SessionConfig, SessionError, SessionState
+from allegro_can_driver.session import (
+    SESSION_BOUNDS,
+    HandSession,
+    SecondSenderError,
+    SessionConfig,
+    SessionError,
+    SessionState,
+)
 
 
 class Sniffer:
@@ -244,9 +252,9 @@ def test_velocity_follows_the_emulated_motion(hand, make_session):
 
 
 # ---- clamps and commands ---------------------------------------------------------------------------
-@pytest.mark.parametrize("scale", [1200.0, 1e5])
+@pytest.mark.parametrize("scale", [1200.0, MAX_PWM_PER_NM])
 def test_pwm_clamps_hold_whatever_is_commanded(hand, make_session, scale):
-    session = make_session(pwm_per_nm=scale, max_torque_nm=1000.0)
+    session = make_session(pwm_per_nm=scale, max_torque_nm=SPEC_MAX_TORQUE_NM)  # the largest a session takes
     session.start()
     applied = session.set_command(np.full(16, 1e6))
     np.testing.assert_array_equal(np.rint(applied * scale), PWM_CLAMPS)
@@ -294,13 +302,15 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
 # in-process hand or the catch-up; seen in 2 of 3 fresh-clone CI runs, never in isolation: rerun.
 @pytest.mark.flaky(reruns=2)
 def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood(hand, make_session):
-    session = make_session(position_timeout=0.2, command_timeout=5.0)
+    # The longest command timeout a session takes; the command is renewed before each stall, so it is
+    # still fresh (≈ stall + 0.1 s old) while the backlog is worked through.
+    session = make_session(position_timeout=0.2, command_timeout=0.5)
     session.start()
-    session.set_command(np.full(16, 0.02))
-    stall = 0.5
+    stall = 0.3
     for _attempt in range(3):
         run_for(session, 0.05)
         assert wait_until(lambda: session.state is SessionState.STREAMING, 2.0, session)
+        session.set_command(np.full(16, 0.02))
         sent = session.stats.torque_frames_sent
         losses = session.stats.position_losses
         queued_from = hand.stats.position_sets_sent
@@ -465,6 +475,40 @@ def test_error_frames_and_malformed_frames_are_counted_not_fatal(hand, channel, 
     assert session.stats.rejected["extended_id"] == 1
     assert len(samples) > 10
     assert session.state is SessionState.STREAMING
+
+
+# Field: values that would switch a limit or a watchdog off (or are no number of seconds at all).
+UNBOUNDED = {
+    "max_torque_nm": [1e9, 0.7000001, math.inf, 0.0, -0.1, math.nan],
+    "pwm_per_nm": [1e9, MAX_PWM_PER_NM * 1.001, math.inf, 0.0, math.nan],
+    "command_timeout": [1e9, 0.5000001, math.inf, 0.0, math.nan],
+    "position_timeout": [1e9, 1.0000001, math.inf, 0.0],
+    "reconnect_period": [1e9, 5.1, math.inf, 0.0, 0.001],
+    "startup_timeout": [1e9, 10.1, math.inf, 0.0],
+    "second_sender_listen": [1e9, 1.1, math.inf, -0.01],
+}
+
+
+@pytest.mark.parametrize(("name", "value"), [(n, v) for n, values in UNBOUNDED.items() for v in values])
+def test_limits_and_watchdogs_cannot_be_switched_off(name, value):
+    with pytest.raises(ValueError, match=rf"{name} must be in .*\(.+\), got"):
+        SessionConfig(**{name: value}).validate()
+
+
+def test_the_bounds_themselves_are_accepted():
+    for name, bound in SESSION_BOUNDS.items():
+        SessionConfig(**{name: bound.high}).validate()
+        if bound.low_inclusive:
+            SessionConfig(**{name: bound.low}).validate()
+    SessionConfig(max_torque_nm=SPEC_MAX_TORQUE_NM, pwm_per_nm=MAX_PWM_PER_NM, command_timeout=0.5).validate()
+    assert SESSION_BOUNDS["max_torque_nm"].high == 0.70  # the V4 spec sheet's maximum motor torque
+    assert SESSION_BOUNDS["command_timeout"].high == 0.5
+
+
+def test_position_timeout_must_cover_two_position_periods():
+    SessionConfig(position_timeout=0.02, position_period_ms=10).validate()
+    with pytest.raises(ValueError, match="position_timeout must be at least two position periods"):
+        SessionConfig(position_timeout=0.019, position_period_ms=10).validate()
 
 
 def test_bad_configuration_is_refused():

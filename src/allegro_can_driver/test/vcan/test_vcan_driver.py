@@ -317,9 +317,9 @@ def _int16le(values: tuple[int, ...]) -> str:
 
 # ---- the suite -------------------------------------------------------------------------------------
 def test_torque_frames_carry_the_clamped_pwm(hand, wire, session_factory):
-    # A long command timeout: a stall of the emulated machine must not turn a group into zeros here
-    # (the watchdog has its own test).
-    session = session_factory(max_torque_nm=0.65, pwm_per_nm=1200.0, command_timeout=1.0)
+    # The longest command timeout a session takes (0.5 s): a stall of the emulated machine must not
+    # turn a group into zeros here (the watchdog has its own test).
+    session = session_factory(max_torque_nm=0.65, pwm_per_nm=1200.0, command_timeout=0.5)
     session.start()
     run_cycles(session, 20, timeout=20)
     start_q = session.poll(1.0)
