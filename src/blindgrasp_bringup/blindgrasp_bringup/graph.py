@@ -136,7 +136,12 @@ LAUNCHES: dict[str, Launch] = {
             (
                 LaunchedNode(
                     CONTROLLER,
-                    {"controller": _LAW, "gain_profile": _GAINS, "dither_enabled": _DITHER, "use_sim_time": _USE_SIM_TIME},
+                    {
+                        "controller": _LAW,
+                        "gain_profile": _GAINS,
+                        "dither_enabled": _DITHER,
+                        "use_sim_time": _USE_SIM_TIME,
+                    },
                 ),
             ),
         ),

@@ -7,14 +7,12 @@ table), then commanded over real services with the pauses of someone typing `ros
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-
 from blindgrasp_bringup.graph import LAUNCHES, overrides_file, resolve, ros_arguments
 
 pytestmark = pytest.mark.integration
@@ -46,8 +44,8 @@ def test_a_person_types_the_readme_sequence_and_the_sphere_is_held_and_turned(ro
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         states: list[ControllerState] = []
         objects: list[ObjectState] = []
-        rclpy_node.create_subscription(ControllerState, "controller_state", lambda m: states.append(m), qos)
-        rclpy_node.create_subscription(ObjectState, "object_state", lambda m: objects.append(m), qos)
+        rclpy_node.create_subscription(ControllerState, "controller_state", states.append, qos)
+        rclpy_node.create_subscription(ObjectState, "object_state", objects.append, qos)
         set_mode = rclpy_node.create_client(SetControllerMode, "set_mode")
         set_reference = rclpy_node.create_client(SetReference, "set_reference")
 
@@ -62,7 +60,8 @@ def test_a_person_types_the_readme_sequence_and_the_sphere_is_held_and_turned(ro
         spin(rclpy_node, lambda: False, timeout=5.0)
         assert all(p.alive() for p in procs), logs()
         waited = objects[-1]
-        assert waited.held and not waited.dropped, "the object must stay in the grasp until the controller takes it"
+        assert waited.held, "the object must stay in the grasp until the controller takes it"
+        assert not waited.dropped
         assert waited.header.stamp.sec + 1e-9 * waited.header.stamp.nanosec > 1.0, "simulated time runs while waiting"
 
         hold = call(set_mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD))

@@ -19,6 +19,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -123,8 +124,11 @@ class ControllerNode(Node):
         self.create_subscription(JointState, "joint_states", self._on_joint_state, CONTROL_SUB_QOS)
         self.create_service(SetControllerMode, "set_mode", self._on_set_mode)
         self.create_service(SetReference, "set_reference", self._on_set_reference)
-        self._watchdog = self.create_timer(self._values["watchdog_period"], self._on_watchdog)
-        self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._on_diagnostics)
+        # Both on the steady clock: a node clock on simulated time stops with the simulator, and so
+        # would the guard that must notice it.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._watchdog = self.create_timer(self._values["watchdog_period"], self._on_watchdog, clock=steady)
+        self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._on_diagnostics, clock=steady)
 
         self._cycle = 0
         self._rejected = 0

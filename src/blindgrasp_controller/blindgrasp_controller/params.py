@@ -10,10 +10,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from blindgrasp_bringup.graph import CONTROLLER
 
 from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import FINGERS
-from blindgrasp_bringup.graph import CONTROLLER
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law.controller import (
     CONTROLLERS,

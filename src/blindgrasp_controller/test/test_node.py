@@ -291,3 +291,68 @@ def test_conventional_node_matches_the_library(ros_process, rclpy_node, spin):
     assert proc.stop() == 0
     spin(rclpy_node, lambda: False, timeout=1.0)
     assert not np.any(hand.efforts[-1].effort), proc.log_path.read_text()
+
+
+def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, rclpy_node, spin):
+    """use_sim_time with a stalled or killed simulator: the node clock freezes, the wall-clock guard acts.
+
+    Also: `-p startup_mode:=OFF` reaches the node as YAML's bool false and is taken as OFF, and limits
+    past what the V4 takes are refused live.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rosgraph_msgs.msg import Clock
+
+    from blindgrasp_msgs.srv import SetControllerMode
+
+    params = {**NODE_PARAMS, "use_sim_time": True, "clock_wall_timeout": 0.5, "startup_mode": "OFF"}
+    proc = ros_process("blindgrasp_controller", "controller", params=params)
+    hand = HandStandIn(rclpy_node)
+    clock_pub = rclpy_node.create_publisher(Clock, "/clock", 10)
+    diagnostics: list = []
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+
+    def tick_clock() -> None:
+        if hand.enabled:
+            msg = Clock()
+            seconds = hand.stamp_seconds(hand.tick)
+            msg.clock.sec, msg.clock.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
+            clock_pub.publish(msg)
+
+    rclpy_node.create_timer(0.005, tick_clock)
+    hold = rclpy_node.create_client(SetControllerMode, "set_mode")
+    assert spin(rclpy_node, lambda: len(hand.commands()) > 20, timeout=30), proc.output()
+    assert call(rclpy_node, spin, hold, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD)).success
+    count = len(hand.commands())
+    assert spin(rclpy_node, lambda: len(hand.commands()) > count + 20, timeout=10)
+    assert np.any(hand.commands()[-1].effort), "HOLD commands a squeeze"
+    hand.enabled = False  # the simulator stalls: no joint states, no /clock
+    stalled_at = len(hand.efforts)
+
+    def zero_after_stall() -> bool:
+        return len(hand.efforts) > stalled_at and not np.any(hand.efforts[-1].effort)
+
+    assert spin(rclpy_node, zero_after_stall, timeout=10), proc.output()
+
+    def warned() -> bool:
+        return any(
+            s.level == DiagnosticStatus.WARN and "simulated clock stands still" in s.message
+            for array in diagnostics
+            for s in array.status
+        )
+
+    assert spin(rclpy_node, warned, timeout=10), proc.output()
+    assert "simulated clock stands" in proc.output()
+    assert proc.alive()
+
+    client = rclpy_node.create_client(SetParameters, "controller/set_parameters")
+    for name, value in (("torque_limit", 1e9), ("joint_state_timeout", 1e9), ("clock_wall_timeout", 1e9)):
+        request = SetParameters.Request(
+            parameters=[
+                Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+            ]
+        )
+        result = call(rclpy_node, spin, client, request).results[0]
+        assert not result.successful, name
+        assert name in result.reason

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from blindgrasp_bringup.graph import SIM
+
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, PhysicsSettings, Scenario, get_scenario
 
 # Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value

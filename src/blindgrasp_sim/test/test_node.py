@@ -100,7 +100,10 @@ def test_lockstep_timeout_goes_on_and_bad_commands_are_rejected(ros_process, rcl
 
 def test_effort_is_clipped_and_applied(ros_process, rclpy_node, spin):
     """A named command in any order is applied (echoed in joint_states.effort), clipped to 0.65 N·m."""
-    ros_process("blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 5.0})
+    # The stand-in is no controller (no controller_state): the world runs without waiting for a grasp.
+    ros_process(
+        "blindgrasp_sim", "sim", params={"scenario": "sphere", "lockstep_timeout": 5.0, "wait_for_grasp": False}
+    )
     names = list(reversed(JOINT_NAMES))
     effort = np.zeros(16)
     effort[0] = 0.2  # reversed order: this is joint_15.0
@@ -120,7 +123,9 @@ def test_pause_step_reset_and_wrench_services(ros_process, rclpy_node, spin):
     from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 
     sim = ros_process(
-        "blindgrasp_sim", "sim", params={"scenario": "sphere", "start_paused": True, "lockstep_timeout": 5.0}
+        "blindgrasp_sim",
+        "sim",
+        params={"scenario": "sphere", "start_paused": True, "lockstep_timeout": 5.0, "wait_for_grasp": False},
     )
     answerer = Answerer(rclpy_node)
     objects: list = []
@@ -162,7 +167,7 @@ def test_command_timeout_gives_zero_effort(ros_process, rclpy_node, spin):
         "blindgrasp_sim",
         "sim",
         # A lockstep timeout long enough that a busy machine's late answers still land in their tick.
-        params={"scenario": "sphere", "lockstep_timeout": 0.05, "command_timeout": 0.03},
+        params={"scenario": "sphere", "lockstep_timeout": 0.05, "command_timeout": 0.03, "wait_for_grasp": False},
     )
     answerer = Answerer(rclpy_node, effort=np.full(16, 0.01))
     assert spin(rclpy_node, lambda: len(answerer.states) >= 20, timeout=60)
@@ -241,3 +246,83 @@ def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
     refused = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="paper-prism"))
     assert not refused.success
     assert "3 size values" in refused.message
+
+
+class ControllerStandIn(Answerer):
+    """Answers like the controller: an effort command, then a controller_state in `mode`, per joint state."""
+
+    def __init__(self, node) -> None:
+        from blindgrasp_msgs.msg import ControllerState
+
+        self.ControllerState = ControllerState
+        self.mode = ControllerState.MODE_OFF
+        self.state_pub = node.create_publisher(ControllerState, "controller_state", 10)
+        super().__init__(node)
+
+    def _on_state(self, msg) -> None:
+        super()._on_state(msg)
+        state = self.ControllerState(mode=self.mode)
+        state.header.stamp = msg.header.stamp
+        self.state_pub.publish(state)
+
+
+def test_the_world_waits_for_the_controllers_grasp_and_one_node_answers_by_its_name(ros_process, rclpy_node, spin):
+    """A person needs seconds to type set_mode: the object stays in the grasp until the controller takes it."""
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+
+    from blindgrasp_msgs.msg import ObjectState
+    from blindgrasp_msgs.srv import ResetScenario
+
+    # Renamed as a launch file's name= does: the process's internal node must keep a name of its own.
+    sim = ros_process(
+        "blindgrasp_sim",
+        "sim",
+        "--ros-args",
+        "-r",
+        "__node:=blindgrasp_sim",
+        "-p",
+        "scenario:=sphere",
+        "-p",
+        "lockstep_timeout:=5.0",
+    )
+    hand = ControllerStandIn(rclpy_node)
+    objects: list = []
+    rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
+    assert spin(rclpy_node, lambda: len(hand.states) >= 300, timeout=90), sim.output()  # 0.9 s > the 0.5 s hold
+    positions = np.array([m.position for m in hand.states[-250:]])
+    assert np.all(positions == positions[0]), "the world must stand still while the controller is OFF"
+    assert objects[-1].held
+    assert not objects[-1].dropped
+    assert np.all(np.diff([stamp_ns(m) for m in hand.states]) == 3_000_000), "time runs on while waiting"
+
+    names = rclpy_node.get_node_names()
+    assert names.count("blindgrasp_sim") == 1, names
+    params = rclpy_node.create_client(GetParameters, "blindgrasp_sim/get_parameters")
+    for _ in range(4):
+        answer = call(rclpy_node, spin, params, GetParameters.Request(names=["mode", "wait_for_grasp"]))
+        assert [answer.values[0].string_value, answer.values[1].bool_value] == ["lockstep", True]
+
+    hand.mode = hand.ControllerState.MODE_HOLD  # the controller takes the grasp
+    count = len(hand.states)
+    assert spin(rclpy_node, lambda: bool(objects) and not objects[-1].held, timeout=60), sim.output()
+    after = np.array([m.position for m in hand.states[count:]])
+    assert np.ptp(after, axis=0).max() > 0.0, "the physics runs once the controller holds"
+    start = rclpy_node.create_client(Trigger, "start")
+    refused = call(rclpy_node, spin, start, Trigger.Request())
+    assert not refused.success
+    assert "not waiting" in refused.message
+
+    # After a reset a controller still in HOLD carries the old grasp's x(0): OFF first, then HOLD.
+    reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
+    answer = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="sphere"))
+    assert answer.success, answer.message
+    assert "set_mode OFF, then HOLD" in answer.message, answer.message
+    count = len(hand.states)
+    assert spin(rclpy_node, lambda: len(hand.states) >= count + 200, timeout=60)
+    frozen = np.array([m.position for m in hand.states[count + 5 :]])
+    assert np.all(frozen == frozen[0])
+    assert objects[-1].held
+    started = call(rclpy_node, spin, start, Trigger.Request())  # or the start service, by hand
+    assert started.success, started.message
+    assert spin(rclpy_node, lambda: bool(objects) and not objects[-1].held, timeout=60), sim.output()

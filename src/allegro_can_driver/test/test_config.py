@@ -1,7 +1,5 @@
-import ast
 from pathlib import Path
 
-import pytest
 import yaml
 
 from allegro_can_driver.node import PARAMETER_BOUNDS, PARAMETERS, SESSION_FIELDS, session_config, validate_parameters
@@ -31,20 +29,4 @@ def test_config_yaml_is_the_declared_defaults_inside_the_bounds():
     assert session_config(values) == SessionConfig()
 
 
-def test_launch_file_is_valid_python_naming_the_installed_executable():
-    source = (PKG / "launch" / "driver_launch.py").read_text()
-    tree = ast.parse(source)
-    functions = {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
-    assert "generate_launch_description" in functions
-    assert '"executable": "driver"' in source
-    assert '"driver.yaml"' in source
-
-
-def test_launch_description_builds_where_launch_is_installed():
-    pytest.importorskip("launch_ros", reason="launch_ros is not on the package index (it is on a lab PC)")
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("driver_launch", PKG / "launch" / "driver_launch.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert module.generate_launch_description().entities
+# The launch file is built from blindgrasp_bringup's node graph and tested there (test_graph.py).
