@@ -1,0 +1,141 @@
+"""The node graph against the launch files, the config files and the nodes that read them."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+from blindgrasp_bringup.graph import (
+    CONTROLLER,
+    DEMO_CONTROLLER,
+    DEMO_SIM,
+    DRIVER,
+    LAUNCHES,
+    NODES,
+    SIM,
+    Arg,
+    condition_cases,
+    overrides_file,
+    resolve,
+    ros_arguments,
+)
+
+SRC = Path(__file__).resolve().parents[2]
+LAUNCH_FILES = sorted(SRC.glob("*/launch/*.py"))
+
+
+def declared_parameters(package: str) -> set[str]:
+    """The parameters each node declares, read from its own table."""
+    if package == CONTROLLER.package:
+        from blindgrasp_controller.params import PARAMS
+
+        return set(PARAMS)
+    if package == DRIVER.package:
+        from allegro_can_driver.node import PARAMETERS
+
+        return set(PARAMETERS)
+    source = (SRC / SIM.package / SIM.package / "node.py").read_text()
+    return set(re.findall(r'declare\(\s*"(\w+)"', source))
+
+
+def test_every_config_file_is_keyed_by_the_name_of_the_node_that_reads_it():
+    for spec in NODES.values():
+        config = yaml.safe_load((SRC / spec.package / "config" / spec.config).read_text())
+        assert list(config) == [spec.name], f"{spec.config} must be keyed by the node name {spec.name!r}"
+        unknown = set(config[spec.name]["ros__parameters"]) - declared_parameters(spec.package)
+        assert not unknown, f"{spec.config} sets parameters its node does not declare: {sorted(unknown)}"
+
+
+def test_the_nodes_take_their_names_from_the_table():
+    from blindgrasp_controller import params
+    from blindgrasp_sim import parameters
+
+    assert (CONTROLLER.name, SIM.name) == (params.NODE_NAME, parameters.NODE_NAME)
+    driver_source = (SRC / DRIVER.package / DRIVER.package / "node.py").read_text()
+    assert "DRIVER.name" in driver_source
+
+
+def test_every_launch_file_is_built_from_the_table():
+    files = {path.name: path for path in LAUNCH_FILES}
+    assert set(files) == set(LAUNCHES), "one table entry per launch file"
+    for name, path in files.items():
+        launch = LAUNCHES[name]
+        assert path.parts[-3] == launch.package, f"{name} belongs in {launch.package}/launch"
+        tree = ast.parse(path.read_text())
+        calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "description"]
+        assert [c.args[0].value for c in calls] == [name], f"{name} must return description({name!r})"
+        constructed = {getattr(n.func, "id", "") for n in ast.walk(tree) if isinstance(n, ast.Call)}
+        assert not constructed & {"Node", "LifecycleNode"}, f"{name} builds nodes outside the table"
+
+
+@pytest.mark.parametrize("file", sorted(LAUNCHES))
+def test_node_names_are_unique_and_overrides_are_declared_parameters(file):
+    launch = LAUNCHES[file]
+    for case in condition_cases(launch):
+        nodes = resolve(launch, case)
+        names = [node.spec.name for node in nodes]
+        assert len(names) == len(set(names)), f"{file} {case}: two nodes named alike: {names}"
+        for node in nodes:
+            unknown = set(node.parameters) - declared_parameters(node.spec.package) - {"use_sim_time"}
+            assert not unknown, f"{file} sets undeclared parameters of {node.spec.name}: {sorted(unknown)}"
+    for item in launch.nodes:
+        for value in item.overrides.values():
+            if isinstance(value, Arg):
+                assert launch.arg(value.name) == value, f"{file}: {value.name} is declared differently"
+
+
+def test_bringup_starts_exactly_one_joint_state_source():
+    launch = LAUNCHES["bringup_launch.py"]
+    simulated = resolve(launch, {"use_sim": "true"})
+    hardware = resolve(launch, {"use_sim": "false", "channel": "can1"})
+    assert [n.spec for n in simulated] == [SIM, CONTROLLER]
+    assert [n.spec for n in hardware] == [DRIVER, CONTROLLER]
+    assert simulated[1].parameters["use_sim_time"] is True
+    assert hardware[1].parameters["use_sim_time"] is False
+    assert hardware[0].parameters["channel"] == "can1"
+    with pytest.raises(ValueError, match="true or false"):
+        resolve(launch, {"use_sim": "maybe"})
+    with pytest.raises(KeyError, match="no argument"):
+        resolve(launch, {"use_simulator": "true"})
+
+
+def test_the_simulated_bringup_runs_the_recorded_demos_settings():
+    from blindgrasp_trials import suites
+
+    assert DEMO_SIM == {**suites.DEMO_SIM, "friction": suites.DEMO_FRICTION}
+    assert {k: DEMO_CONTROLLER[k] for k in suites.DEMO_CONTROLLER} == suites.DEMO_CONTROLLER
+    sphere_turn = suites.demo_trials()[0]
+    assert sphere_turn.scenario == "sphere"
+    assert sphere_turn.dither is DEMO_CONTROLLER["dither_enabled"]
+    assert sphere_turn.mass_estimate == DEMO_CONTROLLER["nominal_object_mass"]
+
+
+def test_process_arguments_are_what_launch_ros_gives_a_node():
+    node = resolve(LAUNCHES["controller_launch.py"], {"namespace": "left_hand", "dither_enabled": "false"})[0]
+    args = ros_arguments(node, "/cfg/controller.yaml", "/tmp/o.yaml")
+    assert args == [
+        "--ros-args",
+        "-r",
+        "__node:=controller",
+        "-r",
+        "__ns:=/left_hand",
+        "--params-file",
+        "/cfg/controller.yaml",
+        "--params-file",
+        "/tmp/o.yaml",
+    ]
+    assert overrides_file(node)["/**"]["ros__parameters"]["dither_enabled"] is False
+
+
+@pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_description_builds_where_launch_is_installed(path):
+    if importlib.util.find_spec("launch_ros") is None:
+        pytest.skip("launch_ros is not on the package index: this runs on a lab PC with ROS from apt")
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.generate_launch_description().entities
