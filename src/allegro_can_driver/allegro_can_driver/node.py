@@ -41,6 +41,7 @@ from allegro_can_driver.session import (
     SessionState,
 )
 from allegro_description import JOINT_NAMES
+from blindgrasp_bringup.graph import DRIVER
 
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
@@ -130,7 +131,7 @@ class AllegroDriver(Node):
     """Lifecycle node around :class:`HandSession`."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("allegro_can_driver", **kwargs)
+        super().__init__(DRIVER.name, **kwargs)
         for name, (default, text) in PARAMETERS.items():
             bound = PARAMETER_BOUNDS.get(name)
             description = text if bound is None else f"{text}; in {bound}"
