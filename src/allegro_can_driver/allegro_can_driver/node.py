@@ -17,6 +17,7 @@ import time
 from typing import Any
 
 import rclpy
+from blindgrasp_bringup.graph import DRIVER
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -41,7 +42,6 @@ from allegro_can_driver.session import (
     SessionState,
 )
 from allegro_description import JOINT_NAMES
-from blindgrasp_bringup.graph import DRIVER
 
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
