@@ -52,6 +52,7 @@ def virtual_frame_from_joints(
         saturated=np.zeros(0, dtype=bool),
         mode=np.full(n, 2, dtype=np.uint8),
         x_initial=np.tile(x[0], (n, 1)),
+        source="joint_states",
     )
 
 
@@ -184,11 +185,10 @@ def summary_text(metrics: dict[str, Any]) -> str:
         )
     rec = metrics.get("recording") or {}
     if rec:
-        missing = sum(v["missing_estimate"] for v in rec.values())
         lines.append(
             f"  recorded: {rec.get('joint_states', {}).get('samples', 0)} joint states, "
-            f"{rec.get('controller_state', {}).get('samples', 0)} controller states, "
-            f"{missing} samples missing in gaps"
+            f"{rec.get('controller_state', {}).get('samples', 0)} controller states; "
+            + _loss_text(metrics.get("recording_loss"))
         )
     sim_diag = (metrics.get("diagnostics") or {}).get("blindgrasp_sim")
     rtf = (metrics.get("metadata") or {}).get("real_time_factor")
@@ -198,8 +198,36 @@ def summary_text(metrics: dict[str, Any]) -> str:
             f"commands rejected {sim_diag.get('commands_rejected')}"
             + (f", real-time factor {rtf:.2f} while manipulating" if isinstance(rtf, float) else "")
         )
-    lines.append(f"  verdict: {'reached and kept the tolerance' if metrics['success'] else 'NOT reached/kept'}")
+    lines.append(f"  verdict: {_verdict(metrics)}")
     return "\n".join(lines)
+
+
+def _loss_text(loss: dict[str, Any] | None) -> str:
+    """Recording loss and the controller's skipped cycles, each counted once and named."""
+    if not loss:
+        return "recording loss not computed"
+    lost = {k: v for k, v in loss["lost"].items() if v}
+    text = f"lost in the recording: {loss['lost_total']} messages"
+    if lost:
+        text += " (" + ", ".join(f"{k} {v}" for k, v in lost.items()) + ")"
+    skipped = loss.get("controller_skipped_cycles")
+    if skipped is None:
+        return text + "; controller cycles skipped: unknown (no cycle numbers)"
+    return text + f"; the controller skipped {skipped} ticks (not answered by it, not a recording loss)"
+
+
+def crash_text(crash: dict[str, Any]) -> str:
+    """'controller was killed by SIGSEGV (exit code -11) at 2.31 s', from metrics['cut_short']."""
+    when = crash.get("time_after_reference")
+    at = f" at {when:.2f} s" if isinstance(when, int | float) else ""
+    return f"{crash.get('process')} {crash.get('description')}{at}"
+
+
+def _verdict(metrics: dict[str, Any]) -> str:
+    crash = metrics.get("cut_short")
+    if crash:
+        return f"CUT SHORT by a crashed process: {crash_text(crash)}; the metrics cover the recording up to then"
+    return "reached and kept the tolerance" if metrics["success"] else "NOT reached/kept"
 
 
 def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]], papers: Sequence[str] = ()) -> str:
@@ -213,12 +241,13 @@ def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]], paper
         "|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     out = [head]
-    for k, (label, m, where) in enumerate(rows):
+    for k, (name, m, where) in enumerate(rows):
         paper = papers[k] if k < len(papers) else ""
         if m is None:
-            out.append(f"| {label} | {paper} | run failed: see {where} |  |  |  |  |  |  |  |  |\n")
+            out.append(f"| {name} | {paper} | run failed: see {where} |  |  |  |  |  |  |  |  |\n")
             continue
         vf = m["virtual_frame"]
+        label = f"{name} (CUT SHORT: {crash_text(m['cut_short'])})" if m.get("cut_short") else name
 
         def vec(v: Sequence[float]) -> str:
             return ", ".join(f"{x * 1000:.1f}" for x in v[:3]) + "; " + ", ".join(f"{x:.3f}" for x in v[3:])

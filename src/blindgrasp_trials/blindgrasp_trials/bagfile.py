@@ -7,23 +7,29 @@ definitions and ``AnyReader`` can rebuild them anywhere. Trial metadata goes int
 JSON-encoded value per key.
 
 Reading matches topics by their last name component, so a namespaced bag or one from
-``ros2 bag record`` (absolute topic names) reads the same way.
+``ros2 bag record`` (absolute topic names) reads the same way. It streams: one message is
+deserialized at a time and its needed fields are copied into NumPy arrays sized from the bag's
+message counts.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping
+from io import StringIO
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import yaml
+from numpy.typing import DTypeLike, NDArray
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
+from ruamel.yaml import YAML
 
 from blindgrasp_trials.trialdata import (
     FINGER_ORDER,
@@ -48,6 +54,7 @@ TOPICS: dict[str, str] = {
 }
 CUSTOM_MESSAGES = ("FingertipContact", "ObjectState", "ContactState", "ControllerState")
 METADATA_PREFIX = "blindgrasp."
+ROS_DISTRO = "jazzy"  # what Jazzy's recorder writes as ros_distro (rosbags writes "rosbags")
 _FOREVER = QosTime(sec=0, nsec=0)
 
 
@@ -105,6 +112,39 @@ def reliable_qos(depth: int = 10) -> Qos:
     )
 
 
+def _with_distro(text: str, nested: bool) -> str:
+    """The metadata YAML of rosbags' Writer with ros_distro set to ROS_DISTRO, dumped as rosbags dumps it."""
+    dumper = YAML(typ="safe")
+    dumper.default_flow_style = False
+    data = dumper.load(text)
+    (data["rosbag2_bagfile_information"] if nested else data)["ros_distro"] = ROS_DISTRO
+    out = StringIO()
+    dumper.dump(data, out)
+    return out.getvalue()
+
+
+class _JazzyMcapWriter(McapWriter):
+    """MCAP storage whose embedded rosbag2 metadata names ROS_DISTRO."""
+
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _with_distro(metadata, nested=False).strip())
+
+
+class _JazzyWriter(Writer):
+    """The Writer of rosbags, but ros_distro is ROS_DISTRO in metadata.yaml and in the MCAP file."""
+
+    STORAGE_PLUGINS: ClassVar[Mapping[StoragePlugin, type[Any]]] = {
+        **Writer.STORAGE_PLUGINS,
+        StoragePlugin.MCAP: _JazzyMcapWriter,
+    }
+
+    def close(self) -> None:
+        super().close()
+        tmp = self.metapath.with_suffix(".yaml.tmp")
+        tmp.write_text(_with_distro(self.metapath.read_text("utf8"), nested=True), "utf8")
+        tmp.replace(self.metapath)
+
+
 class TrialBagWriter:
     """A rosbag2 directory being written: MCAP storage, metadata version 9, trial custom_data."""
 
@@ -117,7 +157,7 @@ class TrialBagWriter:
     ) -> None:
         self.path = Path(path)
         self.typestore = typestore or make_typestore()
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = _JazzyWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections = {}
         self.counts: dict[str, int] = {}
@@ -175,16 +215,48 @@ def _stamp(header: Any) -> float:
     return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
 
 
+class _Columns:
+    """NumPy columns filled one row per message; sized from the bag's count, grown if it was low."""
+
+    def __init__(self, capacity: int, **columns: tuple[tuple[int, ...], DTypeLike, Any]) -> None:
+        self.n = 0
+        self._spec = columns  # name: (row shape, dtype, fill value)
+        self.data: dict[str, NDArray[Any]] = {
+            name: np.full((max(capacity, 1), *shape), fill, dtype=dtype)
+            for name, (shape, dtype, fill) in columns.items()
+        }
+
+    def row(self) -> int:
+        """Index of a new row (its columns hold the fill values)."""
+        capacity = len(self.data["t"])
+        if self.n == capacity:
+            for name, (shape, dtype, fill) in self._spec.items():
+                grown = np.full((2 * capacity, *shape), fill, dtype=dtype)
+                grown[:capacity] = self.data[name]
+                self.data[name] = grown
+        self.n += 1
+        return self.n - 1
+
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        """The filled rows in time order (stable: equal stamps keep their receive order)."""
+        out = {name: col[: self.n] if len(col) == self.n else col[: self.n].copy() for name, col in self.data.items()}
+        self.data = {}
+        t = out["t"]
+        if t.size > 1 and not np.all(t[1:] >= t[:-1]):
+            order = np.argsort(t, kind="stable")
+            for name in out:
+                out[name] = out[name][order]
+        return out
+
+
 class _JointCollector:
     """Reorders JointState messages into driver order by name; drops malformed ones (counted)."""
 
-    def __init__(self, names: tuple[str, ...]) -> None:
+    def __init__(self, names: tuple[str, ...], capacity: int) -> None:
         self.index = {name: i for i, name in enumerate(names)}
         self.n = len(names)
-        self.t: list[float] = []
-        self.position: list[np.ndarray] = []
-        self.velocity: list[np.ndarray] = []
-        self.effort: list[np.ndarray] = []
+        row = ((self.n,), np.float64, np.nan)
+        self.columns = _Columns(capacity, t=((), np.float64, 0.0), position=row, velocity=row, effort=row)
         self.rejected = 0
 
     def add(self, msg: Any) -> None:
@@ -197,119 +269,176 @@ class _JointCollector:
         if len(set(order)) != len(order) or len(order) != self.n:
             self.rejected += 1
             return
-        self.t.append(_stamp(msg.header))
-        for field, out in (("position", self.position), ("velocity", self.velocity), ("effort", self.effort)):
+        i = self.columns.row()
+        cols = self.columns.data
+        cols["t"][i] = _stamp(msg.header)
+        for field in ("position", "velocity", "effort"):
             values = np.asarray(getattr(msg, field), dtype=float)
-            row = np.full(self.n, np.nan)
             if values.size == self.n:
-                row[order] = values
-            out.append(row)
+                cols[field][i, order] = values
 
     def series(self) -> JointSeries | None:
-        if not self.t:
+        if self.columns.n == 0:
             return None
-        return JointSeries(
-            t=np.asarray(self.t),
-            position=np.asarray(self.position),
-            velocity=np.asarray(self.velocity),
-            effort=np.asarray(self.effort),
+        return JointSeries(**self.columns.arrays())
+
+
+class _ControllerCollector:
+    """ControllerState fields the metrics and plots use."""
+
+    def __init__(self, capacity: int) -> None:
+        six = ((6,), np.float64, np.nan)
+        self.columns = _Columns(
+            capacity,
+            t=((), np.float64, 0.0),
+            x=six,
+            reference=six,
+            reference_goal=six,
+            tolerance=six,
+            saturated=((), np.bool_, False),
+            mode=((), np.uint8, 0),
+            x_initial=six,
+            cycle=((), np.int64, 0),
         )
 
+    def add(self, msg: Any) -> None:
+        i = self.columns.row()
+        cols = self.columns.data
+        cols["t"][i] = _stamp(msg.header)
+        for field in ("x", "reference", "reference_goal", "tolerance", "x_initial"):
+            cols[field][i] = np.asarray(getattr(msg, field), dtype=float)
+        cols["saturated"][i] = bool(msg.saturated)
+        cols["mode"][i] = int(msg.mode)
+        cols["cycle"][i] = int(msg.cycle)
 
-def _controller_series(msgs: list[Any]) -> ControllerSeries:
-    def arr(field: str) -> np.ndarray:
-        return np.asarray([np.asarray(getattr(m, field), dtype=float) for m in msgs], dtype=float)
-
-    return ControllerSeries(
-        t=np.asarray([_stamp(m.header) for m in msgs]),
-        x=arr("x"),
-        reference=arr("reference"),
-        reference_goal=arr("reference_goal"),
-        tolerance=arr("tolerance"),
-        saturated=np.asarray([bool(m.saturated) for m in msgs]),
-        mode=np.asarray([int(m.mode) for m in msgs], dtype=np.uint8),
-        x_initial=arr("x_initial"),
-    )
+    def series(self) -> ControllerSeries | None:
+        return ControllerSeries(**self.columns.arrays()) if self.columns.n else None
 
 
-def _object_series(msgs: list[Any]) -> ObjectSeries:
-    return ObjectSeries(
-        t=np.asarray([_stamp(m.header) for m in msgs]),
-        position=np.asarray([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in msgs]),
-        quaternion=np.asarray(
-            [[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w] for m in msgs]
-        ),
-        held=np.asarray([bool(m.held) for m in msgs]),
-        dropped=np.asarray([bool(m.dropped) for m in msgs]),
-        drop_time=np.asarray([float(m.drop_time) for m in msgs]),
-        contacts=np.asarray([int(m.contacts) for m in msgs], dtype=np.int64),
-    )
+class _ObjectCollector:
+    def __init__(self, capacity: int) -> None:
+        self.columns = _Columns(
+            capacity,
+            t=((), np.float64, 0.0),
+            position=((3,), np.float64, np.nan),
+            quaternion=((4,), np.float64, np.nan),
+            held=((), np.bool_, False),
+            dropped=((), np.bool_, False),
+            drop_time=((), np.float64, np.nan),
+            contacts=((), np.int64, 0),
+        )
+
+    def add(self, msg: Any) -> None:
+        i = self.columns.row()
+        cols = self.columns.data
+        p, q = msg.pose.position, msg.pose.orientation
+        cols["t"][i] = _stamp(msg.header)
+        cols["position"][i] = (p.x, p.y, p.z)
+        cols["quaternion"][i] = (q.x, q.y, q.z, q.w)
+        cols["held"][i] = bool(msg.held)
+        cols["dropped"][i] = bool(msg.dropped)
+        cols["drop_time"][i] = float(msg.drop_time)
+        cols["contacts"][i] = int(msg.contacts)
+
+    def series(self) -> ObjectSeries | None:
+        return ObjectSeries(**self.columns.arrays()) if self.columns.n else None
 
 
-def _contact_series(msgs: list[Any]) -> ContactSeries:
-    n = len(msgs)
-    in_contact = np.zeros((n, len(FINGER_ORDER)), dtype=bool)
-    force = np.zeros((n, len(FINGER_ORDER)))
-    slip = np.zeros((n, len(FINGER_ORDER)))
-    for row, m in enumerate(msgs):
-        for tip in m.fingertips:
+class _ContactCollector:
+    def __init__(self, capacity: int) -> None:
+        four = (len(FINGER_ORDER),)
+        self.columns = _Columns(
+            capacity,
+            t=((), np.float64, 0.0),
+            in_contact=(four, np.bool_, False),
+            normal_force=(four, np.float64, 0.0),
+            slip_speed=(four, np.float64, 0.0),
+        )
+
+    def add(self, msg: Any) -> None:
+        i = self.columns.row()
+        cols = self.columns.data
+        cols["t"][i] = _stamp(msg.header)
+        for tip in msg.fingertips:
             if tip.finger in FINGER_ORDER:
                 k = FINGER_ORDER.index(tip.finger)
-                in_contact[row, k] = bool(tip.in_contact)
-                force[row, k] = float(tip.normal_force)
-                slip[row, k] = float(tip.slip_speed)
-    return ContactSeries(
-        t=np.asarray([_stamp(m.header) for m in msgs]),
-        in_contact=in_contact,
-        normal_force=force,
-        slip_speed=slip,
-    )
+                cols["in_contact"][i, k] = bool(tip.in_contact)
+                cols["normal_force"][i, k] = float(tip.normal_force)
+                cols["slip_speed"][i, k] = float(tip.slip_speed)
+
+    def series(self) -> ContactSeries | None:
+        return ContactSeries(**self.columns.arrays()) if self.columns.n else None
 
 
-def _sorted(msgs: list[Any], key: Any) -> list[Any]:
-    # Receive order can differ from stamp order by a sample; the metrics want time order.
-    return sorted(msgs, key=key)
+class _ClockCollector:
+    def __init__(self, capacity: int) -> None:
+        self.columns = _Columns(capacity, t=((), np.float64, 0.0))
+
+    def add(self, msg: Any) -> None:
+        self.columns.data["t"][self.columns.row()] = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
+
+    def series(self) -> NDArray[np.float64] | None:
+        return self.columns.arrays()["t"] if self.columns.n else None
+
+
+class _DiagnosticsCollector:
+    """The last status of each name, in receive order."""
+
+    def __init__(self, capacity: int) -> None:
+        self.last: dict[str, dict[str, str]] = {}
+
+    def add(self, msg: Any) -> None:
+        for status in msg.status:
+            self.last[status.name] = {"message": status.message, **{kv.key: kv.value for kv in status.values}}
+
+
+def _topic_key(topic: str) -> str:
+    return "clock" if topic == "/clock" else topic.rsplit("/", 1)[-1]
 
 
 def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialData:
-    """Read a trial bag (ours or one from ``ros2 bag record``) into arrays."""
+    """Read a trial bag (ours or one from ``ros2 bag record``) into arrays, one message at a time."""
     from allegro_description import JOINT_NAMES  # noqa: PLC0415 - the one joint table
 
     path = Path(path)
     wanted = {t.lstrip("/") for t in (topics or TOPICS)}
-    raw: dict[str, list[Any]] = {name: [] for name in wanted}
     metadata = read_metadata(path)
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic.rsplit("/", 1)[-1] in wanted or c.topic == "/clock"]
         counts = {c.topic: c.msgcount for c in reader.connections}
+        sizes: dict[str, int] = {}
+        for c in conns:
+            sizes[_topic_key(c.topic)] = sizes.get(_topic_key(c.topic), 0) + int(c.msgcount)
+        joints = _JointCollector(JOINT_NAMES, sizes.get("joint_states", 0))
+        commands = _JointCollector(JOINT_NAMES, sizes.get("effort_commands", 0))
+        ctrl = _ControllerCollector(sizes.get("controller_state", 0))
+        obj = _ObjectCollector(sizes.get("object_state", 0))
+        contact = _ContactCollector(sizes.get("contact_state", 0))
+        clock = _ClockCollector(sizes.get("clock", 0))
+        diagnostics = _DiagnosticsCollector(0)
+        collectors: dict[str, Any] = {
+            "joint_states": joints,
+            "effort_commands": commands,
+            "controller_state": ctrl,
+            "object_state": obj,
+            "contact_state": contact,
+            "clock": clock,
+            "diagnostics": diagnostics,
+        }
         for conn, _t, data in reader.messages(connections=conns):
-            key = "clock" if conn.topic == "/clock" else conn.topic.rsplit("/", 1)[-1]
-            raw.setdefault(key, []).append(reader.deserialize(data, conn.msgtype))
-
-    joints = _JointCollector(JOINT_NAMES)
-    for m in _sorted(raw.get("joint_states", []), lambda m: _stamp(m.header)):
-        joints.add(m)
-    commands = _JointCollector(JOINT_NAMES)
-    for m in _sorted(raw.get("effort_commands", []), lambda m: _stamp(m.header)):
-        commands.add(m)
-    ctrl = _sorted(raw.get("controller_state", []), lambda m: _stamp(m.header))
-    obj = _sorted(raw.get("object_state", []), lambda m: _stamp(m.header))
-    contact = _sorted(raw.get("contact_state", []), lambda m: _stamp(m.header))
-    clock = [float(m.clock.sec) + 1e-9 * float(m.clock.nanosec) for m in raw.get("clock", [])]
-    diagnostics: dict[str, dict[str, str]] = {}
-    for m in raw.get("diagnostics", []):  # receive order: the last status of each name wins
-        for status in m.status:
-            diagnostics[status.name] = {"message": status.message, **{kv.key: kv.value for kv in status.values}}
+            collector = collectors.get(_topic_key(conn.topic))
+            if collector is not None:
+                collector.add(reader.deserialize(data, conn.msgtype))
     counts["rejected_joint_states"] = joints.rejected
     counts["rejected_effort_commands"] = commands.rejected
     return TrialData(
-        controller=_controller_series(ctrl) if ctrl else None,
+        controller=ctrl.series(),
         joints=joints.series(),
         commands=commands.series(),
-        object=_object_series(obj) if obj else None,
-        contacts=_contact_series(contact) if contact else None,
-        clock=np.sort(np.asarray(clock)) if clock else None,
+        object=obj.series(),
+        contacts=contact.series(),
+        clock=clock.series(),
         metadata=metadata,
         message_counts=counts,
-        diagnostics=diagnostics,
+        diagnostics=diagnostics.last,
     )

@@ -19,6 +19,25 @@ import yaml
 
 from blindgrasp_trials.suites import CONTROLLERS, GAIN_PROFILES, SUITES, TrialSpec, get_suite
 
+# Exit codes of `trial` and `demo`.
+EXIT_SUCCESS = 0  # reached and kept the tolerance
+EXIT_FAILED = 1  # could not run (refused, failed before the manipulation, ...)
+EXIT_USAGE = 2  # bad arguments
+EXIT_NOT_KEPT = 3  # ran, but did not reach or keep the tolerance (or dropped the object)
+EXIT_CUT_SHORT = 4  # cut short by a crashed process (the partial recording is judged)
+EXIT_STATES = {
+    EXIT_SUCCESS: "ok",
+    EXIT_NOT_KEPT: "ran, tolerance not kept",
+    EXIT_CUT_SHORT: "CUT SHORT: a process crashed",
+}
+
+
+def exit_code(metrics: dict[str, Any]) -> int:
+    """The exit code of a trial that ran, from its metrics' outcome."""
+    if metrics.get("outcome") == "cut_short":
+        return EXIT_CUT_SHORT
+    return EXIT_SUCCESS if metrics["success"] else EXIT_NOT_KEPT
+
 
 def default_root() -> Path:
     """Where trials go without --out: $BLINDGRASP_TRIALS, else <workspace>/trials, else ./trials."""
@@ -147,7 +166,7 @@ def trial_main(argv: Sequence[str] | None = None) -> int:
         spec = spec_from_args(args)
     except (ValueError, OSError) as exc:
         print(f"trial: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     out = args.out or default_root() / f"{_stamp()}-{spec.name}"
     try:
         outcome = run_trial(
@@ -155,12 +174,13 @@ def trial_main(argv: Sequence[str] | None = None) -> int:
         )
     except TrialError as exc:
         print(f"trial {spec.name} failed: {exc}\n  logs: {out}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     except KeyboardInterrupt:
-        print(f"trial {spec.name} interrupted; partial recording in {out}", file=sys.stderr)
+        kept = "partial recording in" if (out / "bag").exists() else "nothing recorded; logs in"
+        print(f"trial {spec.name} interrupted; {kept} {out}", file=sys.stderr)
         return 130
     print(outcome.summary)
-    return 0 if outcome.metrics["success"] else 3
+    return exit_code(outcome.metrics)
 
 
 def _run_child(spec: TrialSpec, out: Path) -> tuple[int, float]:
@@ -220,7 +240,7 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
     def one(spec: TrialSpec) -> None:
         code, seconds = _run_child(spec, out / spec.name)
         results[spec.name] = (code, seconds)
-        state = {0: "ok", 3: "ran, tolerance not kept"}.get(code, f"FAILED (exit {code})")
+        state = EXIT_STATES.get(code, f"FAILED (exit {code})")
         print(f"  {spec.name}: {state} in {seconds:.0f} s", flush=True)
 
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
@@ -278,7 +298,7 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
     print(outcome.summary)
     print(f"  paper: {spec.paper}")
     print(f"\nplot: {out / 'errors.png'}\n      {out / 'torques.png'}\n      {out / 'contacts.png'}")
-    return 0 if outcome.metrics["success"] else 3
+    return exit_code(outcome.metrics)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -328,8 +328,27 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
             result["torque"]["source"] = "joint_states.effort"
     result.setdefault("torque", None)
     result["recording"] = recording_gaps(data)
-    result["success"] = bool(result["virtual_frame"]["settling_time"] is not None and not result.get("dropped"))
+    result["recording_loss"] = recording_loss(data)
+    crash = data.metadata.get("crashed")
+    result["cut_short"] = crash if isinstance(crash, dict) else None
+    result["success"] = bool(
+        result["virtual_frame"]["settling_time"] is not None and not result.get("dropped") and not result["cut_short"]
+    )
+    result["outcome"] = trial_outcome(result)
     return result
+
+
+# Outcomes of a trial (metrics["outcome"]); the trial command's exit codes follow them.
+OUTCOMES = ("success", "tolerance_not_kept", "dropped", "cut_short")
+
+
+def trial_outcome(metrics: dict[str, Any]) -> str:
+    """One of OUTCOMES: cut short by a crashed process first, then a drop, then the tolerance."""
+    if metrics.get("cut_short"):
+        return "cut_short"
+    if metrics.get("dropped"):
+        return "dropped"
+    return "success" if metrics.get("success") else "tolerance_not_kept"
 
 
 def recording_gaps(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, Any]:
@@ -356,6 +375,86 @@ def recording_gaps(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, An
     return out
 
 
+def _tick(data: TrialData, period: float) -> float:
+    """The stack's tick [s]: the median stamp step of the simulator's (or driver's) joint states."""
+    for t in (data.joints.t if data.joints is not None else None, data.clock):
+        if t is not None and t.size > 1:
+            dt = np.diff(t)
+            dt = dt[dt > 0]
+            if dt.size:
+                return float(np.median(dt))
+    return period
+
+
+def _missing_ticks(t: FloatArray, tick: float) -> int:
+    """Samples missing between consecutive stamps of a series published every tick."""
+    if t.size < 2:
+        return 0
+    steps = np.round(np.diff(t) / tick)
+    return int(np.sum(np.maximum(steps - 1, 0)))
+
+
+def _unmatched(t: FloatArray, other: FloatArray, within: float) -> int:
+    """Stamps of t with no stamp of other within ``within`` [s] (other sorted)."""
+    if other.size == 0:
+        return int(t.size)
+    i = np.clip(np.searchsorted(other, t), 1, other.size - 1) if other.size > 1 else np.zeros(t.size, dtype=int)
+    nearest = np.minimum(np.abs(other[i] - t), np.abs(other[np.maximum(i - 1, 0)] - t))
+    return int(np.sum(nearest > within))
+
+
+def recording_loss(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, Any]:
+    """Messages missing in the bag (per topic), and separately the ticks the controller skipped.
+
+    ``lost``: recording loss, relative to what was published. The simulator (or driver) publishes
+    joint_states, object_state, contact_state and /clock every tick: a stamp gap of n ticks is n − 1
+    lost. The controller numbers its states (ControllerState.cycle): a jump of k is k − 1 lost; it
+    sends one effort command per cycle: fewer commands (distinct stamps) than cycles are lost ones.
+    ``controller_skipped_cycles``: ticks the controller never answered (its cycle number did not
+    advance over them), counted once; not a recording loss. None without cycle numbers (then
+    controller_state gaps count as lost).
+    """
+    tick = _tick(data, period)
+    lost: dict[str, int] = {}
+    for name, t in (
+        ("joint_states", data.joints.t if data.joints is not None else None),
+        ("object_state", data.object.t if data.object is not None else None),
+        ("contact_state", data.contacts.t if data.contacts is not None else None),
+        ("clock", data.clock),
+    ):
+        if t is not None:
+            lost[name] = _missing_ticks(t, tick)
+    ctrl = data.controller if data.controller is not None and data.controller.source == "controller_state" else None
+    skipped: int | None = None
+    cycles: int | None = None
+    if ctrl is not None and ctrl.t.size:
+        if ctrl.cycle is not None:
+            jumps = np.diff(ctrl.cycle.astype(np.int64))
+            ticks = np.round(np.diff(ctrl.t) / tick).astype(np.int64)
+            lost["controller_state"] = int(np.sum(np.maximum(jumps - 1, 0)))
+            skipped = int(np.sum(np.maximum(ticks - jumps, 0)))
+            cycles = int(ctrl.cycle[-1] - ctrl.cycle[0] + 1)
+        else:
+            lost["controller_state"] = _missing_ticks(ctrl.t, tick)
+    if data.commands is not None:
+        cmd_t = data.commands.t
+        if ctrl is not None and ctrl.t.size and cycles is not None:
+            # Watchdog zero commands may repeat a stamp: count distinct stamps within the cycles' span.
+            span = cmd_t[(cmd_t >= ctrl.t[0] - tick / 2) & (cmd_t <= ctrl.t[-1] + tick / 2)]
+            lost["effort_commands"] = max(0, cycles - int(np.unique(np.round(span * 1e6)).size))
+        elif ctrl is not None and ctrl.t.size:
+            lost["effort_commands"] = _unmatched(ctrl.t, cmd_t, tick / 2)  # controller states without a command
+        else:
+            lost["effort_commands"] = _missing_ticks(cmd_t, tick)
+    return {
+        "lost": lost,
+        "lost_total": int(sum(lost.values())),
+        "controller_skipped_cycles": skipped,
+        "controller_cycles": cycles,
+        "tick": tick,
+    }
+
+
 def _window(data: TrialData, t_end: float) -> TrialData:
     """The recording up to t_end (the simulator runs a few ticks past the trial's end)."""
     if not math.isfinite(t_end):
@@ -365,10 +464,12 @@ def _window(data: TrialData, t_end: float) -> TrialData:
         if series is None:
             return None
         keep = series.t <= t_end
+        count = int(np.count_nonzero(keep))
+        prefix = bool(np.all(keep[:count]))  # sorted times: a view of the first rows, no copy
         values = {}
         for name, value in vars(series).items():
             is_row = isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == keep.size
-            values[name] = value[keep] if is_row else value
+            values[name] = (value[:count] if prefix else value[keep]) if is_row else value
         return type(series)(**values)
 
     return TrialData(

@@ -44,24 +44,37 @@ def header_stamp(data: bytes) -> float:
 
 
 class BagRecorder(Node):
-    """Subscribes to every topic of TOPICS and appends each message to the bag."""
+    """Subscribes to every topic of TOPICS and appends each message to the bag.
 
-    def __init__(self, writer: TrialBagWriter, **kwargs: object) -> None:
+    With ``writer`` None the node only joins the graph (the runner checks the domain with it first);
+    ``record_into`` then subscribes.
+    """
+
+    def __init__(self, writer: TrialBagWriter | None, **kwargs: object) -> None:
         super().__init__("blindgrasp_trial_recorder", **kwargs)  # type: ignore[arg-type]
-        self.writer = writer
+        self.writer: TrialBagWriter | None = None
         self.sim_time: float | None = None
         self.object_held: bool | None = None
         self.object_dropped = False
         self.object_stamp = -1.0  # header stamp of the newest object_state [s]
         self.controller_stamp = -1.0  # header stamp of the newest controller_state [s]
         self.last_controller_stamp: float | None = None
-        self._subs = []
+        self._subs: list[object] = []
+        if writer is not None:
+            self.record_into(writer)
+
+    def record_into(self, writer: TrialBagWriter) -> None:
+        """Subscribe to the trial topics, appending every message to writer."""
+        if self.writer is not None:
+            raise RuntimeError("the recorder already records")
+        self.writer = writer
         for topic, msgtype in TOPICS.items():
             self._subs.append(
                 self.create_subscription(MSG_CLASSES[msgtype], topic, self._callback(topic), RECORD_QOS, raw=True)
             )
 
     def _callback(self, topic: str):  # noqa: ANN202 - a closure per topic
+        assert self.writer is not None
         write = self.writer.write
         if topic == "/clock":
 

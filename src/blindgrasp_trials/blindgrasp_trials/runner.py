@@ -17,11 +17,12 @@ import fcntl
 import json
 import os
 import random
+import shutil
 import signal
 import socket
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -40,10 +41,49 @@ DOMAIN_RANGE = (1, 100)
 DOMAIN_MAX = 232  # the largest id Fast DDS can map to ports
 CONTROL_PERIOD = 1.0 / 333.0
 DROP_GRACE = 0.5  # s of simulated time recorded after a drop before the trial stops
+DOMAIN_SETTLE = 0.5  # s the recorder listens before judging the domain empty
+ROS2_DAEMON_PREFIX = "_ros2cli_daemon"  # `ros2 daemon`'s node: harmless in a trial's domain
 
 
 class TrialError(RuntimeError):
     """The trial could not be run (a process died, a service refused, time stood still)."""
+
+
+class ProcessCrashError(TrialError):
+    """A node process ended on its own while the trial ran (the runner signals them only in stop())."""
+
+    def __init__(self, process: RosProcess) -> None:
+        self.process = process.name
+        self.exit_code = int(process.proc.returncode)
+        self.description = exit_description(self.exit_code)
+        super().__init__(f"{self.process} {self.description}:\n{process.tail()}")
+
+    def record(self, sim_time: float | None, t0: float | None) -> dict[str, Any]:
+        """The trial metadata's ``crashed`` entry."""
+        signal_name = _signal_name(self.exit_code)
+        return {
+            "process": self.process,
+            "exit_code": self.exit_code,
+            "signal": signal_name,
+            "description": self.description,
+            "sim_time": sim_time,
+            "time_after_reference": None if sim_time is None or t0 is None else sim_time - t0,
+        }
+
+
+def _signal_name(code: int) -> str | None:
+    if code >= 0:
+        return None
+    try:
+        return signal.Signals(-code).name
+    except ValueError:
+        return f"signal {-code}"
+
+
+def exit_description(code: int) -> str:
+    """How a process ended, from its Popen return code (negative: killed by that signal)."""
+    name = _signal_name(code)
+    return f"was killed by {name} (exit code {code})" if name else f"exited with code {code}"
 
 
 @dataclass
@@ -130,6 +170,19 @@ def claimed_domain(requested: int | None = None) -> Iterator[int]:
             handle.close()
         return
     raise TrialError(f"no free ROS domain id (requested {requested}); locks in {DOMAIN_LOCK_DIR}")
+
+
+def other_participants(nodes: Iterable[tuple[str, str]], own: str) -> list[str]:
+    """Full names of the nodes that make a domain someone else's: all but our own one and `ros2 daemon`."""
+    others = []
+    own_seen = False
+    for name, namespace in nodes:
+        full = namespace.rstrip("/") + "/" + name
+        if full == own and not own_seen:
+            own_seen = True
+        elif not name.startswith(ROS2_DAEMON_PREFIX):
+            others.append(full)
+    return sorted(others)
 
 
 def trial_environment(domain: int) -> dict[str, str]:
@@ -240,7 +293,7 @@ def _start(
 class _Session:
     """The runner's own ROS side: context, recorder node, service clients, executor."""
 
-    def __init__(self, domain: int, writer: TrialBagWriter) -> None:
+    def __init__(self, domain: int) -> None:
         import rclpy  # noqa: PLC0415 - ROS only when a trial runs
         from rclpy.context import Context  # noqa: PLC0415
         from rclpy.experimental import EventsExecutor  # noqa: PLC0415
@@ -251,7 +304,7 @@ class _Session:
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = BagRecorder(writer, context=self.context)
+        self.node = BagRecorder(None, context=self.context)  # records once record_into() is called
         # EventsExecutor: a third of the per-message cost of SingleThreadedExecutor (toolchain.md), which
         # matters at 6 topics x 333 Hz (or more: lockstep runs faster than real time when it can).
         # It hangs without a timeout, so it is only ever spun with one.
@@ -263,6 +316,14 @@ class _Session:
         self.pause = self.node.create_client(SetBool, "pause")
         self.set_mode = self.node.create_client(SetControllerMode, "set_mode")
         self.set_reference = self.node.create_client(SetReference, "set_reference")
+
+    def check_domain(self, domain: int) -> None:
+        """Refuse a domain with other participants (the ros2 CLI daemon does not count)."""
+        self.spin_until(lambda: False, DOMAIN_SETTLE, lambda: None)
+        own = self.node.get_namespace().rstrip("/") + "/" + self.node.get_name()
+        others = other_participants(self.node.get_node_names_and_namespaces(), own)
+        if others:
+            raise TrialError(f"ROS domain {domain} is in use by {', '.join(others)}: set another with --domain")
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, check: Callable[[], None]) -> bool:
         deadline = time.monotonic() + timeout
@@ -299,24 +360,35 @@ def run_trial(
     stall_timeout: float = 60.0,
     stop_after_drop: bool = True,
 ) -> TrialOutcome:
-    """Run one trial into out_dir (bag/, metrics.json, figures, logs); raises TrialError on failure."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Run one trial into out_dir (bag/, metrics.json, figures, logs); raises TrialError on failure.
+
+    A run refused or failed before the manipulation started leaves no bag/ behind (so the same
+    out_dir can be used again); a crash of a node while it ran ends the recording, which is judged
+    with metrics["outcome"] == "cut_short".
+    """
     bag_dir = out_dir / "bag"
     if bag_dir.exists():
         raise TrialError(f"{bag_dir} exists already: choose a new --out directory")
+    made_out_dir = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
     env_domain = os.environ.get("ROS_DOMAIN_ID")
     requested = domain if domain is not None else None
-    with claimed_domain(requested) as dom:
-        metadata = _record(
-            spec,
-            out_dir,
-            bag_dir,
-            dom,
-            progress=progress,
-            startup_timeout=startup_timeout,
-            stall_timeout=stall_timeout,
-            stop_after_drop=stop_after_drop,
-        )
+    try:
+        with claimed_domain(requested) as dom:
+            metadata = _record(
+                spec,
+                out_dir,
+                bag_dir,
+                dom,
+                progress=progress,
+                startup_timeout=startup_timeout,
+                stall_timeout=stall_timeout,
+                stop_after_drop=stop_after_drop,
+            )
+    except BaseException:
+        if made_out_dir and not any(out_dir.iterdir()):
+            out_dir.rmdir()  # refused before anything was written: leave no trace
+        raise
     metadata["user_domain_id"] = env_domain
     metrics, _ = analyse_bag(bag_dir, out_dir)
     text = summary_text(metrics) + f"\n  files: {out_dir}/ (bag/, metrics.json, errors.png, torques.png, contacts.png)"
@@ -348,16 +420,20 @@ def _record(
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "runner": "blindgrasp_trials 0.1.0",
     }
-    writer = TrialBagWriter(bag_dir, metadata)
-    session = _Session(domain, writer)
+    # The session joins the domain first: a domain that already has other participants is not ours.
+    # The bag is created only once the domain is known to be free.
+    session = _Session(domain)
+    try:
+        session.check_domain(domain)
+        writer = TrialBagWriter(bag_dir, metadata)
+    except BaseException:
+        session.close()
+        raise
+    session.node.record_into(writer)
     procs: list[RosProcess] = []
     wall_start = time.monotonic()
+    started = False  # the manipulation is running: from here on a crash cuts the trial short
     try:
-        # The session joins the domain first: a domain that already has other participants is not ours.
-        session.spin_until(lambda: False, 0.5, lambda: None)
-        others = [n for n in session.node.get_node_names() if n != session.node.get_name()]
-        if others:
-            raise TrialError(f"ROS domain {domain} is in use by {others}: set another with --domain")
         procs.append(
             _start("sim", "blindgrasp_sim", "sim", params=sim_params, out_dir=out_dir, env=env, config="sim.yaml")
         )
@@ -376,7 +452,7 @@ def _record(
         def check() -> None:
             for p in procs:
                 if not p.alive():
-                    raise TrialError(f"{p.name} exited with code {p.proc.returncode}:\n{p.tail()}")
+                    raise ProcessCrashError(p)
 
         recorder = session.node
         S = session
@@ -447,13 +523,13 @@ def _record(
         track = S.call(S.set_mode, S.SetControllerMode.Request(mode=2, reset_integrator=False), "TRACK", check)
         if not track.success:
             raise TrialError(f"the controller refused TRACK: {track.message}")
-        S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", check)
         metadata.update(
             reference_time=t0,
             release_time=released,
             reference_goal=list(ref.reference_goal),
             tolerance_in_force=list(ref.tolerance),
         )
+        started = True  # TRACK is commanded: the recording is a trial from here on
         end = t0 + spec.duration
         bar = _progress(spec, progress)
         drop_seen: list[float | None] = [None]
@@ -469,11 +545,19 @@ def _record(
             return now >= end
 
         track_start = time.monotonic()
-        S.spin_until(finished, float("inf"), stalled)
-        track_wall = time.monotonic() - track_start
+        track_wall = 0.0
+        try:
+            S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", check)
+            track_start = time.monotonic()
+            S.spin_until(finished, float("inf"), stalled)
+            track_wall = time.monotonic() - track_start
+            S.call(S.pause, S.SetBool.Request(data=True), "pause at the end", check)
+            S.spin_until(lambda: False, 0.2, check)
+        except ProcessCrashError as crash:  # the recording so far is the trial, judged as cut short
+            track_wall = track_wall or time.monotonic() - track_start
+            metadata["crashed"] = crash.record(recorder.sim_time, t0)
+            bar.set_postfix_str(f"{crash.process} {crash.description}")
         bar.close()
-        S.call(S.pause, S.SetBool.Request(data=True), "pause at the end", check)
-        S.spin_until(lambda: False, 0.2, check)
         metadata.update(
             end_time=recorder.sim_time,
             stopped_after_drop=drop_seen[0] is not None and stop_after_drop,
@@ -490,6 +574,9 @@ def _record(
             session.close()
         finally:
             writer.close()
+            if not started:
+                # Failed before the manipulation: no partial bag to block a rerun (this run made it).
+                shutil.rmtree(bag_dir, ignore_errors=True)
         (out_dir / "trial.json").write_text(json.dumps(metadata, indent=2, default=str) + "\n")
     return metadata
 

@@ -42,9 +42,13 @@ class ControllerSeries:
     saturated: BoolArray  # (N,)
     mode: NDArray[np.uint8]  # (N,)
     x_initial: FloatArray  # (N, 6)
+    cycle: NDArray[np.int64] | None = None  # (N,) ControllerState.cycle; None when not recorded
+    source: str = "controller_state"  # or "joint_states" (recomputed: no controller topic was recorded)
 
     def __post_init__(self) -> None:
         _check_times("controller_state", self.t, self.x, self.reference, self.reference_goal, self.tolerance)
+        if self.cycle is not None:
+            _check_times("controller_state", self.t, self.cycle)
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Fixtures of the blindgrasp_trials tests: synthetic trial bags written with our writer."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +21,23 @@ def _header(types: dict, t: float):
     return types["std_msgs/msg/Header"](stamp=_stamp(types, t), frame_id="palm")
 
 
-def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True, reverse_names: bool = False) -> None:
+def write_synthetic_bag(
+    path: Path,
+    ticks: int = 400,
+    *,
+    with_truth: bool = True,
+    reverse_names: bool = False,
+    skipped: Collection[int] = (),
+    lost: Mapping[str, Collection[int]] | None = None,
+    metadata: Mapping[str, object] | None = None,
+) -> None:
+    """``skipped``: ticks the controller does not answer; ``lost``: per topic, ticks whose message is
+    published (cycle numbers advance) but missing in the bag; ``metadata``: added to the bag's."""
     store = make_typestore()
     T = store.types
-    meta = {"scenario": "sphere", "controller": "proposed", "mass": 0.2, "reference_time": 0.3}
+    meta = {"scenario": "sphere", "controller": "proposed", "mass": 0.2, "reference_time": 0.3, **(metadata or {})}
+    lost = lost or {}
+    cycle = 0
     topics = TOPICS if with_truth else {k: v for k, v in TOPICS.items() if k in ("joint_states", "controller_state")}
     with TrialBagWriter(path, meta, topics=topics, typestore=store) as bag:
         names = list(JOINT_NAMES)[::-1] if reverse_names else list(JOINT_NAMES)
@@ -36,14 +49,16 @@ def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True
             js = T["sensor_msgs/msg/JointState"](
                 header=_header(T, t), name=names, position=q[order], velocity=np.zeros(16), effort=0.1 * q[order]
             )
-            bag.write_message("joint_states", ns, js)
+            if k not in lost.get("joint_states", ()):
+                bag.write_message("joint_states", ns, js)
+            answered = k not in skipped
             yaw = 0.0 if t < 0.3 else 0.6 * (1 - np.exp(-(t - 0.3) / 0.2))
             goal = [0.0, 0.0, 0.1, 0.0, 0.0, 0.6 if t >= 0.3 else 0.0]
             cs = T["blindgrasp_msgs/msg/ControllerState"](
                 header=_header(T, t),
                 controller="proposed",
                 mode=2 if t >= 0.3 else 1,
-                cycle=k,
+                cycle=cycle,
                 x=np.array([0.0, 0.0, 0.1, 0.0, 0.0, yaw]),
                 x_dot=np.zeros(6),
                 x_initial=np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]),
@@ -64,13 +79,16 @@ def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True
                 loop_period=DT,
                 compute_time=1e-4,
             )
-            bag.write_message("controller_state", ns, cs)
+            cycle += answered
+            if answered and k not in lost.get("controller_state", ()):
+                bag.write_message("controller_state", ns, cs)
             if not with_truth:
                 continue
             cmd = T["sensor_msgs/msg/JointState"](
                 header=_header(T, t), name=list(JOINT_NAMES), position=np.zeros(0), velocity=np.zeros(0), effort=0.1 * q
             )
-            bag.write_message("effort_commands", ns, cmd)
+            if answered and k not in lost.get("effort_commands", ()):
+                bag.write_message("effort_commands", ns, cmd)
             quat = [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]
             obj = T["blindgrasp_msgs/msg/ObjectState"](
                 header=_header(T, t),
@@ -116,5 +134,8 @@ def write_synthetic_bag(path: Path, ticks: int = 400, *, with_truth: bool = True
 
 @pytest.fixture
 def synthetic_bag() -> Callable[..., None]:
-    """``synthetic_bag(path, ticks=400, with_truth=True, reverse_names=False)``: a 0.6 rad yaw trial."""
+    """``synthetic_bag(path, ticks=400, with_truth=True, reverse_names=False, skipped=(), lost=None, metadata=None)``.
+
+    A 0.6 rad yaw trial (see write_synthetic_bag).
+    """
     return write_synthetic_bag

@@ -109,3 +109,34 @@ def test_report_compare_overlays_runs(tmp_path: Path, synthetic_bag) -> None:
     assert report_main([str(tmp_path / "a"), str(tmp_path / "b"), "--compare", str(figure), "--component", "5"]) == 0
     assert figure.is_file()
     assert figure.with_suffix(".md").read_text().count("| no |") == 2
+
+
+def test_summary_tells_recording_loss_from_skipped_controller_cycles(tmp_path: Path, synthetic_bag) -> None:
+    # The controller answers none of 20 ticks (both of its topics have the gap); 3 joint states and
+    # one controller state that were published are missing in the bag.
+    lost = {"joint_states": (50, 51, 380), "controller_state": (200,)}
+    synthetic_bag(tmp_path / "bag", skipped=range(300, 320), lost=lost)
+    metrics, _ = analyse_bag(tmp_path / "bag")
+    text = summary_text(metrics)
+    assert "missing in gaps" not in text  # was "44 samples missing in gaps": the 20 skipped ticks twice
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("recorded:"))
+    assert "lost in the recording: 4 messages (joint_states 3, controller_state 1)" in line
+    assert "the controller skipped 20 ticks (not answered by it, not a recording loss)" in line
+    assert metrics["recording_loss"]["lost"] == {"joint_states": 3, "object_state": 0, "contact_state": 0,
+                                                 "clock": 0, "controller_state": 1, "effort_commands": 0}  # fmt: skip
+    assert metrics["recording_loss"]["controller_skipped_cycles"] == 20
+
+
+def test_summary_and_table_say_a_trial_was_cut_short_by_a_crash(tmp_path: Path, synthetic_bag) -> None:
+    crash = {"process": "controller", "exit_code": -11, "signal": "SIGSEGV", "sim_time": 1.0,
+             "description": "was killed by SIGSEGV (exit code -11)", "time_after_reference": 0.7}  # fmt: skip
+    synthetic_bag(tmp_path / "bag", metadata={"crashed": crash})
+    metrics, _ = analyse_bag(tmp_path / "bag", tmp_path)
+    text = summary_text(metrics)
+    assert "verdict: CUT SHORT by a crashed process: controller was killed by SIGSEGV (exit code -11) at 0.70 s" in text
+    assert metrics["outcome"] == "cut_short"
+    assert metrics["cut_short"] == crash
+    assert not metrics["success"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["outcome"] == "cut_short"
+    table = markdown_table([("demo 1", metrics, "d")])
+    assert "| demo 1 (CUT SHORT: controller was killed by SIGSEGV (exit code -11) at 0.70 s) |" in table

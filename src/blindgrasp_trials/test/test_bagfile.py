@@ -1,4 +1,5 @@
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -82,3 +83,163 @@ def test_hardware_style_bag_without_ground_truth(tmp_path: Path, synthetic_bag) 
 def test_not_a_bag_is_a_clear_error(tmp_path: Path, synthetic_bag) -> None:
     with pytest.raises(FileNotFoundError, match=r"metadata\.yaml"):
         read_trial(tmp_path)
+
+
+def test_metadata_names_jazzy_as_the_ros_distro(tmp_path: Path, synthetic_bag) -> None:
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "bag"
+    synthetic_bag(bag, ticks=5)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["ros_distro"] == "jazzy"
+    assert meta["version"] == 9
+    assert meta["custom_data"]["blindgrasp.mass"] == "0.2"
+    with Reader(bag) as reader:
+        assert reader.ros_distro == "jazzy"
+        assert reader.message_count == 5 * 6 + 1
+    # The copy of the metadata inside the MCAP file says the same.
+    mcap = next(bag.glob("*.mcap")).read_bytes()
+    assert b"ros_distro: jazzy" in mcap
+    assert b"ros_distro: rosbags" not in mcap
+
+
+def _read_trial_in_memory(path: Path) -> dict[str, Any]:
+    """The reader before streaming (every message deserialized first), as a reference for the arrays."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from allegro_description import JOINT_NAMES
+
+    def stamp(m: Any) -> float:
+        return float(m.header.stamp.sec) + 1e-9 * float(m.header.stamp.nanosec)
+
+    raw: dict[str, list[Any]] = {}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, _t, data in reader.messages(connections=reader.connections):
+            key = "clock" if conn.topic == "/clock" else conn.topic.rsplit("/", 1)[-1]
+            raw.setdefault(key, []).append(reader.deserialize(data, conn.msgtype))
+    out: dict[str, Any] = {}
+    for topic in ("joint_states", "effort_commands"):
+        rows: dict[str, list[Any]] = {"t": [], "position": [], "velocity": [], "effort": []}
+        rejected = 0
+        for m in sorted(raw.get(topic, []), key=stamp):
+            if sorted(m.name) != sorted(JOINT_NAMES):
+                rejected += 1
+                continue
+            order = [JOINT_NAMES.index(n) for n in m.name]
+            rows["t"].append(stamp(m))
+            for field in ("position", "velocity", "effort"):
+                values, row = np.asarray(getattr(m, field), dtype=float), np.full(16, np.nan)
+                if values.size == 16:
+                    row[order] = values
+                rows[field].append(row)
+        out[topic] = {k: np.asarray(v) for k, v in rows.items()}
+        out[f"rejected_{topic}"] = rejected
+    ctrl = sorted(raw["controller_state"], key=stamp)
+    out["controller_state"] = {
+        "t": np.asarray([stamp(m) for m in ctrl]),
+        **{f: np.asarray([np.asarray(getattr(m, f), dtype=float) for m in ctrl]) for f in
+           ("x", "reference", "reference_goal", "tolerance", "x_initial")},
+        "saturated": np.asarray([bool(m.saturated) for m in ctrl]),
+        "mode": np.asarray([int(m.mode) for m in ctrl], dtype=np.uint8),
+    }  # fmt: skip
+    obj = sorted(raw["object_state"], key=stamp)
+    out["object_state"] = {
+        "t": np.asarray([stamp(m) for m in obj]),
+        "position": np.asarray([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in obj]),
+        "quaternion": np.asarray([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
+                                   m.pose.orientation.w] for m in obj]),
+        "held": np.asarray([bool(m.held) for m in obj]),
+        "contacts": np.asarray([int(m.contacts) for m in obj], dtype=np.int64),
+    }  # fmt: skip
+    contact = sorted(raw["contact_state"], key=stamp)
+    force = np.zeros((len(contact), 4))
+    for row, m in enumerate(contact):
+        for tip in m.fingertips:
+            force[row, ("index", "middle", "ring", "thumb").index(tip.finger)] = tip.normal_force
+    out["contact_state"] = {"t": np.asarray([stamp(m) for m in contact]), "normal_force": force}
+    out["clock"] = np.sort([float(m.clock.sec) + 1e-9 * float(m.clock.nanosec) for m in raw["clock"]])
+    return out
+
+
+def _shuffled_bag(path: Path, synthetic_bag) -> None:
+    """A synthetic trial received partly out of stamp order, with two malformed joint states."""
+    from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore
+
+    source = path.parent / "source"
+    synthetic_bag(source, ticks=120, reverse_names=True)
+    store = make_typestore()
+    rng = np.random.default_rng(3)
+    with AnyReader([source]) as reader:
+        rows = [(c.topic if c.topic in TOPICS else c.topic.lstrip("/"), t, bytes(d))
+                for c, t, d in reader.messages(connections=reader.connections)]  # fmt: skip
+    blobs: dict[str, list[bytes]] = {}
+    for topic, _, data in rows:
+        blobs.setdefault(topic, []).append(data)
+    for seq in blobs.values():  # neighbours swapped: received one sample late
+        for k in range(0, len(seq) - 1, 2):
+            if rng.random() < 0.4:
+                seq[k], seq[k + 1] = seq[k + 1], seq[k]
+    with TrialBagWriter(path, {"reference_time": 0.3}, typestore=store) as bag:
+        for topic, t, _ in rows:
+            bag.write(topic, t, blobs[topic].pop(0))
+        T = store.types
+        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=5), frame_id="")
+        for names in (["joint_0.0"] * 16, ["nope"]):
+            msg = T["sensor_msgs/msg/JointState"](header=header, name=names, position=np.zeros(len(names)),
+                                                  velocity=np.zeros(0), effort=np.zeros(0))  # fmt: skip
+            bag.write_message("joint_states", rows[-1][1] + 1, msg)
+
+
+def test_streamed_arrays_equal_the_in_memory_reading(tmp_path: Path, synthetic_bag) -> None:
+    bag = tmp_path / "bag"
+    _shuffled_bag(bag, synthetic_bag)
+    data = read_trial(bag)
+    ref = _read_trial_in_memory(bag)
+    assert data.joints is not None
+    assert data.commands is not None
+    assert data.controller is not None
+    assert data.object is not None
+    assert data.contacts is not None
+    assert data.joints.t.size == 120
+    assert data.message_counts["rejected_joint_states"] == ref["rejected_joint_states"] == 2
+    for series, name in ((data.joints, "joint_states"), (data.commands, "effort_commands")):
+        for field in ("t", "position", "velocity", "effort"):
+            np.testing.assert_array_equal(getattr(series, field), ref[name][field])
+    for field, value in ref["controller_state"].items():
+        np.testing.assert_array_equal(getattr(data.controller, field), value)
+        assert getattr(data.controller, field).dtype == value.dtype
+    np.testing.assert_array_equal(data.controller.cycle, np.arange(120))
+    for field, value in ref["object_state"].items():
+        np.testing.assert_array_equal(getattr(data.object, field), value)
+    np.testing.assert_array_equal(data.contacts.t, ref["contact_state"]["t"])
+    np.testing.assert_array_equal(data.contacts.normal_force, ref["contact_state"]["normal_force"])
+    np.testing.assert_array_equal(data.clock, ref["clock"])
+    assert np.all(np.diff(data.controller.t) > 0)
+    with AnyReader([bag]) as reader:  # the bag really was received out of stamp order
+        conn = next(c for c in reader.connections if c.topic == "/controller_state")
+        stamps = [reader.deserialize(d, conn.msgtype).header.stamp.nanosec for _, _, d in reader.messages([conn])]
+    assert np.any(np.diff(stamps) < 0)
+    assert data.diagnostics["blindgrasp_sim"]["lockstep_timeouts"] == "0"
+
+
+def test_reading_holds_one_deserialized_message_at_a_time(tmp_path: Path, synthetic_bag, monkeypatch) -> None:
+    import weakref
+
+    bag = tmp_path / "bag"
+    synthetic_bag(bag, ticks=60)
+    alive = [0]
+    most = [0]
+    original = AnyReader.deserialize
+
+    def counting(self: AnyReader, rawdata: bytes, typename: str) -> object:
+        msg = original(self, rawdata, typename)
+        alive[0] += 1
+        most[0] = max(most[0], alive[0])
+        weakref.finalize(msg, lambda: alive.__setitem__(0, alive[0] - 1))
+        return msg
+
+    monkeypatch.setattr(AnyReader, "deserialize", counting)
+    data = read_trial(bag)
+    assert data.controller is not None
+    assert data.controller.t.size == 60
+    assert most[0] <= 2  # the message being copied (and at most the previous one, not yet collected)

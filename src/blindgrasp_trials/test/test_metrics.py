@@ -263,3 +263,76 @@ def test_lost_samples_are_counted() -> None:
     gaps = recording_gaps(data)
     assert gaps["controller_state"] == {"samples": int(keep.sum()), "gaps": 2, "missing_estimate": 11}
     assert gaps["object_state"]["gaps"] == 0
+
+
+def _with_skips_and_losses() -> TrialData:
+    """The synthetic trial with 10 ticks the controller skipped and 4 messages lost in recording."""
+    data, _ = _synthetic_trial()
+    c, cmds = data.controller, data.commands
+    assert c is not None
+    assert cmds is not None
+    n = c.t.size
+    skipped = np.zeros(n, dtype=bool)
+    skipped[100:110] = True  # the controller answered none of these ticks
+    cycle = np.cumsum(~skipped)  # its cycle number counts the states it published
+    ctrl_rec = ~skipped
+    ctrl_rec[500] = False  # published, lost in recording
+    cmd_rec = ~skipped
+    cmd_rec[900] = False  # published, lost in recording
+    data.controller = ControllerSeries(
+        c.t[ctrl_rec], c.x[ctrl_rec], c.reference[ctrl_rec], c.reference_goal[ctrl_rec], c.tolerance[ctrl_rec],
+        c.saturated[ctrl_rec], c.mode[ctrl_rec], c.x_initial[ctrl_rec], cycle=cycle[ctrl_rec],
+    )  # fmt: skip
+    data.commands = JointSeries(cmds.t[cmd_rec], cmds.position[cmd_rec], cmds.velocity[cmd_rec], cmds.effort[cmd_rec])
+    joints = np.ones(n, dtype=bool)
+    joints[700:702] = False  # two joint states lost in recording
+    data.joints = JointSeries(c.t[joints], np.zeros((joints.sum(), 16)), np.zeros((joints.sum(), 16)),
+                              np.zeros((joints.sum(), 16)))  # fmt: skip
+    return data
+
+
+def test_skipped_controller_cycles_are_counted_once_and_not_as_recording_loss() -> None:
+    from blindgrasp_trials.metrics import recording_loss
+
+    data = _with_skips_and_losses()
+    loss = recording_loss(data)
+    assert loss["lost"] == {"joint_states": 2, "object_state": 0, "contact_state": 0, "controller_state": 1,
+                            "effort_commands": 1}  # fmt: skip
+    assert loss["lost_total"] == 4
+    assert loss["controller_skipped_cycles"] == 10
+    assert loss["tick"] == pytest.approx(DT)
+    m = compute_metrics(data)
+    assert m["recording_loss"] == loss
+    # The stamp gaps stay as they were: the skipped ticks show in both controller topics.
+    assert m["recording"]["controller_state"]["missing_estimate"] == 11
+    assert m["recording"]["effort_commands"]["missing_estimate"] == 11
+
+
+def test_without_cycle_numbers_controller_gaps_count_as_lost() -> None:
+    from blindgrasp_trials.metrics import recording_loss
+
+    data = _with_skips_and_losses()
+    assert data.controller is not None
+    data.controller.cycle = None
+    loss = recording_loss(data)
+    assert loss["controller_skipped_cycles"] is None
+    assert loss["lost"]["controller_state"] == 11
+    assert loss["lost"]["effort_commands"] == 1  # the command missing where a controller state is
+
+
+def test_outcomes_name_a_crash_a_drop_and_a_tolerance_not_kept() -> None:
+    crash = {"process": "controller", "exit_code": -11, "signal": "SIGSEGV", "sim_time": 13.8,
+             "description": "was killed by SIGSEGV (exit code -11)", "time_after_reference": 2.8}  # fmt: skip
+    data, _ = _synthetic_trial()
+    ok = compute_metrics(data)
+    assert (ok["outcome"], ok["success"], ok["cut_short"]) == ("success", True, None)
+    data.metadata = {**data.metadata, "crashed": crash}
+    cut = compute_metrics(data)
+    assert cut["outcome"] == "cut_short"
+    assert cut["cut_short"] == crash
+    assert cut["virtual_frame"]["settling_time"] is not None  # settled, but the run did not finish
+    assert not cut["success"]
+    dropped, _ = _synthetic_trial(drop_at=12.94)
+    assert compute_metrics(dropped)["outcome"] == "dropped"
+    tight = compute_metrics(_synthetic_trial()[0], MetricsConfig(tolerance=(1e-6,) * 6))
+    assert tight["outcome"] == "tolerance_not_kept"

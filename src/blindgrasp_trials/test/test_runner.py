@@ -106,3 +106,120 @@ def test_header_stamp_is_read_from_raw_cdr() -> None:
     msg.header.stamp.sec = 12
     msg.header.stamp.nanosec = 345_000_000
     assert header_stamp(serialize_message(msg)) == pytest.approx(12.345)
+
+
+def test_the_ros2_daemon_does_not_make_a_domain_busy_but_other_nodes_do() -> None:
+    own = "/blindgrasp_trial_recorder"
+    graph = [("blindgrasp_trial_recorder", "/"), ("_ros2cli_daemon_7_0a1b2c3d", "/"), ("_ros2cli_daemon_7", "/")]
+    assert runner.other_participants(graph, own) == []
+    graph += [("controller", "/"), ("sim", "/lab"), ("blindgrasp_trial_recorder", "/")]  # another trial's recorder
+    assert runner.other_participants(graph, own) == ["/blindgrasp_trial_recorder", "/controller", "/lab/sim"]
+
+
+class _NodesNotStarted(runner.TrialError):
+    pass
+
+
+@pytest.fixture
+def trial_without_nodes(tmp_path: Path, monkeypatch) -> TrialSpec:
+    """run_trial up to the start of the node processes, which raises _NodesNotStarted instead."""
+
+    def no_start(*args: object, **kwargs: object) -> runner.RosProcess:
+        raise _NodesNotStarted("this test starts no node processes")
+
+    monkeypatch.setattr(runner, "_start", no_start)
+    monkeypatch.setattr(runner, "DOMAIN_LOCK_DIR", tmp_path / "locks")  # the fixture holds the real lock
+    monkeypatch.setattr(runner, "DOMAIN_SETTLE", 3.0, raising=False)  # ample discovery time for the nodes below
+    return TrialSpec(name="t", scenario="sphere")
+
+
+def _node_in_domain(domain: int, name: str) -> tuple[object, object]:
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    return context, rclpy.create_node(name, context=context)
+
+
+def _close(context: object, node: object) -> None:
+    import rclpy
+
+    node.destroy_node()  # type: ignore[attr-defined]
+    rclpy.try_shutdown(context=context)  # type: ignore[arg-type]
+
+
+def test_a_ros2_daemon_in_the_domain_does_not_refuse_the_trial(ros_domain: int, tmp_path: Path,
+                                                               trial_without_nodes: TrialSpec) -> None:  # fmt: skip
+    out = tmp_path / "trial"
+    context, node = _node_in_domain(ros_domain, f"_ros2cli_daemon_{ros_domain}_0123456789abcdef0123456789abcdef")
+    try:
+        # Past the domain check, to the start of the simulator (which this test replaces).
+        with pytest.raises(_NodesNotStarted):
+            runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
+    finally:
+        _close(context, node)
+    # Failed before the manipulation: no bag left to block a rerun.
+    assert not (out / "bag").exists()
+    assert (out / "trial.json").is_file()
+
+
+def test_a_busy_domain_is_refused_naming_the_nodes_and_leaves_nothing_behind(
+    ros_domain: int, tmp_path: Path, trial_without_nodes: TrialSpec
+) -> None:
+    out = tmp_path / "trial"
+    context, node = _node_in_domain(ros_domain, "someone_elses_node")
+    try:
+        with pytest.raises(runner.TrialError, match=f"domain {ros_domain} is in use by /someone_elses_node"):
+            runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
+    finally:
+        _close(context, node)
+    assert not out.exists()  # refused before anything was written: the directory it made is gone
+    # What existed before a refused run stays.
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    context, node = _node_in_domain(ros_domain, "someone_elses_node")
+    try:
+        with pytest.raises(runner.TrialError, match="in use"):
+            runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
+    finally:
+        _close(context, node)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    # A rerun into the same directory is not blocked by the refused ones.
+    with pytest.raises(_NodesNotStarted):
+        runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
+    assert not (out / "bag").exists()
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_an_existing_bag_is_never_removed(tmp_path: Path, trial_without_nodes: TrialSpec) -> None:
+    bag = tmp_path / "trial" / "bag"
+    bag.mkdir(parents=True)
+    (bag / "metadata.yaml").write_text("kept")
+    with pytest.raises(runner.TrialError, match="exists already"):
+        runner.run_trial(trial_without_nodes, tmp_path / "trial", progress=False, domain=5)
+    assert (bag / "metadata.yaml").read_text() == "kept"
+
+
+def test_exit_descriptions_name_the_signal() -> None:
+    assert runner.exit_description(-11) == "was killed by SIGSEGV (exit code -11)"
+    assert runner.exit_description(1) == "exited with code 1"
+
+
+def test_a_trial_cut_short_by_a_crash_has_its_own_exit_code(tmp_path: Path, monkeypatch, capsys) -> None:
+    from blindgrasp_trials.cli import trial_main
+
+    crash = {"process": "controller", "exit_code": -11, "signal": "SIGSEGV", "sim_time": 3.3,
+             "description": "was killed by SIGSEGV (exit code -11)", "time_after_reference": 2.8}  # fmt: skip
+    outcomes = {
+        "cut_short": {"success": False, "outcome": "cut_short", "cut_short": crash},
+        "tolerance_not_kept": {"success": False, "outcome": "tolerance_not_kept", "cut_short": None},
+        "dropped": {"success": False, "outcome": "dropped", "cut_short": None},
+        "success": {"success": True, "outcome": "success", "cut_short": None},
+    }
+    codes = {}
+    for name, metrics in outcomes.items():
+        monkeypatch.setattr(runner, "run_trial", lambda *a, m=metrics, **k: runner.TrialOutcome(tmp_path, m, "text"))
+        codes[name] = trial_main(["sphere", "--out", str(tmp_path / name), "--no-progress"])
+    assert codes == {"cut_short": 4, "tolerance_not_kept": 3, "dropped": 3, "success": 0}
+    assert "text" in capsys.readouterr().out

@@ -1,7 +1,11 @@
 """One short real trial end to end: simulator and controller processes, bag, metrics, figures."""
 
+import contextlib
 import json
+import os
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -71,3 +75,50 @@ def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
     assert (out / "errors.png").is_file()
     assert (out / "torques.png").is_file()
     assert "verdict" in result.stdout
+
+
+def _child_pid(parent: int, executable: str) -> int | None:
+    """PID of the parent's child process whose command line runs ``executable``."""
+    children = Path(f"/proc/{parent}/task/{parent}/children")
+    for pid in children.read_text().split() if children.exists() else []:
+        with contextlib.suppress(OSError):
+            if executable in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+                return int(pid)
+    return None
+
+
+def test_a_crashed_controller_cuts_the_trial_short(ros_env, tmp_path: Path) -> None:
+    out = tmp_path / "trial"
+    # 60 s of simulated time: the trial is still running when the controller is killed.
+    cmd = [str(TRIAL), "sphere", "--duration", "60", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    killed = None
+    try:
+        log = out / "controller.log"
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            if log.exists() and "set_mode: TRACK" in log.read_text(errors="replace"):
+                break
+            time.sleep(0.1)
+        time.sleep(1.0)  # TRACK was answered: the manipulation is under way
+        killed = _child_pid(proc.pid, "lib/blindgrasp_controller/controller")
+        assert killed is not None, "the controller process was not found"
+        os.kill(killed, signal.SIGKILL)  # a crash the runner did not cause
+        output, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 4, output
+    assert "CUT SHORT by a crashed process: controller was killed by SIGKILL (exit code -9)" in output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["outcome"] == "cut_short"
+    assert metrics["success"] is False
+    crash = metrics["cut_short"]
+    assert (crash["process"], crash["exit_code"], crash["signal"]) == ("controller", -9, "SIGKILL")
+    assert 0.0 <= crash["time_after_reference"] < 60.0
+    # The partial recording is kept and judged; the bag says why it ends early.
+    info = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert json.loads(info["custom_data"]["blindgrasp.crashed"])["process"] == "controller"
+    assert json.loads(info["custom_data"]["blindgrasp.exit_codes"])["controller"] == -9
+    assert metrics["virtual_frame"]["samples"] > 0

@@ -35,3 +35,8 @@ def sampled_stability() -> ModuleType:
 @pytest.fixture(scope="module")
 def grasp_search() -> ModuleType:
     return _load("grasp_search")
+
+
+@pytest.fixture(scope="module")
+def bench_report() -> ModuleType:
+    return _load("bench_report")
