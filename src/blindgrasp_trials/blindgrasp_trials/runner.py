@@ -132,8 +132,10 @@ def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
         "tolerance": list(spec.tolerance),
         "startup_mode": "OFF",  # the runner enters HOLD itself, while the simulator is paused
         # Everything but the simulator runs on simulated time (ros2-conventions.md): the controller's
-        # stale-input watchdog must not fire while the runner holds the simulator paused.
+        # stale-input watchdog must not fire while the runner holds the simulator paused, nor (within
+        # the runner's own stall check) the wall-clock guard of a stopped simulated clock.
         "use_sim_time": True,
+        "clock_wall_timeout": 60.0,
     }
     if spec.epsilon is not None:
         # The ε rule with the paper's simulation M̄, K1, K2 (the controller's custom_epsilon defaults).
