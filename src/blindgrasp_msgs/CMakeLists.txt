@@ -12,6 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectState.msg"
   "msg/FingertipContact.msg"
   "msg/ContactState.msg"
+  "msg/TactileContact.msg"
+  "msg/TactileContacts.msg"
   "srv/SetReference.srv"
   "srv/SetControllerMode.srv"
   "srv/ResetScenario.srv"

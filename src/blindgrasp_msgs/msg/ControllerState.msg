@@ -8,6 +8,8 @@ uint8 MODE_TRACK = 2   # reference follows the last accepted SetReference reques
 
 std_msgs/Header header             # stamp: time of the joint state the command was computed from
 string controller                  # "proposed" (Shaw-Cortez et al.) or "conventional" (Tahara et al. 2010)
+string task_frame                  # source of x this cycle: "fingertips", "contacts" or "object_pose"
+string task_frame_requested        # the task_frame parameter; differs from task_frame while falling back
 uint8 mode                         # one of MODE_*
 uint64 cycle                       # control cycles since start
 
