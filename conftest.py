@@ -7,7 +7,6 @@ of its own, so discovery never leaves loopback and parallel runs do not see each
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import time
@@ -20,28 +19,25 @@ import pytest
 ROOT = Path(__file__).resolve().parent
 INSTALL = ROOT / "install"
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-_used_domains: set[int] = set()
-
-
-def _free_domain() -> int:
-    # Fast DDS domain ids 1..100 keep the ports in range; random so concurrent runs rarely meet.
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    while True:
-        domain = rng.randint(1, 100)
-        if domain not in _used_domains:
-            _used_domains.add(domain)
-            return domain
 
 
 def _claim_domain() -> tuple[Any, int]:
-    """Claim a domain with the trial runner's lock files, so tests never meet a running trial."""
-    try:
-        from blindgrasp_trials.runner import claimed_domain
+    """Claim a domain with the trial runner's lock files, so tests never meet a running trial.
 
-        claim = claimed_domain()
+    There is no fallback to an unlocked domain: a test on a domain a trial or another test run
+    holds would see its nodes. The vcan guest, whose / is read-only, gets a writable lock
+    directory from tools/vcan/runner.py (BLINDGRASP_DOMAIN_LOCKS under /run/tmp).
+    """
+    try:
+        from blindgrasp_trials.runner import DOMAIN_LOCK_DIR, claimed_domain
+    except ImportError as exc:
+        pytest.fail(f"blindgrasp_trials is not importable ({exc}): build the workspace with ./blindgrasp build")
+    claim = claimed_domain()
+    try:
         return claim, claim.__enter__()
-    except Exception:  # trials not built, or no lock directory (the vcan guest's read-only /)
-        return None, _free_domain()
+    except OSError as exc:
+        where = f"{DOMAIN_LOCK_DIR} ({exc})"
+        pytest.fail(f"cannot lock a ROS domain in {where}: set BLINDGRASP_DOMAIN_LOCKS to a writable directory")
 
 
 @pytest.fixture

@@ -107,6 +107,7 @@ def test_only_the_workspace_environment_goes_into_the_guest():
     assert env["PYTHONDONTWRITEBYTECODE"] == "1"
     assert env["BLINDGRASP_VCAN_REQUIRED"] == "1"
     assert env["BLINDGRASP_VCAN_INTERFACE"] == "vcan0"
+    assert env["BLINDGRASP_DOMAIN_LOCKS"].startswith("/run/tmp/")  # the conftest's domain locks, writable
     assert "SOME_TOKEN" not in env
     assert "BAD-NAME" not in env
 

@@ -314,6 +314,8 @@ def guest_env(base: Mapping[str, str], interface: str) -> dict[str, str]:
         BLINDGRASP_VCAN_INTERFACE=interface,
         BLINDGRASP_VCAN_REQUIRED="1",
         BLINDGRASP_VCAN_GUEST="1",
+        # The trial runner's domain locks (the tests' conftest claims domains with them): /tmp is read-only here.
+        BLINDGRASP_DOMAIN_LOCKS="/run/tmp/blindgrasp-trial-domains",
     )
     return env
 

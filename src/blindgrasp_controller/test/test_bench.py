@@ -1,17 +1,37 @@
-"""The benchmark runs and prints both laws' figures (its numbers are not asserted: shared machine)."""
+"""The benchmark prints both laws' figures, consistent with each other (their size is not asserted: shared machine)."""
 
 from __future__ import annotations
 
+import re
+
+import pytest
+
 from blindgrasp_controller.bench import main
+
+ROW = re.compile(
+    r"^(?P<law>proposed|conventional): (?P<what>library step|step \+ message work)\s+"
+    r"wall p50\s+(?P<wp50>[\d.]+) us \(\s*(?P<wp50pc>[\d.]+) %\)\s+"
+    r"p99\s+(?P<wp99>[\d.]+) us \(\s*(?P<wp99pc>[\d.]+) %\)\s+"
+    r"max\s+(?P<wmax>[\d.]+) us \| cpu p50\s+(?P<cp50>[\d.]+) us \(\s*(?P<cp50pc>[\d.]+) %\)\s+"
+    r"p99\s+(?P<cp99>[\d.]+) us \(\s*(?P<cp99pc>[\d.]+) %\)$"
+)
 
 
 def test_bench_prints_p50_and_p99_for_both_laws(capsys):
     main(["--cycles", "30", "--warmup", "5"])
     lines = capsys.readouterr().out.strip().splitlines()
-    rows = [line for line in lines if "p50" in line]
-    assert len(rows) == 4
-    for law in ("proposed", "conventional"):
-        assert sum(line.startswith(law) for line in rows) == 2
-    for row in rows:
-        assert row.count("%") == 4
-        assert "p99" in row
+    assert "30 steps each, period 3 ms" in lines[0]
+    rows = [ROW.match(line) for line in lines[1:]]
+    assert all(rows), lines
+    assert [(r["law"], r["what"]) for r in rows] == [
+        ("proposed", "library step"),
+        ("proposed", "step + message work"),
+        ("conventional", "library step"),
+        ("conventional", "step + message work"),
+    ]
+    for r in rows:
+        # Order statistics of one sample, and each share of the 3 ms period, whatever the machine's speed.
+        assert 0.0 < float(r["wp50"]) <= float(r["wp99"]) <= float(r["wmax"])
+        assert 0.0 < float(r["cp50"]) <= float(r["cp99"])
+        for key in ("wp50", "wp99", "cp50", "cp99"):
+            assert float(r[f"{key}pc"]) == pytest.approx(float(r[key]) / 3000.0 * 100.0, abs=0.006)

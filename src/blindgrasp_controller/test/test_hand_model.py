@@ -182,7 +182,8 @@ def _urdf_from_geometry(model: HandModel) -> str:
 
 
 def test_model_agrees_with_pybullet_on_tips_jacobians_and_gravity(tmp_path):
-    pybullet = pytest.importorskip("pybullet")
+    import pybullet  # always installed (requirements/sim.txt): a missing one fails
+
     path = tmp_path / "hand.urdf"
     path.write_text(_urdf_from_geometry(MODEL))
     client = pybullet.connect(pybullet.DIRECT)

@@ -218,9 +218,14 @@ def test_node_publishes_diagnostics_and_refuses_bad_parameters(ros_process, rclp
 
     assert spin(rclpy_node, lambda: loop_status() is not None, timeout=30), proc.output()
     values = loop_status()
-    assert float(values["compute_p50_us"]) > 0.0
-    assert float(values["period_p50_ms"]) > 0.0
+    # The timing figures are reported, not judged (rates belong in `bench`): numbers, in order.
+    for prefix, unit in (("compute", "us"), ("period", "ms")):
+        p50, p99 = (float(values[f"{prefix}_{q}_{unit}"]) for q in ("p50", "p99"))
+        assert math.isfinite(p50), values
+        assert 0.0 <= p50 <= p99, values
+    assert int(values["rejected_joint_states"]) == 0
     assert values["mode"] == "OFF"
+    assert values["controller"] == "proposed"
     assert hand.efforts
 
     client = rclpy_node.create_client(SetParameters, "controller/set_parameters")

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 pytestmark = pytest.mark.integration
-INSTALL = Path(__file__).resolve().parents[3] / "install"
-CONTROLLER = INSTALL / "blindgrasp_controller" / "lib" / "blindgrasp_controller" / "controller"
+# An unbuilt controller fails the test (the root conftest's executable_path), it never skips it.
 
 
-@pytest.mark.skipif(not CONTROLLER.exists(), reason="blindgrasp_controller is not built in this workspace")
 @pytest.mark.parametrize("scenario", ["sphere", "paper-prism", "cube", "cylinder"])
 def test_controller_node_holds_the_object_for_2s_after_release(ros_process, rclpy_node, spin, scenario):
     from std_srvs.srv import SetBool

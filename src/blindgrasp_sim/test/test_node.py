@@ -229,19 +229,63 @@ def test_bad_parameters_are_refused(ros_process, rclpy_node, spin):
     assert set_param("mode", "paced").results[0].successful
 
 
+def _quaternion_matrix(q) -> np.ndarray:
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
 def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
-    from blindgrasp_msgs.srv import ResetScenario
+    from blindgrasp_msgs.msg import ContactState, ObjectState
+    from blindgrasp_msgs.srv import ResetScenario, StepSimulation
 
     sim = ros_process(
         "blindgrasp_sim",
         "sim",
-        params={"scenario": "cube", "object_size": "[0.05]", "com_offset": "[0.005, 0.0, 0.0]", "start_paused": True},
+        params={
+            "scenario": "cube",
+            "object_size": "[0.05]",
+            "com_offset": "[0.005, 0.0, 0.0]",
+            "start_paused": True,
+            "lockstep_timeout": 5.0,
+            "wait_for_grasp": False,
+        },
     )
+    Answerer(rclpy_node)
+    objects: list = []
+    contacts: list = []
+    rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
+    rclpy_node.create_subscription(ContactState, "contact_state", contacts.append, 10)
     reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
     ok = call(rclpy_node, spin, reset, ResetScenario.Request())
     assert ok.success, sim.output()
     assert "cube [0.05] m" in ok.message
     assert "CoM offset [0.005, 0.0, 0.0]" in ok.message
+    step = rclpy_node.create_client(StepSimulation, "step")
+    stepped = call(rclpy_node, spin, step, StepSimulation.Request(ticks=10))
+    assert stepped.success, sim.output()
+    last_ns = round(stepped.sim_time * 1e9)
+
+    def stepped_state() -> bool:
+        return bool(objects and contacts) and stamp_ns(objects[-1]) == stamp_ns(contacts[-1]) == last_ns
+
+    assert spin(rclpy_node, stepped_state, timeout=30), sim.output()
+    # Physically a 5 cm cube (the default is 6 cm): each touching fingertip's contact point, in the
+    # cube's frame, lies on a face, 25 mm from the geometric centre (the CoM minus the offset).
+    pose = objects[-1].pose
+    rotation = _quaternion_matrix(pose.orientation)
+    com = np.array([pose.position.x, pose.position.y, pose.position.z])
+    centre = com - rotation @ np.array([0.005, 0.0, 0.0])
+    touching = [f for f in contacts[-1].fingertips if f.in_contact]
+    assert len(touching) >= 2, contacts[-1]
+    for tip in touching:
+        local = rotation.T @ (np.array([tip.position.x, tip.position.y, tip.position.z]) - centre)
+        assert np.max(np.abs(local)) == pytest.approx(0.025, abs=5e-4), (tip.finger, local)
     # A sphere takes one size value too; a prism needs three: refused, nothing changed.
     refused = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="paper-prism"))
     assert not refused.success

@@ -55,18 +55,21 @@ def test_signed_distance_inside_and_outside():
     )
 
 
+POSITIVE = "object size and mass must be positive and friction non-negative"
+
+
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "message"),
     [
-        {"shape": "teapot", "size": (0.1,), "mass": 0.1},
-        {"shape": "sphere", "size": (0.1, 0.2), "mass": 0.1},
-        {"shape": "sphere", "size": (float("nan"),), "mass": 0.1},
-        {"shape": "cube", "size": (0.06,), "mass": 0.0},
-        {"shape": "cube", "size": (-0.06,), "mass": 0.1},
-        {"shape": "cube", "size": (0.06,), "mass": 0.1, "friction": -1.0},
-        {"shape": "cube", "size": (0.06,), "mass": 0.1, "com_offset": (0.0, float("inf"), 0.0)},
+        ({"shape": "teapot", "size": (0.1,), "mass": 0.1}, "unknown object shape 'teapot'"),
+        ({"shape": "sphere", "size": (0.1, 0.2), "mass": 0.1}, "sphere needs 1 size values, got 2"),
+        ({"shape": "sphere", "size": (float("nan"),), "mass": 0.1}, "object parameters must be finite"),
+        ({"shape": "cube", "size": (0.06,), "mass": 0.0}, POSITIVE),
+        ({"shape": "cube", "size": (-0.06,), "mass": 0.1}, POSITIVE),
+        ({"shape": "cube", "size": (0.06,), "mass": 0.1, "friction": -1.0}, POSITIVE),
+        ({"shape": "cube", "size": (0.06,), "mass": 0.1, "com_offset": (0.0, float("inf"), 0.0)}, "must be finite"),
     ],
 )
-def test_bad_object_parameters_are_rejected(kwargs):
-    with pytest.raises(ValueError):  # noqa: PT011 - the message varies with the parameter
+def test_bad_object_parameters_are_rejected(kwargs, message):
+    with pytest.raises(ValueError, match=message):
         ObjectSpec(**kwargs)

@@ -9,10 +9,19 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from allegro_description.geometry import PALM_MASS, RIGHT_HAND
+from allegro_description.geometry import RIGHT_HAND
 from allegro_description.joints import FINGERTIP_LINKS, JOINT_NAMES
 from blindgrasp_sim.physics.scenarios import SCENARIOS
 from blindgrasp_sim.physics.urdf import hand_urdf
+
+# shared/reference/allegro-v4.md: palm 0.4154 kg; finger links 0.0119, 0.065, 0.0355, 0.0096, tip 0.0168;
+# thumb links 0.0176, 0.0119, 0.038, 0.0388, tip 0.0168 (links 0-3, 4-7, 8-11: index, middle, ring).
+VENDOR_MASSES = {
+    "palm_link": 0.4154,
+    **{f"link_{4 * f + j}.0": m for f in range(3) for j, m in enumerate((0.0119, 0.065, 0.0355, 0.0096))},
+    **{f"link_{4 * f + 3}.0_tip": 0.0168 for f in range(3)},
+    "link_12.0": 0.0176, "link_13.0": 0.0119, "link_14.0": 0.038, "link_15.0": 0.0388, "link_15.0_tip": 0.0168,
+}  # fmt: skip
 
 LOAD_SCRIPT = """
 import os, sys, tempfile
@@ -53,9 +62,11 @@ def test_names_masses_limits_and_inertias():
     links = {link.get("name"): link for link in root.iter("link")}
     for tip in FINGERTIP_LINKS.values():
         assert tip in links
-    total = sum(float(link.find("inertial/mass").get("value")) for link in links.values())
-    expected = PALM_MASS + sum(sum(f.link_masses) + f.tip_mass for f in RIGHT_HAND.values())
-    assert total == np.float64(expected).item() or abs(total - expected) < 1e-9
+    masses = {name: float(link.find("inertial/mass").get("value")) for name, link in links.items()}
+    # The vendor's literal masses (shared/reference/allegro-v4.md), not the geometry module's constants.
+    assert masses == VENDOR_MASSES
+    assert sum(masses.values()) == pytest.approx(0.4154 + 3 * (0.0119 + 0.065 + 0.0355 + 0.0096 + 0.0168)
+                                                 + (0.0176 + 0.0119 + 0.038 + 0.0388 + 0.0168), abs=1e-12)  # fmt: skip
     for link in links.values():
         inertia = link.find("inertial/inertia")
         ixx, iyy, izz = (float(inertia.get(k)) for k in ("ixx", "iyy", "izz"))
@@ -68,10 +79,53 @@ def test_names_masses_limits_and_inertias():
     assert lower == RIGHT_HAND["thumb"].joints[0].lower
 
 
-def test_object_inertias_are_physical():
-    for scenario in SCENARIOS.values():
-        inertia = scenario.object.inertia()
-        assert np.all(np.linalg.eigvalsh(inertia) > 0)
+def _solid_inertia(shape: str, size: tuple[float, ...], m: float) -> np.ndarray:
+    """Textbook principal moments of a uniform solid about its centre (cylinder axis along z)."""
+    if shape == "sphere":
+        return np.full(3, 2.0 / 5.0 * m * size[0] ** 2)
+    if shape == "cube":
+        return np.full(3, m * size[0] ** 2 / 6.0)
+    if shape == "prism":
+        a, b, c = size
+        return m / 12.0 * np.array([b**2 + c**2, a**2 + c**2, a**2 + b**2])
+    r, h = size
+    return np.array([m * (3 * r**2 + h**2) / 12.0, m * (3 * r**2 + h**2) / 12.0, m * r**2 / 2.0])
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_object_inertias_are_the_solids_and_pybullet_uses_them(name, tmp_path):
+    """The inertia the simulator gives each object is the uniform solid's, and pybullet loads that one.
+
+    (Positive eigenvalues alone prove nothing: inertia() clamps them.)
+    """
+    import pybullet as p
+
+    obj = SCENARIOS[name].object
+    solid = _solid_inertia(obj.shape, obj.size, obj.mass)
+    np.testing.assert_allclose(obj.inertia(), np.diag(solid), rtol=1e-12, atol=0)
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(obj.urdf())
+    client = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(str(path), flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+        info = p.getDynamicsInfo(body, -1, physicsClientId=client)
+    finally:
+        p.disconnect(client)
+    assert info[0] == pytest.approx(obj.mass, rel=1e-12)
+    np.testing.assert_allclose(np.sort(info[2]), np.sort(solid), rtol=1e-5)
+
+
+def test_an_offset_centre_of_mass_moves_the_inertia_by_the_parallel_axis_rule():
+    from blindgrasp_sim.physics.objects import ObjectSpec
+
+    # A 0.2 kg cube, 6 cm, ballast 5 mm off along x: about the CoM, I = I_c - m(|d|² I - d dᵀ).
+    cube = ObjectSpec("cube", (0.06,), 0.2, com_offset=(0.005, 0.0, 0.0))
+    i_c = 0.2 * 0.06**2 / 6.0
+    np.testing.assert_allclose(cube.inertia(), np.diag([i_c, i_c - 0.2 * 0.005**2, i_c - 0.2 * 0.005**2]), rtol=1e-12)
+    # An offset so far out that the rule would go below half the centroid moment: held at that floor
+    # about the two axes across the offset, the moment about the offset axis untouched.
+    far = ObjectSpec("cube", (0.06,), 0.2, com_offset=(0.0, 0.0, 0.03))
+    np.testing.assert_allclose(np.diag(far.inertia()), [0.5 * i_c, 0.5 * i_c, i_c], rtol=1e-12)
 
 
 def test_shipped_urdf_is_the_generated_one():

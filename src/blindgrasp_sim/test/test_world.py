@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -62,10 +63,13 @@ def test_grasp_is_formed_from_object_and_hand(world, name):
 def test_grasp_holds_2s_under_joint_pd_then_drops_when_fingers_open(world, name):
     scenario = get_scenario(name)
     plan = world.reset(scenario)
-    release_ticks = round(scenario.hold_time / 0.003)
-    for _ in range(release_ticks):
+    # The hold lets go at the first tick whose simulated time reaches hold_time, not a tick sooner.
+    release_ticks = math.ceil(scenario.hold_time / 0.003 - 1e-9)
+    for _ in range(release_ticks - 1):
         world.step(pd(world, plan.q_squeeze))
-    assert world.object_state().held is False or world.time >= scenario.hold_time - 1e-9
+    assert world.object_state().held, f"released before {scenario.hold_time} s (t = {world.time:.3f} s)"
+    world.step(pd(world, plan.q_squeeze))
+    assert not world.object_state().held, f"still held at t = {world.time:.3f} s"
     start = world.object_state().position
     min_contacts = 3
     for _ in range(round(2.0 / 0.003)):
@@ -144,7 +148,7 @@ def test_torque_limit_and_bad_effort(world):
     assert applied[2] == pytest.approx(-0.65)
     before = world.tick
     for bad in (np.full(NUM_JOINTS, np.nan), np.zeros(15)):
-        with pytest.raises(ValueError):  # noqa: PT011
+        with pytest.raises(ValueError, match="effort must be 16 finite values"):
             world.step(bad)
     assert world.tick == before
 
@@ -197,17 +201,17 @@ def test_gravity_is_configurable():
 
 
 def test_settings_are_validated():
-    for bad in (
-        {"physics_step": 0.002, "substeps": 1},
-        {"physics_step": 0.001, "substeps": 2},
-        {"gravity": (0.0, float("nan"), -9.81)},
-        {"torque_limit": 0.0},
-        {"coulomb_friction": -0.1},
-        {"joint_armature": (0.001, 0.002)},
-        {"joint_armature": (-0.001,)},
-        {"joint_armature": (float("inf"),)},
+    for bad, message in (
+        ({"physics_step": 0.002, "substeps": 1}, r"physics_step must be in \(0, 0.001\] s"),
+        ({"physics_step": 0.001, "substeps": 2}, "must equal the 3 ms control tick"),
+        ({"gravity": (0.0, float("nan"), -9.81)}, "physics settings must be finite"),
+        ({"torque_limit": 0.0}, "torque_limit > 0"),
+        ({"coulomb_friction": -0.1}, "friction must be >= 0"),
+        ({"joint_armature": (0.001, 0.002)}, "joint_armature needs 1 or 16 finite values"),
+        ({"joint_armature": (-0.001,)}, "joint_armature needs 1 or 16 finite values >= 0"),
+        ({"joint_armature": (float("inf"),)}, "joint_armature needs 1 or 16 finite values"),
     ):
-        with pytest.raises(ValueError):  # noqa: PT011
+        with pytest.raises(ValueError, match=message):
             PhysicsSettings(**bad)
 
 
