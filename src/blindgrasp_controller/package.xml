@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>blindgrasp_bringup</exec_depend>  <!-- node names, launch files -->
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>blindgrasp_msgs</exec_depend>
   <exec_depend>allegro_description</exec_depend>

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -30,7 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
+from allegro_description.joints import FINGERS, JOINT_NAMES, NUM_JOINTS
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.params import (
     MODEL_PARAMS,
@@ -41,10 +42,12 @@ from blindgrasp_controller.params import (
     model_from,
     normalized_startup_mode,
 )
-from blindgrasp_msgs.msg import ControllerState
+from blindgrasp_msgs.msg import ControllerState, TactileContacts
 from blindgrasp_msgs.srv import SetControllerMode, SetReference
 
 CONTROL_SUB_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Every sample counts for the pose estimate (they arrive late and out of step with the joint states).
+SENSOR_SUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 PUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 NOMINAL_PERIOD = 0.003  # [s], the hand's 333 Hz
 _INDEX_OF_NAME = {name: i for i, name in enumerate(JOINT_NAMES)}
@@ -122,6 +125,9 @@ class ControllerNode(Node):
         self._state_pub = self.create_publisher(ControllerState, "controller_state", PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUB_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, CONTROL_SUB_QOS)
+        # Sensing inputs of the task frame (task_frame parameter): a camera/mocap pose, tactile contacts.
+        self.create_subscription(PoseStamped, "object_pose", self._on_object_pose, SENSOR_SUB_QOS)
+        self.create_subscription(TactileContacts, "tactile_contacts", self._on_contacts, SENSOR_SUB_QOS)
         self.create_service(SetControllerMode, "set_mode", self._on_set_mode)
         self.create_service(SetReference, "set_reference", self._on_set_reference)
         # Both on the steady clock: a node clock on simulated time stops with the simulator, and so
@@ -139,6 +145,7 @@ class ControllerNode(Node):
         self._clock_stopped = False  # use_sim_time and no joint state for clock_wall_timeout wall seconds
         self._stats = _Stats()
         self._last_info: StepInfo | None = None
+        self._active_source = self._controller.config.task_frame
         self.get_logger().info(
             f"controller={self._controller.name} gain_profile={self._values['gain_profile']} "
             f"fingers={list(config.fingers)} kp={config.gains.kp.tolist()} ki={config.gains.ki.tolist()} "
@@ -167,6 +174,8 @@ class ControllerNode(Node):
                 self.get_logger().error(f"startup mode refused: {message}")
         if info.fault:
             self.get_logger().error(info.fault, throttle_duration_sec=1.0)
+        if info.task_frame != self._active_source:
+            self._log_source_change(info.task_frame)
         command = JointState()
         command.header.stamp = stamp
         command.header.frame_id = msg.header.frame_id
@@ -191,17 +200,65 @@ class ControllerNode(Node):
         self._last_info = info
         self._state_pub.publish(self._state_message(msg, info, period, compute))
 
+    def _on_object_pose(self, msg: PoseStamped) -> None:
+        if msg.header.frame_id != self._values["palm_frame"]:
+            reason = f"frame_id {msg.header.frame_id!r} is not the palm frame {self._values['palm_frame']!r}"
+            self._controller.pose_estimator.refused += 1
+            self._controller.pose_estimator.last_refusal = reason
+        else:
+            p, o = msg.pose.position, msg.pose.orientation
+            reason = self._controller.offer_object_pose(
+                msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                np.array([p.x, p.y, p.z]),
+                np.array([o.x, o.y, o.z, o.w]),
+            )
+        if reason:
+            self.get_logger().warning(f"object_pose refused: {reason}", throttle_duration_sec=1.0)
+
+    def _on_contacts(self, msg: TactileContacts) -> None:
+        points, valid = np.zeros((len(FINGERS), 3)), np.zeros(len(FINGERS), dtype=bool)
+        reason = ""
+        for contact in msg.contacts:
+            if contact.finger not in FINGERS:
+                reason = f"unknown finger {contact.finger!r}"
+                break
+            i = FINGERS.index(contact.finger)
+            if valid[i]:
+                reason = f"finger {contact.finger!r} listed twice"
+                break
+            points[i] = (contact.point.x, contact.point.y, contact.point.z)
+            valid[i] = contact.valid
+        if reason:
+            self._controller.contacts_refused += 1
+            self._controller.last_contact_refusal = reason
+        else:
+            reason = self._controller.offer_contacts(
+                msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, points, valid
+            )
+        if reason:
+            self.get_logger().warning(f"tactile_contacts refused: {reason}", throttle_duration_sec=1.0)
+
     def _reject(self, reason: str) -> None:
         self._rejected += 1
         self.get_logger().warning(
             f"rejected joint state ({self._rejected} so far): {reason}", throttle_duration_sec=1.0
         )
 
+    def _log_source_change(self, source: str) -> None:
+        requested = self._controller.config.task_frame
+        if source == requested:
+            self.get_logger().info(f"task frame: {source} (fresh data)")
+        else:
+            self.get_logger().warning(f"task frame: {requested} unavailable (stale or lost input), following {source}")
+        self._active_source = source
+
     def _state_message(self, msg: JointState, info: StepInfo, period: float, compute: float) -> ControllerState:
         state = ControllerState()
         state.header.stamp = msg.header.stamp
         state.header.frame_id = msg.header.frame_id
         state.controller = self._controller.name
+        state.task_frame = info.task_frame
+        state.task_frame_requested = self._controller.config.task_frame
         state.mode = int(info.mode)
         state.cycle = self._cycle
         state.x = info.x
@@ -307,6 +364,9 @@ class ControllerNode(Node):
             model = model_from(values) if changed & set(MODEL_PARAMS) else None
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        moved = "task_frame" in changed and values["task_frame"] != self._values["task_frame"]
+        if moved and not self._controller.task_frame_change_allowed():
+            return SetParametersResult(successful=False, reason="task_frame changes in OFF or HOLD, not in TRACK")
         if model is not None and self._controller.mode != Mode.OFF:
             return SetParametersResult(successful=False, reason="switch the controller OFF before changing its model")
         if model is not None:
@@ -332,6 +392,11 @@ class ControllerNode(Node):
             )
         elif self._stale:
             status.level, status.message = DiagnosticStatus.WARN, "no valid joint states: commanding zero effort"
+        elif self._active_source != self._controller.config.task_frame:
+            status.level, status.message = (
+                DiagnosticStatus.WARN,
+                f"task frame {self._controller.config.task_frame} unavailable: following {self._active_source}",
+            )
         elif self._last_info is not None and self._last_info.singular:
             status.level, status.message = DiagnosticStatus.ERROR, "virtual frame singular: manipulation off"
         else:
@@ -350,6 +415,14 @@ class ControllerNode(Node):
             "compute_p99_us": f"{1e6 * c99:.1f}",
             "compute_max_us": f"{1e6 * cmax:.1f}",
             "saturated_fraction": f"{saturated:.4f}",
+            "task_frame": self._active_source,
+            "task_frame_requested": self._controller.config.task_frame,
+            "object_pose_accepted": str(self._controller.pose_estimator.accepted),
+            "object_pose_refused": str(self._controller.pose_estimator.refused),
+            "object_pose_last_refusal": self._controller.pose_estimator.last_refusal,
+            "contacts_refused": str(self._controller.contacts_refused),
+            "contacts_last_refusal": self._controller.last_contact_refusal,
+            "reference_reanchored": str(self._controller.reanchored),
             "window_cycles": str(len(self._stats.compute)),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

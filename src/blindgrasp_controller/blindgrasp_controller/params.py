@@ -102,6 +102,17 @@ PARAMS: dict[str, Param] = {
         0.0, "K_n: pulls each finger's redundant joint motion to the HOLD posture, no tip force [N m/rad]; 0 = paper"
     ),
     "null_space_damping": Param(0.0, "D_n: damping of that null-space motion [N m s/rad]"),
+    "task_frame": Param(
+        "fingertips",
+        "source of x: fingertips (the paper's blind law), contacts (tactile_contacts replace the tip points) or "
+        "object_pose (a measured pose on object_pose, J_a = P^-1); changes in OFF and HOLD only, re-anchored",
+    ),
+    "object_pose_timeout": Param(0.2, "object_pose older than this: x follows the fingertips alone, WARN [s]"),
+    "pose_correction_time": Param(0.1, "time constant of blending each object_pose sample into x [s]"),
+    "contact_timeout": Param(
+        0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
+    ),
+    "palm_frame": Param("palm_link", "frame_id that object_pose must carry (the palm frame)", False),
     "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
     "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
@@ -192,6 +203,8 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
     if values["controller"] not in CONTROLLERS:
         raise ValueError(f"controller {values['controller']!r} is not one of {sorted(CONTROLLERS)}")
     normalized_startup_mode(values["startup_mode"])
+    if values["controller"] == "conventional" and values["task_frame"] == "object_pose":
+        raise ValueError("task_frame object_pose needs the proposed law (the baseline's springs act on tip points)")
     if values["executor"] not in EXECUTORS:
         raise ValueError(f"executor {values['executor']!r} is not one of {EXECUTORS}")
     for name, upper in (
@@ -251,6 +264,10 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         max_dt=float(values["max_dt"]),
         null_space_stiffness=float(values["null_space_stiffness"]),
         null_space_damping=float(values["null_space_damping"]),
+        task_frame=str(values["task_frame"]),
+        object_pose_timeout=float(values["object_pose_timeout"]),
+        pose_correction_time=float(values["pose_correction_time"]),
+        contact_timeout=float(values["contact_timeout"]),
         joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
         attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
     )

@@ -45,6 +45,11 @@ controller:
     max_dt: 0.05
     null_space_stiffness: 0.0       # K_n [N m/rad], null-space posture of the redundant joints (ours); 0 = the paper's law
     null_space_damping: 0.0         # D_n [N m s/rad]
+    task_frame: fingertips          # fingertips | contacts (tactile_contacts) | object_pose (vision/mocap)
+    object_pose_timeout: 0.2        # s; older: x follows the fingertips alone (no jump), WARN
+    pose_correction_time: 0.1       # s, blending of each pose sample
+    contact_timeout: 0.05           # s
+    palm_frame: palm_link           # frame_id object_pose must carry
     joint_damping: -1.0             # conventional: < 0 = K_d * 0.1^2 / n
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
     joint_state_timeout: 0.05

@@ -19,13 +19,21 @@ from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
     VirtualFrame,
     compute_frame,
+    grasp_matrix,
     internal_force,
     rotation_xyz,
+    s_solve,
     s_transpose_solve,
     wrap_angle,
 )
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
 from blindgrasp_controller.law.reference import QuinticRamp
+from blindgrasp_controller.law.task_frame import (
+    ContactMeasurement,
+    ObjectPoseEstimator,
+    TaskFrameSource,
+    check_contacts,
+)
 
 # Smaller non-zero request values are no motion or tolerance a hand can show: they are refused.
 MIN_MEANINGFUL_VALUE = 1e-9
@@ -125,6 +133,12 @@ class ControllerConfig:
     # each finger's Ĵᵀ pull it to the posture taken at HOLD without changing the tip forces.
     null_space_stiffness: float = 0.0  # K_n [N m/rad]; 0 = the paper's law
     null_space_damping: float = 0.0  # D_n [N m s/rad]
+    # Source of x (task_frame.py): the paper's fingertip frame, tactile contact points, or a
+    # measured object pose; with a stale or lost input x follows the fingertips without a jump.
+    task_frame: str = TaskFrameSource.FINGERTIPS.value
+    object_pose_timeout: float = 0.2  # s without a pose sample: propagate on the fingertips alone
+    pose_correction_time: float = 0.1  # s, time constant of blending each pose sample in
+    contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -162,6 +176,15 @@ class ControllerConfig:
             value = getattr(self, name)
             if value is not None and (not np.isfinite(value) or value < 0.0):
                 raise ValueError(f"{name} must be finite and >= 0 (or None), got {value}")
+        sources = [source.value for source in TaskFrameSource]
+        if self.task_frame not in sources:
+            raise ValueError(f"task_frame must be one of {sources}, got {self.task_frame!r}")
+        for name in ("object_pose_timeout", "contact_timeout"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and 0.0 < value <= 1.0):
+                raise ValueError(f"{name} must be in (0, 1] s, got {value}")
+        if not (np.isfinite(self.pose_correction_time) and 0.0 <= self.pose_correction_time <= 5.0):
+            raise ValueError(f"pose_correction_time must be in [0, 5] s, got {self.pose_correction_time}")
 
     def with_(self, **changes: object) -> ControllerConfig:
         """Copy with some fields changed (validated)."""
@@ -192,6 +215,7 @@ class StepInfo:
     tau_unsaturated: np.ndarray
     dt: float
     fault: str = ""  # non-empty when the command was replaced by zero effort
+    task_frame: str = TaskFrameSource.FINGERTIPS.value  # source of x this cycle (after any fallback)
 
     @property
     def saturated(self) -> bool:
@@ -237,6 +261,46 @@ class VirtualFrameController:
         self._last_saturated = False
         self._bound_for: ControllerConfig | None = None
         self._bound = np.full(6, np.inf)
+        self._pose = ObjectPoseEstimator(self.config.object_pose_timeout, self.config.pose_correction_time)
+        self._contacts: ContactMeasurement | None = None
+        self.contacts_refused = 0
+        self.last_contact_refusal = ""
+        self._frame_key: tuple[str, str] | None = None  # (requested source, points used) of the last cycle
+        self.reanchored = 0  # reference shifts on a change of the task frame's source
+
+    # ----------------------------------------------------------------------------- sensing inputs
+    @property
+    def pose_estimator(self) -> ObjectPoseEstimator:
+        """The object-pose input (counts of accepted and refused samples)."""
+        return self._pose
+
+    def offer_object_pose(self, stamp: float, position: np.ndarray, quaternion: np.ndarray) -> str:
+        """A measured object pose (palm frame, measurement time); "" or why it was refused (nothing changes)."""
+        return self._pose.offer(stamp, position, quaternion)
+
+    def offer_contacts(self, stamp: float, points: np.ndarray, valid: np.ndarray) -> str:
+        """Measured contact points (4, 3) in the fingertip frames; "" or why they were refused."""
+        reason = check_contacts(stamp, points, valid)
+        if reason:
+            self.contacts_refused += 1
+            self.last_contact_refusal = reason
+            return reason
+        self._contacts = ContactMeasurement(float(stamp), np.array(points, dtype=float), np.array(valid, dtype=bool))
+        return ""
+
+    def task_frame_change_allowed(self) -> bool:
+        """task_frame may change in OFF and HOLD (re-anchored there), not while tracking."""
+        return self.mode != Mode.TRACK
+
+    def _contact_points(self, t: float) -> np.ndarray | None:
+        """The used fingers' contact points in their fingertip frames, if fresh and all valid."""
+        c = self._contacts
+        if c is None or t - c.stamp > self.config.contact_timeout or c.stamp > t + 0.005:
+            return None
+        idx = list(self._fidx)
+        if not np.all(c.valid[idx]):
+            return None
+        return c.points[idx]
 
     # ----------------------------------------------------------------------------- modes
     def set_mode(self, mode: int, reset_integrator: bool = False) -> tuple[bool, str]:
@@ -260,6 +324,7 @@ class VirtualFrameController:
             assert self._last_q is not None
             self._posture = self._last_q[self._used_joints].copy()
         if previous == Mode.OFF:
+            self._pose.reset()  # a new grasp: the object frame is tied to the hand afresh
             self.x_initial = x.copy()
             self.goal = x.copy()
             self._ramp = QuinticRamp(self._time, 0.0, x, x)
@@ -280,6 +345,17 @@ class VirtualFrameController:
         self.mode = Mode.TRACK
         captured = " (x(0) captured)" if previous == Mode.OFF else ""
         return True, f"TRACK{captured}: following the reference goal"
+
+    def _reanchor(self, delta: np.ndarray) -> None:
+        """X jumped by delta (its source changed): move x(0), the goal and the ramp with it, so e does not jump."""
+        delta = delta.copy()
+        delta[3:] = wrap_angle(delta[3:])
+        self.reanchored += 1
+        if self.mode == Mode.OFF or self._ramp is None:
+            return
+        self.x_initial = self.x_initial + delta
+        self.goal = self.goal + delta
+        self._ramp = self._ramp.shifted(delta)
 
     def reset(self) -> None:
         """Back to OFF and forget x(0), the clock and the last measurement (e.g. after a scenario reset)."""
@@ -394,28 +470,62 @@ class VirtualFrameController:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
             raise ValueError("q or qdot contains NaN or inf")
         kin = self.model.forward(q)
-        frame = compute_frame(kin.tip_points[list(self._fidx)])
         dt = 0.0 if self._t_last is None else t - self._t_last
         if dt < 0.0 or dt > self.config.max_dt:
             dt = 0.0  # a gap or a clock jump: do not integrate across it
         self._t_last = t
         self._time += dt
-        jac = kin.tip_jacobians()
+        requested = self.config.task_frame
         n = len(self._fidx)
+        contact_points = self._contact_points(t) if requested == TaskFrameSource.CONTACTS.value else None
+        if contact_points is None:
+            tips = kin.tip_points[list(self._fidx)]
+            jac = kin.tip_jacobians()[list(self._fidx)]
+        else:  # p_c in place of p_t in the frame, Ĝ and Ĵ_h (the paper's tactile extension)
+            f = list(self._fidx)
+            tips = kin.tip_frames[f] + np.einsum("nab,nb->na", kin.tip_rotations[f], contact_points)
+            lever = tips[:, None, :] - kin.joint_origins[f]
+            jac = np.transpose(cross(kin.joint_axes[f], lever), (0, 2, 1))
+        frame = compute_frame(tips)
         J_t = np.zeros((3 * n, 4 * n))
-        for i, f in enumerate(self._fidx):
-            J_t[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = jac[f]
+        for i in range(n):
+            J_t[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = jac[i]
         qdot_used = qdot[self._used_joints]
         x = frame.x
+        origin = frame.centroid  # the point Ĝ's moments are taken about
+        source = TaskFrameSource.CONTACTS.value if contact_points is not None else TaskFrameSource.FINGERTIPS.value
+        estimate = None
+        if requested == TaskFrameSource.OBJECT_POSE.value:
+            self._pose.timeout = self.config.object_pose_timeout
+            self._pose.correction_time = self.config.pose_correction_time
+            estimate = self._pose.update(t, frame.centroid, frame.rotation, dt)
+        if estimate is not None:
+            x, origin = estimate.x, estimate.position
+            source = TaskFrameSource.OBJECT_POSE.value if estimate.fresh else TaskFrameSource.FINGERTIPS.value
         singular = bool(np.cos(x[4]) < self.config.min_cos_beta)
-        x_dot = np.zeros(6) if singular else frame.velocity((J_t @ qdot_used).reshape(n, 3))
+        if singular:
+            x_dot = np.zeros(6)
+        else:
+            tip_velocities = (J_t @ qdot_used).reshape(n, 3)
+            if estimate is None:
+                x_dot = frame.velocity(tip_velocities)
+            else:  # the tracked frame moves rigidly with the fingertip frame between samples
+                omega = frame.angular_velocity(tip_velocities)
+                linear = tip_velocities.mean(axis=0) + cross(omega, origin - frame.centroid)
+                x_dot = np.concatenate([linear, s_solve(x[3:], omega)])
+        # The object frame starts on the fingertip frame and falls back onto it continuously: only a
+        # change of the requested source or of the points used makes x jump.
+        key = (requested, "contacts" if contact_points is not None else "tips")
+        if self._frame_key is not None and key != self._frame_key and self._last_x is not None:
+            self._reanchor(x - self._last_x)
+        self._frame_key = key
         self._last_q, self._last_x, self._last_singular = q, x, singular
         zero6 = np.zeros(6)
         if self.mode == Mode.OFF or self._ramp is None:
             info = StepInfo(
                 Mode.OFF, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
                 self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, 0, singular,
-                np.zeros(NUM_JOINTS), dt,
+                np.zeros(NUM_JOINTS), dt, task_frame=source,
             )  # fmt: skip
             self._last_saturated = False
             return np.zeros(NUM_JOINTS), info
@@ -431,7 +541,7 @@ class VirtualFrameController:
         )
         task_tau, wrench, frozen = self._task_torques(
             kin=kin, frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
-            dt=dt, gated=gated, singular=singular,
+            dt=dt, gated=gated, singular=singular, x=x, origin=origin,
         )  # fmt: skip
         if self._posture is not None and (
             self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
@@ -464,7 +574,7 @@ class VirtualFrameController:
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
-            fault,
+            fault, source,
         )  # fmt: skip
         return clipped, info
 
@@ -496,6 +606,8 @@ class VirtualFrameController:
         dt: float,
         gated: bool,
         singular: bool,
+        x: np.ndarray,
+        origin: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         """Torques on the used joints (4n,), the manipulation wrench (6,), integrator frozen."""
         raise NotImplementedError
@@ -519,6 +631,8 @@ class ProposedController(VirtualFrameController):
         dt: float,
         gated: bool,
         singular: bool,
+        x: np.ndarray,
+        origin: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         g = self.config.gains
         frozen = self._integrate(error, dt, gated or singular)
@@ -530,11 +644,11 @@ class ProposedController(VirtualFrameController):
         wrench = np.zeros(6)
         if not singular:
             wrench[:3] = u_m[:3]
-            wrench[3:] = s_transpose_solve(frame.euler, u_m[3:])
+            wrench[3:] = s_transpose_solve(x[3:], u_m[3:])
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
-        G = frame.grasp_matrix()
+        G = grasp_matrix(frame.tips, origin)
         forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
         forces = forces + G.T @ np.linalg.solve(G @ G.T, wrench)
         return J_t.T @ forces, u_m, frozen
@@ -575,6 +689,13 @@ class ConventionalController(VirtualFrameController):
 
     name = "conventional"
 
+    def __init__(self, config: ControllerConfig | None = None, model: HandModel | None = None) -> None:
+        super().__init__(config, model)
+        if self.config.task_frame == TaskFrameSource.OBJECT_POSE.value:
+            raise ValueError(
+                "the conventional law's attitude spring acts on the tip points: object_pose needs proposed"
+            )
+
     @property
     def attitude_gain(self) -> float:
         """K_o [N m]."""
@@ -603,6 +724,8 @@ class ConventionalController(VirtualFrameController):
         dt: float,
         gated: bool,
         singular: bool,
+        x: np.ndarray,
+        origin: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         n = frame.tips.shape[0]
         kp = self.config.gains.kp[:3]

@@ -39,6 +39,15 @@ class QuinticRamp:
         else:
             self._coeffs = np.stack([self.goal] + [np.zeros_like(self.p0)] * 5)
 
+    def shifted(self, delta: np.ndarray) -> QuinticRamp:
+        """The same ramp moved by delta (start, goal, every sample): re-anchoring keeps e = x - r continuous."""
+        out = QuinticRamp.__new__(QuinticRamp)
+        out.start, out.duration = self.start, self.duration
+        out.p0, out.goal = self.p0 + delta, self.goal + delta
+        out._coeffs = self._coeffs.copy()
+        out._coeffs[0] = out._coeffs[0] + delta
+        return out
+
     def done(self, t: float) -> bool:
         """Whether the ramp has reached its goal at time t."""
         return t - self.start >= self.duration

@@ -1,0 +1,242 @@
+"""Sources of the task frame x beyond the fingertips: measured contacts and a measured object pose.
+
+The paper's "Extension to Additional Sensing Modalities": tactile contact points p_c replace the
+tip points p_t in Ĝ, Ĵ_h and the frame; a measured object pose gives x directly (J_a = P⁻¹), with
+the same law. Pure NumPy, no rclpy: the node converts messages into the measurements here.
+
+The object frame (object_pose) is the body-fixed frame that coincided with the virtual frame when
+the first pose measurement was paired with the hand: x starts where the fingertip frame is (no
+jump, the grasp's orientation far from the Euler singularity) and then turns and moves exactly as
+the object does. Between measurements (30–120 Hz, 10–50 ms late) x is propagated at the control
+rate with the joint-measured motion of the fingertip frame; each measurement, paired with the
+fingertip frame at its own stamp (latency compensation), corrects the object's pose relative to
+that frame, blended over ``correction_time`` so noise does not kick the law.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from allegro_description.transforms import euler_xyz_angles
+
+HISTORY_SECONDS = 0.5  # fingertip-frame history for latency compensation [s]
+QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | above this: refused (not a rotation)
+FUTURE_TOLERANCE = 0.005  # s a stamp may lead the joint-state clock (sampling of the two clocks)
+# Fastest correction of the object frame relative to the fingertips: a stream that returns after an
+# outage pulls x back at these rates, not in one tick.
+MAX_CORRECTION_RATE = (0.05, 1.0)  # m/s, rad/s
+
+
+class TaskFrameSource(StrEnum):
+    """Where x comes from (values are the `task_frame` parameter's)."""
+
+    FINGERTIPS = "fingertips"
+    CONTACTS = "contacts"
+    OBJECT_POSE = "object_pose"
+
+
+def quaternion_matrix(xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rotation_log(r: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis · angle) of a rotation matrix."""
+    cos_angle = max(-1.0, min(1.0, 0.5 * (float(np.trace(r)) - 1.0)))
+    angle = math.acos(cos_angle)
+    vee = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * vee
+    if math.pi - angle < 1e-6:  # near π: the axis from the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(r) + 1.0) / 2.0, 0.0))
+        axis *= np.where(vee >= 0.0, 1.0, -1.0)
+        return angle * axis / max(float(np.linalg.norm(axis)), 1e-12)
+    return angle / (2.0 * math.sin(angle)) * vee
+
+
+def rotation_exp(v: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    v = np.asarray(v, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """The object frame at the current cycle."""
+
+    x: np.ndarray  # (p [m], XYZ Euler γ [rad]) in the palm frame
+    position: np.ndarray  # tracked point [m]
+    rotation: np.ndarray  # object frame orientation
+    age: float  # s since the newest measurement's stamp
+    fresh: bool  # age <= timeout; else propagated on the fingertips alone since the last sample
+
+
+class ObjectPoseEstimator:
+    """The tracked object frame from delayed, noisy pose samples and the joint-measured fingertip frame."""
+
+    def __init__(self, timeout: float = 0.2, correction_time: float = 0.1) -> None:
+        if not (math.isfinite(timeout) and timeout > 0.0):
+            raise ValueError(f"object pose timeout must be finite and > 0, got {timeout}")
+        if not (math.isfinite(correction_time) and correction_time >= 0.0):
+            raise ValueError(f"correction_time must be finite and >= 0, got {correction_time}")
+        self.timeout = timeout
+        self.correction_time = correction_time
+        self.refused = 0
+        self.last_refusal = ""
+        self.accepted = 0
+        self._history: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._pending: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._anchor: tuple[np.ndarray, np.ndarray] | None = None  # body-fixed point and frame in object coords
+        self._target: tuple[np.ndarray, np.ndarray] | None = None  # object frame relative to the fingertip frame
+        self._used: tuple[np.ndarray, np.ndarray] | None = None
+        self._newest_stamp: float | None = None
+        self._newest_offered: float | None = None
+        self._now: float | None = None
+
+    def reset(self) -> None:
+        """Forget the anchor and every sample (a new grasp)."""
+        self.__init__(self.timeout, self.correction_time)  # type: ignore[misc]
+
+    @property
+    def anchored(self) -> bool:
+        """Whether the object frame has been tied to the hand."""
+        return self._anchor is not None
+
+    def offer(self, stamp: float, position: np.ndarray, quaternion: np.ndarray) -> str:
+        """Take one pose sample (palm frame, measurement time `stamp`); returns "" or why it was refused."""
+        reason = self._check(stamp, position, quaternion)
+        if reason:
+            self.refused += 1
+            self.last_refusal = reason
+            return reason
+        q = np.asarray(quaternion, dtype=float)
+        self._pending.append(
+            (float(stamp), np.asarray(position, dtype=float), quaternion_matrix(q / np.linalg.norm(q)))
+        )
+        self._newest_offered = float(stamp)
+        self.accepted += 1
+        return ""
+
+    def _check(self, stamp: float, position: np.ndarray, quaternion: np.ndarray) -> str:
+        position, quaternion = np.asarray(position, dtype=float), np.asarray(quaternion, dtype=float)
+        if position.shape != (3,) or quaternion.shape != (4,):
+            return "a pose needs a 3-vector position and a 4-vector quaternion"
+        if not (math.isfinite(stamp) and np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
+            return "pose contains NaN or inf"
+        if abs(float(np.linalg.norm(quaternion)) - 1.0) > QUATERNION_TOLERANCE:
+            return f"quaternion norm {np.linalg.norm(quaternion):.4f} is not 1"
+        if self._now is not None and stamp > self._now + FUTURE_TOLERANCE:
+            return f"stamp {stamp:.3f} s is in the future (joint states at {self._now:.3f} s)"
+        if self._newest_offered is not None and stamp < self._newest_offered:
+            return f"stamp {stamp:.3f} s is older than the previous sample's ({self._newest_offered:.3f} s)"
+        return ""
+
+    def update(self, t: float, centroid: np.ndarray, rotation: np.ndarray, dt: float) -> PoseEstimate | None:
+        """The object frame at cycle time t from the fingertip frame (p_a, R_pa); None before the first sample.
+
+        Stale (no sample for `timeout`): the last relative pose is kept, so x follows the fingertip
+        frame alone from where it was (no jump), and ``fresh`` is False.
+        """
+        self._now = t
+        self._history.append((t, centroid.copy(), rotation.copy()))
+        while self._history and self._history[0][0] < t - HISTORY_SECONDS:
+            self._history.popleft()
+        for stamp, p_m, r_m in self._pending:
+            self._take(stamp, p_m, r_m)
+        self._pending.clear()
+        if self._used is None or self._target is None:
+            return None
+        age = t - (self._newest_stamp if self._newest_stamp is not None else t)
+        fresh = age <= self.timeout
+        if not fresh:
+            dt = 0.0  # nothing new to blend toward
+        # Blend the used relative pose toward the newest measured one (first order, τ = correction_time).
+        alpha = 1.0 if self.correction_time <= 0.0 else min(1.0, max(dt, 0.0) / self.correction_time)
+        r_used, rot_used = self._used
+        r_target, rot_target = self._target
+        step = alpha * (r_target - r_used)
+        turn = alpha * rotation_log(rot_used.T @ rot_target)
+        limits = (MAX_CORRECTION_RATE[0] * max(dt, 0.0), MAX_CORRECTION_RATE[1] * max(dt, 0.0))
+        step *= min(1.0, limits[0] / max(float(np.linalg.norm(step)), 1e-15))
+        turn *= min(1.0, limits[1] / max(float(np.linalg.norm(turn)), 1e-15))
+        r_used = r_used + step
+        rot_used = rot_used @ rotation_exp(turn)
+        self._used = (r_used, rot_used)
+        position = centroid + rotation @ r_used
+        frame_rotation = rotation @ rot_used
+        x = np.concatenate([position, euler_xyz_angles(frame_rotation)])
+        return PoseEstimate(x, position, frame_rotation, age, fresh)
+
+    def _hand_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The fingertip frame at a past stamp, interpolated between the two cycles around it."""
+        if not self._history or stamp < self._history[0][0] - 1e-9:
+            return None
+        before = self._history[0]
+        for entry in self._history:
+            if entry[0] >= stamp:
+                if entry[0] - before[0] <= 1e-12:
+                    return entry[1], entry[2]
+                s = (stamp - before[0]) / (entry[0] - before[0])
+                p = before[1] + s * (entry[1] - before[1])
+                r = before[2] @ rotation_exp(s * rotation_log(before[2].T @ entry[2]))
+                return p, r
+            before = entry
+        return before[1], before[2]  # newer than the newest cycle: the newest fingertip frame
+
+    def _take(self, stamp: float, p_m: np.ndarray, r_m: np.ndarray) -> None:
+        hand = self._hand_at(stamp)
+        if hand is None:
+            self.refused += 1
+            self.last_refusal = f"stamp {stamp:.3f} s is older than the {HISTORY_SECONDS} s history"
+            return
+        p_a, r_a = hand
+        if self._anchor is None:
+            # The body-fixed frame that coincides with the fingertip frame now, in object coordinates.
+            self._anchor = (r_m.T @ (p_a - p_m), r_m.T @ r_a)
+        point, frame = self._anchor
+        tracked, tracked_rotation = p_m + r_m @ point, r_m @ frame
+        self._target = (r_a.T @ (tracked - p_a), r_a.T @ tracked_rotation)
+        if self._used is None:
+            self._used = self._target
+        self._newest_stamp = stamp
+
+
+@dataclass(frozen=True)
+class ContactMeasurement:
+    """Measured contact points per finger (index, middle, ring, thumb) in their fingertip frames."""
+
+    stamp: float
+    points: np.ndarray  # (4, 3) [m]
+    valid: np.ndarray  # (4,) bool
+
+
+def check_contacts(stamp: float, points: np.ndarray, valid: np.ndarray, max_offset: float = 0.05) -> str:
+    """Why a contact measurement cannot be used ("" if it can)."""
+    points, valid = np.asarray(points, dtype=float), np.asarray(valid, dtype=bool)
+    if points.shape != (4, 3) or valid.shape != (4,):
+        return "contacts need 4 points and 4 flags"
+    if not math.isfinite(stamp):
+        return "contact stamp is NaN or inf"
+    if not np.all(np.isfinite(points[valid])):
+        return "a valid contact point contains NaN or inf"
+    far = np.linalg.norm(points, axis=1) > max_offset
+    if np.any(far & valid):
+        return f"a contact point lies more than {max_offset} m from its fingertip frame"
+    return ""
