@@ -91,8 +91,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return _pytest(["tests/test_ros_interprocess.py"])
 
 
-def _pytest(paths: Sequence[str], extra: Sequence[str] = ()) -> int:
-    env = workspace.runtime_env()
+def _pytest(paths: Sequence[str], extra: Sequence[str] = (), env_extra: dict[str, str] | None = None) -> int:
+    env = {**workspace.runtime_env(), **(env_extra or {})}
     cmd = [str(workspace.venv_python()), "-m", "pytest", *paths, *extra]
     code = _exec(cmd, env=env)
     if code == PYTEST_NO_TESTS:
@@ -101,20 +101,33 @@ def _pytest(paths: Sequence[str], extra: Sequence[str] = ()) -> int:
     return code
 
 
+def in_ci() -> bool:
+    """Whether this runs in CI (.ci/run's environment has CI=true): there every suite runs or fails."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes", "on")
+
+
 def _vcan_part(pytest_args: Sequence[str]) -> tuple[str, str]:
-    """How `test` covers the vcan suite: 'host' (in the main run), 'guest' (qemu after it) or 'skip'."""
-    if os.environ.get("BLINDGRASP_VCAN", "").strip().lower() in ("0", "no", "off", "skip"):
-        return "skip", "BLINDGRASP_VCAN is off"
+    """How `test` covers the vcan suite: 'host', 'guest', 'guest-only', 'skip' or 'unselected'.
+
+    'host': in the main run; 'guest': in qemu after it; 'skip': it should run but cannot or was
+    switched off (a failure in CI, one skip otherwise); 'unselected': the test paths given leave
+    it out (nothing to count).
+    """
     suite = ROOT / vcan.SUITE
-    if not suite.is_dir():
-        return "skip", f"there is no vcan suite ({vcan.SUITE})"
     paths = [(ROOT / a.split("::")[0]).resolve() for a in pytest_args if not a.startswith("-")]
     paths = [p for p in paths if p.exists()]
     if paths and not any(p == suite or p in suite.parents or suite in p.parents for p in paths):
-        return "skip", "the test paths given do not include it (./blindgrasp test-vcan runs it)"
+        return "unselected", "the test paths given do not include it (./blindgrasp test-vcan runs it)"
+    if os.environ.get("BLINDGRASP_VCAN", "").strip().lower() in ("0", "no", "off", "skip"):
+        return "skip", "BLINDGRASP_VCAN is off"
+    if not suite.is_dir():
+        return "skip", f"there is no vcan suite ({vcan.SUITE})"
     only_suite = bool(paths) and all(p == suite or suite in p.parents for p in paths)
     host = vcan.host_can()
     if host.state == "ready":
+        missing = vcan.missing_can_utils()
+        if missing:
+            return "skip", f"{host.reason}, but {' and '.join(missing)} missing (Debian package can-utils)"
         return "host", host.reason
     if host.state == "no-interface":
         return "skip", host.reason
@@ -181,7 +194,8 @@ def cmd_test(args: argparse.Namespace) -> int:
             if junit is None:
                 junit = str(Path(tmp) / "main.xml")
                 extra.append(f"--junitxml={junit}")
-            code = _pytest([], extra)
+            # On a vcan host the suite runs here: a missing interface or can-utils fails, never skips.
+            code = _pytest([], extra, {"BLINDGRASP_VCAN_REQUIRED": "1"} if mode == "host" else None)
             counts = vcan.read_junit(Path(junit)) or vcan.Counts()
         if code != 0 and counts.failed == 0:
             counts.failed = 1  # interrupted, internal error or no tests: never a clean line
@@ -198,8 +212,15 @@ def cmd_test(args: argparse.Namespace) -> int:
         code = code or guest.code
     elif mode == "host":
         log(f"vcan suite: ran in the main run ({reason})")
+    elif mode == "unselected":
+        log(f"vcan suite not run: {reason}")
+    elif in_ci():
+        log(f"vcan suite NOT RUN, a failure in CI (CI={os.environ['CI']}): {reason}")
+        counts = counts + vcan.Counts(failed=1)
+        code = code or 1
     else:
-        log(f"vcan suite skipped: {reason}")
+        log(f"vcan suite skipped (counted as 1 skipped in the total): {reason}")
+        counts = counts + vcan.Counts(skipped=1)
     print(f"total: {counts.line()}", flush=True)
     return code
 

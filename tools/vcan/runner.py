@@ -149,6 +149,11 @@ def host_can(interface: str = DEFAULT_INTERFACE) -> HostCan:
     return HostCan("ready", f"SocketCAN with {interface} up on this host")
 
 
+def missing_can_utils() -> list[str]:
+    """can-utils programs the suite drives (candump records the wire, cangen is another sender) not on PATH."""
+    return [name for name in ("candump", "cangen") if shutil.which(name) is None]
+
+
 def _version_key(text: str) -> list[tuple[int, int | str]]:
     return [(0, int(p)) if p.isdigit() else (1, p) for p in re.split(r"[.\-+~]", text)]
 
@@ -475,6 +480,10 @@ def run_on_host(
 ) -> RunResult:
     """Run the suite directly on a host that has SocketCAN and the interface up."""
     started = time.monotonic()
+    missing = missing_can_utils()
+    if missing:
+        note = f"{' and '.join(missing)} missing on this host (Debian package can-utils): the suite needs them"
+        return RunResult(1, Counts(failed=1), time.monotonic() - started, "host", note)
     with tempfile.TemporaryDirectory(prefix="blindgrasp-vcan-") as tmp:
         junit = str(Path(tmp) / "junit.xml")
         run_env = dict(env, BLINDGRASP_VCAN_INTERFACE=interface, BLINDGRASP_VCAN_REQUIRED="1")

@@ -8,6 +8,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from rosbags.highlevel import AnyReader
@@ -17,15 +18,30 @@ ROOT = Path(__file__).resolve().parents[3]
 TRIAL = ROOT / "install" / "blindgrasp_trials" / "lib" / "blindgrasp_trials" / "trial"
 
 
+DELTA = (0.0, 0.0, 0.0, 0.0, 0.0, 0.1)
+TOLERANCE = (0.008, 0.008, 0.008, 0.06, 0.06, 0.06)  # the rotation demo's, the trial's default
+
+
+def _seconds(stamp) -> float:  # a deserialized builtin_interfaces/Time
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
 def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
     out = tmp_path / "trial"
-    reference = ["--reference", "0", "0", "0", "0", "0", "0.1", "--ramp", "0.5"]
-    cmd = [str(TRIAL), "sphere", "--mass", "0.2", *reference, "--duration", "1.5"]
-    # No --domain: the trial claims a free one itself, as a user's run does.
-    cmd += ["--out", str(out), "--no-progress", "--keep-after-drop"]
+    reference = ["--reference", *map(str, DELTA), "--ramp", "0.5"]
+    cmd = [str(TRIAL), "sphere", "--mass", "0.2", *reference, "--duration", "2.5"]
+    # No --domain: the trial claims a free one itself, as a user's run does. No --keep-after-drop:
+    # a drop ends the trial, and this one must not drop.
+    cmd += ["--out", str(out), "--no-progress"]
     result = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600, check=False)
     logs = "\n".join(p.read_text(errors="replace")[-3000:] for p in sorted(out.glob("*.log")))
-    assert result.returncode in (0, 3), result.stdout + result.stderr + logs
+    # Exit 0 only: reached and kept the tolerance (3 would be "ran, tolerance not kept", or a drop).
+    assert result.returncode == 0, result.stdout + result.stderr + logs
+    assert "verdict: reached and kept the tolerance" in result.stdout
 
     # The bag: rosbag2 MCAP, metadata version 9, trial metadata in custom_data.
     info = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -43,8 +59,8 @@ def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
         "/clock",
     ):
         assert counts[topic] > 0, counts
-    # At 333 Hz, 1.5 s after the command plus the start-up hold: at least 500 control cycles.
-    assert counts["/controller_state"] >= 500, counts
+    # Lockstep at 3 ms of simulated time: 2.5 s after the command plus the ~0.5 s start-up hold.
+    assert counts["/controller_state"] >= 990, counts
 
     # Readable by a plain rosbags AnyReader (types rebuilt from the bag).
     with AnyReader([out / "bag"]) as reader:
@@ -67,14 +83,41 @@ def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
     assert all(mode == 1 for t, mode in modes if 0.01 < t < t0 - 1e-6)
     assert all(mode == 2 for t, mode in modes if t > t0 + 0.0035)
 
+    # Judged from the recording itself, not from metrics.json (which must agree): the last 0.5 s of
+    # the virtual frame lie inside the tolerance around x(0) + Δr, and the object was never lost.
+    with AnyReader([out / "bag"]) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        states = [
+            reader.deserialize(raw, c.msgtype)
+            for c, _, raw in reader.messages(connections=[by_topic["/controller_state"]])
+        ]
+        objects = [
+            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=[by_topic["/object_state"]])
+        ]
+    x_initial = np.array(states[-1].x_initial)
+    goal = np.array(states[-1].reference_goal)
+    np.testing.assert_allclose(_wrap(goal - x_initial - DELTA), 0.0, atol=1e-9)
+    end = _seconds(states[-1].header.stamp)
+    last = np.array([s.x for s in states if _seconds(s.header.stamp) >= end - 0.5])
+    assert len(last) >= 160  # 0.5 s of 3 ms ticks, none lost
+    error = np.abs(np.concatenate([last[:, :3] - goal[:3], _wrap(last[:, 3:] - goal[3:])], axis=1))
+    assert np.all(error <= np.array(TOLERANCE)), error.max(axis=0)
+    assert not any(o.dropped for o in objects)
+    assert objects[-1].contacts >= 2
+    assert not objects[-1].held
+
     metrics = json.loads((out / "metrics.json").read_text())
-    for key in ("virtual_frame", "object", "torque", "dropped", "min_contacts", "tolerance", "goal"):
-        assert key in metrics
-    assert metrics["virtual_frame"]["duration"] == pytest.approx(1.5, abs=0.05)
-    assert metrics["torque"]["peak"] <= 0.65 + 1e-9
-    assert (out / "errors.png").is_file()
-    assert (out / "torques.png").is_file()
-    assert "verdict" in result.stdout
+    assert (metrics["outcome"], metrics["success"], metrics["dropped"]) == ("success", True, False)
+    assert metrics["virtual_frame"]["in_tolerance_at_end"] is True
+    assert metrics["virtual_frame"]["settling_time"] is not None
+    assert metrics["tolerance"] == list(TOLERANCE)
+    assert metrics["min_contacts"] >= 2
+    assert metrics["recording_loss"]["lost_total"] == 0
+    assert metrics["recording_loss"]["controller_skipped_cycles"] == 0
+    assert metrics["virtual_frame"]["duration"] == pytest.approx(2.5, abs=0.05)
+    assert 0.0 < metrics["torque"]["peak"] <= 0.65 + 1e-9
+    for name in ("errors.png", "torques.png", "contacts.png"):
+        assert (out / name).stat().st_size > 10_000, name
 
 
 def _child_pid(parent: int, executable: str) -> int | None:
