@@ -8,6 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rosbags.highlevel import AnyReaderError
+
 from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
 from blindgrasp_trials.plots import plot_comparison
 from blindgrasp_trials.suites import SUITES, Suite, TrialSpec, get_suite
@@ -62,6 +64,10 @@ def report_dirs(
             )
         except (ValueError, OSError) as exc:
             print(f"{bag}: {exc}", file=sys.stderr)
+            failures += 1
+            continue
+        except AnyReaderError as exc:  # e.g. an .mcap cut off by a crash mid-write: no footer, no summary
+            print(f"{bag}: unreadable bag ({exc}); was the recording cut off mid-write?", file=sys.stderr)
             failures += 1
             continue
         print(f"== {bag}\n{summary_text(metrics)}\n  written: {target}/metrics.json and figures\n")
