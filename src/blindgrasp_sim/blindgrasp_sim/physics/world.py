@@ -412,6 +412,30 @@ class World:
             ]
         )
 
+    def fingertip_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(4, 3) origins and (4, 3, 3) rotations (columns: the axes) of the link_*_tip frames, palm frame.
+
+        The fingertip frame of TactileContact: origin at the tip-sphere centre, axes of the distal link.
+        """
+        positions, rotations = np.zeros((len(FINGERS), 3)), np.zeros((len(FINGERS), 3, 3))
+        for i, f in enumerate(FINGERS):
+            link = self.tip_links[f]
+            state = p.getLinkState(self.hand, link, computeForwardKinematics=1, physicsClientId=self.client)
+            positions[i] = state[4]
+            rotations[i] = np.reshape(p.getMatrixFromQuaternion(state[5], physicsClientId=self.client), (3, 3))
+        return positions, rotations
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pose of the object's frame in the palm frame: (its geometric centre [m], quaternion x, y, z, w).
+
+        object_state() gives the centre of mass; the two differ by the scenario's com_offset.
+        """
+        if self.obj is None or self._object_spec is None:
+            raise RuntimeError("no object: reset to a scenario first")
+        com, orn = p.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
+        R = np.reshape(p.getMatrixFromQuaternion(orn, physicsClientId=self.client), (3, 3))
+        return np.asarray(com) - R @ np.asarray(self._object_spec.com_offset), np.asarray(orn)
+
     def gravity_torques(self, q: np.ndarray) -> np.ndarray:
         """Joint torques [N·m] that hold the hand still at q under this world's gravity."""
         tau = p.calculateInverseDynamics(
