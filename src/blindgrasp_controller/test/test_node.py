@@ -361,3 +361,92 @@ def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, 
         result = call(rclpy_node, spin, client, request).results[0]
         assert not result.successful, name
         assert name in result.reason
+
+
+def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a_jump(ros_process, rclpy_node, spin):
+    """object_pose over a real topic; a refused sample changes nothing; the stream stops: no jump, a WARN."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import PoseStamped
+
+    from blindgrasp_controller.hand_model import HandModel
+    from blindgrasp_controller.law import compute_frame
+    from blindgrasp_msgs.srv import SetControllerMode, SetReference
+
+    params = {**NODE_PARAMS, "task_frame": "object_pose", "object_pose_timeout": 0.1, "pose_correction_time": 0.0}
+    proc = ros_process("blindgrasp_controller", "controller", params=params)
+    hand = HandStandIn(rclpy_node)
+    diagnostics: list = []
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    pose_pub = rclpy_node.create_publisher(PoseStamped, "object_pose", 10)
+    frame = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[[0, 1, 3]])
+    centroid = frame.centroid
+    stream = {"on": True, "turn": 0.0, "frame": "palm_link"}
+
+    def publish_pose() -> None:
+        if not stream["on"] or hand.tick == 0:
+            return
+        msg = PoseStamped()
+        seconds = hand.stamp_seconds(hand.tick)  # measured now, on the hand's clock
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
+        msg.header.frame_id = stream["frame"]
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, centroid)
+        # The object turned about the virtual frame's own z axis (γ), the tips did not.
+        c, s_ = np.cos(stream["turn"]), np.sin(stream["turn"])
+        turn = frame.rotation @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ frame.rotation.T
+        w = np.sqrt(1.0 + np.trace(turn)) / 2.0
+        o = msg.pose.orientation
+        o.x, o.y, o.z = (
+            (turn[2, 1] - turn[1, 2]) / (4 * w),
+            (turn[0, 2] - turn[2, 0]) / (4 * w),
+            (turn[1, 0] - turn[0, 1]) / (4 * w),
+        )
+        o.w = float(w)
+        pose_pub.publish(msg)
+
+    rclpy_node.create_timer(1.0 / 30.0, publish_pose)
+    mode = rclpy_node.create_client(SetControllerMode, "set_mode")
+    ref = rclpy_node.create_client(SetReference, "set_reference")
+    assert spin(rclpy_node, lambda: len(hand.states) > 20, timeout=30), proc.output()
+    assert call(rclpy_node, spin, mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD)).success
+    assert spin(rclpy_node, lambda: hand.states[-1].task_frame == "object_pose", timeout=10), proc.output()
+    stream["turn"] = 0.05
+    assert spin(rclpy_node, lambda: abs(hand.states[-1].error[5] - 0.05) < 0.01, timeout=10), proc.output()
+    request = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL, duration=0.5)
+    request.rotation = [0.0, 0.0, 0.05]  # follow the object's turn: the error returns to 0
+    assert call(rclpy_node, spin, ref, request).accepted
+    assert call(rclpy_node, spin, mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_TRACK)).success
+    assert spin(rclpy_node, lambda: abs(hand.states[-1].error[5]) < 0.005, timeout=10), proc.output()
+
+    stream["frame"] = "camera_link"  # refused: not the palm frame; nothing changes
+    count = len(hand.states)
+    assert spin(rclpy_node, lambda: len(hand.states) > count + 30, timeout=10)
+    assert hand.states[-1].task_frame == "fingertips"  # the refused samples did not count as fresh
+
+    def refusals() -> int:
+        values = [
+            {kv.key: kv.value for kv in s.values} for a in diagnostics for s in a.status if "control loop" in s.name
+        ]
+        return max((int(v.get("object_pose_refused", "0")) for v in values), default=0)
+
+    assert spin(rclpy_node, lambda: refusals() > 0, timeout=10), proc.output()
+    stream["frame"] = "palm_link"
+    assert spin(rclpy_node, lambda: hand.states[-1].task_frame == "object_pose", timeout=10), proc.output()
+
+    start = len(hand.states)
+    stream["on"] = False  # the camera stops mid-TRACK
+    assert spin(rclpy_node, lambda: hand.states[-1].task_frame == "fingertips", timeout=10), proc.output()
+    assert spin(rclpy_node, lambda: len(hand.states) > start + 60, timeout=10)
+    states = hand.states[start:]
+    errors = np.array([s.error for s in states])
+    assert np.max(np.abs(np.diff(errors, axis=0))) < 1e-3, "the fallback must not jump"
+    assert np.max(np.abs(errors[:, 5])) < 0.005  # still the object's last known turn, not the fingertips' 0.05
+
+    def warned() -> bool:
+        return any(
+            s.level == DiagnosticStatus.WARN and "object_pose unavailable" in s.message
+            for a in diagnostics
+            for s in a.status
+        )
+
+    assert spin(rclpy_node, warned, timeout=10), proc.output()
+    assert "task frame: object_pose unavailable" in proc.output()
