@@ -27,7 +27,7 @@ def test_name_index_round_trip() -> None:
 def test_unknown_names_and_indices_are_refused() -> None:
     with pytest.raises(KeyError, match="unknown joint name"):
         joint_index("ah_joint00")
-    with pytest.raises(IndexError, match="joint index 16 outside 0..15"):
+    with pytest.raises(IndexError, match=r"joint index 16 outside 0\.\.15"):
         finger_of_joint(16)
 
 
