@@ -227,7 +227,9 @@ def _verdict(metrics: dict[str, Any]) -> str:
     crash = metrics.get("cut_short")
     if crash:
         return f"CUT SHORT by a crashed process: {crash_text(crash)}; the metrics cover the recording up to then"
-    return "reached and kept the tolerance" if metrics["success"] else "NOT reached/kept"
+    judged = "the object" if metrics.get("judged") == "object" else "the virtual frame"
+    kept = "reached and kept the tolerance" if metrics["success"] else "NOT reached/kept"
+    return f"{kept} (judged: {judged}; task frame {metrics.get('task_frame', 'fingertips')})"
 
 
 def markdown_table(rows: Sequence[tuple[str, dict[str, Any] | None, str]], papers: Sequence[str] = ()) -> str:

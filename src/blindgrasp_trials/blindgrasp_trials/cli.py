@@ -107,6 +107,18 @@ def trial_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--sim-param", action="append", default=[], metavar="NAME=VALUE", help="extra simulator parameter; repeatable"
     )
+    p.add_argument(
+        "--task-frame",
+        choices=("fingertips", "contacts", "object_pose"),
+        help="source of the controller's task frame: the fingertips (the paper's blind law, default), measured "
+        "tactile contacts, or a measured object pose (the simulator's camera model)",
+    )
+    p.add_argument("--pose-rate", type=_floats(1), help="camera model: object_pose rate [Hz] (default 30)")
+    p.add_argument("--pose-latency", type=_floats(1), help="camera model: latency [s] (default 0.03)")
+    p.add_argument(
+        "--pose-noise", nargs=2, type=_floats(1), metavar=("M", "RAD"), help="camera model: noise std (0.001 0.01)"
+    )
+    p.add_argument("--pose-dropout", type=_floats(1), help="camera model: fraction of samples lost (default 0)")
     p.add_argument("--name", help="trial name (default: derived from the options)")
     p.add_argument("--out", type=Path, help="trial directory (default: trials/<time>-<name>)")
     p.add_argument("--domain", type=int, help="ROS_DOMAIN_ID to use (default: a free one is claimed)")
@@ -126,6 +138,24 @@ def _assignments(items: Sequence[str], what: str) -> dict[str, Any]:
     return out
 
 
+def _sensing_controller(args: argparse.Namespace) -> dict[str, Any]:
+    return {} if args.task_frame is None else {"task_frame": args.task_frame}
+
+
+def _sensing_sim(args: argparse.Namespace) -> dict[str, Any]:
+    """The simulator's sensor-model parameters the options set (names of blindgrasp_sim's config)."""
+    out: dict[str, Any] = {}
+    if args.pose_rate is not None:
+        out["object_pose_rate"] = args.pose_rate
+    if args.pose_latency is not None:
+        out["object_pose_latency"] = args.pose_latency
+    if args.pose_noise is not None:
+        out["object_pose_position_noise"], out["object_pose_orientation_noise"] = args.pose_noise
+    if args.pose_dropout is not None:
+        out["object_pose_dropout"] = args.pose_dropout
+    return out
+
+
 def spec_from_args(args: argparse.Namespace) -> TrialSpec:
     """The TrialSpec the command line describes."""
     if args.spec is not None:
@@ -136,6 +166,8 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
     if args.tolerance is not None:
         kwargs["tolerance"] = tuple(args.tolerance)
     name = args.name or f"{args.scenario}-{args.controller}" + ("" if args.mass is None else f"-{args.mass:g}kg")
+    if args.task_frame is not None and args.name is None:
+        name += f"-{args.task_frame}"
     return TrialSpec(
         name=name,
         scenario=args.scenario,
@@ -151,8 +183,8 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
         hold_time=args.hold_time,
         friction=args.friction,
         label=name,
-        controller_params=_assignments(args.controller_param, "--controller-param"),
-        sim_params=_assignments(args.sim_param, "--sim-param"),
+        controller_params=_sensing_controller(args) | _assignments(args.controller_param, "--controller-param"),
+        sim_params=_sensing_sim(args) | _assignments(args.sim_param, "--sim-param"),
         **kwargs,
     )
 

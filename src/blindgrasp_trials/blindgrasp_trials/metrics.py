@@ -331,11 +331,23 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
     result["recording_loss"] = recording_loss(data)
     crash = data.metadata.get("crashed")
     result["cut_short"] = crash if isinstance(crash, dict) else None
+    # What the verdict judges: the frame the controller closed its loop on. Under object_pose that is
+    # the object itself (measured); otherwise the virtual frame of the fingertips (or contacts).
+    judged = "object" if task_frame_of(data) == "object_pose" and result.get("object") else "virtual_frame"
+    result["task_frame"] = task_frame_of(data)
+    result["judged"] = judged
     result["success"] = bool(
-        result["virtual_frame"]["settling_time"] is not None and not result.get("dropped") and not result["cut_short"]
+        result[judged]["settling_time"] is not None and not result.get("dropped") and not result["cut_short"]
     )
     result["outcome"] = trial_outcome(result)
     return result
+
+
+def task_frame_of(data: TrialData) -> str:
+    """The controller's task_frame in this trial (the spec's, else the paper's fingertips)."""
+    spec = data.metadata.get("spec") or {}
+    params = spec.get("controller_params") or {}
+    return str(params.get("task_frame", "fingertips"))
 
 
 # Outcomes of a trial (metrics["outcome"]); the trial command's exit codes follow them.

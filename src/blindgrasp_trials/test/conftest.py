@@ -57,6 +57,8 @@ def write_synthetic_bag(
             cs = T["blindgrasp_msgs/msg/ControllerState"](
                 header=_header(T, t),
                 controller="proposed",
+                task_frame="fingertips",
+                task_frame_requested="fingertips",
                 mode=2 if t >= 0.3 else 1,
                 cycle=cycle,
                 x=np.array([0.0, 0.0, 0.1, 0.0, 0.0, yaw]),

@@ -336,3 +336,18 @@ def test_outcomes_name_a_crash_a_drop_and_a_tolerance_not_kept() -> None:
     assert compute_metrics(dropped)["outcome"] == "dropped"
     tight = compute_metrics(_synthetic_trial()[0], MetricsConfig(tolerance=(1e-6,) * 6))
     assert tight["outcome"] == "tolerance_not_kept"
+
+
+def test_under_the_object_pose_frame_the_verdict_judges_the_object() -> None:
+    """The virtual frame settles but the object stays 0.3 rad short: a success blind, a failure with a camera."""
+    from blindgrasp_trials.analysis import summary_text
+
+    data, _ = _synthetic_trial()
+    blind = compute_metrics(data)
+    assert (blind["judged"], blind["task_frame"], blind["success"]) == ("virtual_frame", "fingertips", True)
+    data.metadata = {**data.metadata, "spec": {"controller_params": {"task_frame": "object_pose"}}}
+    seen = compute_metrics(data)
+    assert (seen["judged"], seen["task_frame"]) == ("object", "object_pose")
+    assert not seen["success"]
+    assert seen["outcome"] == "tolerance_not_kept"
+    assert "judged: the object; task frame object_pose" in summary_text(seen)
