@@ -299,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("trial", "run one closed-loop trial (see --help)"),
         ("suite", "run a named suite of trials in parallel"),
         ("report", "recompute metrics and plots from recorded bags"),
+        ("sweep", "robustness sweep: in-process trials on Dask, a fraction re-run as ROS processes"),
     ):
         p = sub.add_parser(name, help=text, add_help=False)
         p.add_argument("args", nargs=argparse.REMAINDER)

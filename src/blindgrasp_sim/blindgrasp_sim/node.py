@@ -33,6 +33,7 @@ from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.parameters import (
     DEFAULT_JOINT_ARMATURE,
     NODE_NAME,
+    SCENARIO_PARAMETERS,
     WORLD_PARAMETERS,
     non_negative_or_none,
     physics_settings,
@@ -73,13 +74,10 @@ class SimNode(Node):
         self.world = World(settings)
         # The start-up grasp is formed (seconds) before any topic or service is offered: a client
         # that sees the services can be served at once.
-        scenario = start_scenario(
-            {
-                name: self.get_parameter(name).value
-                for name in ("scenario", "mass", "friction", "hold_time", "object_size", "com_offset")
-            }
-        )
+        scenario = start_scenario({name: self.get_parameter(name).value for name in SCENARIO_PARAMETERS})
         plan = self.world.reset(scenario)
+        for motion in self.world.unreachable_motions(plan):  # said at once, not found out in a trial
+            self.get_logger().warning(f"the planned grasp cannot make every motion asked for: {motion}")
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
         self.lockstep_timeout: float = self.get_parameter("lockstep_timeout").value
         self.paced_answer_window: float = self.get_parameter("paced_answer_window").value
@@ -145,8 +143,9 @@ class SimNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _shape_overrides(self) -> dict[str, Any]:
-        """object_size (unless it is [<= 0]) and com_offset parameters for the next reset."""
-        return shape_overrides({name: self.get_parameter(name).value for name in ("object_size", "com_offset")})
+        """object_size (unless it is [<= 0]), com_offset, object_shape, object_mesh, reach for the next reset."""
+        names = ("object_size", "com_offset", "object_shape", "object_mesh", "reach")
+        return shape_overrides({name: self.get_parameter(name).value for name in names})
 
     def _declare_parameters(self) -> None:
         names: list[str] = []
@@ -164,6 +163,11 @@ class SimNode(Node):
         declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
         declare("object_size", [-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's")
         declare("com_offset", [0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]")
+        declare("object_shape", "", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's")
+        declare("object_mesh", "", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none")
+        declare(
+            "reach", [0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's"
+        )
         declare(
             "lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one"
         )

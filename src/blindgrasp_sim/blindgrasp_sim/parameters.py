@@ -7,6 +7,7 @@ keeps the node's default.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -55,9 +56,36 @@ def non_negative_or_none(value: float) -> float | None:
     return value if value >= 0.0 else None
 
 
+# The parameters that select the object and its grasp (start-up and every reset_scenario).
+SCENARIO_PARAMETERS = (
+    "scenario", "mass", "friction", "hold_time", "object_size", "com_offset", "object_shape", "object_mesh", "reach",
+)  # fmt: skip
+
+
+def reach_motions(flat: Any) -> tuple[tuple[float, ...], ...] | None:
+    """The `reach` parameter (6 values per motion, Δr like set_reference's) as motions; [0.0] -> None."""
+    values = [float(v) for v in flat or ()]
+    if len(values) <= 1:  # [] or the node's default [0.0]: not given
+        return None
+    if len(values) % 6 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"reach needs 6 finite values per motion (x y z roll pitch yaw), got {len(values)}")
+    return tuple(tuple(values[i : i + 6]) for i in range(0, len(values), 6))
+
+
 def shape_overrides(values: Mapping[str, Any]) -> dict[str, Any]:
-    """object_size (unless absent or [<= 0]) and com_offset as Scenario.with_overrides arguments."""
+    """Scenario.with_overrides arguments from the object and reach parameters.
+
+    object_size (unless absent or [<= 0]), com_offset, object_shape and object_mesh (unless ""),
+    reach (unless [0.0]).
+    """
     changes: dict[str, Any] = {}
+    if values.get("object_shape"):
+        changes["shape"] = str(values["object_shape"])
+    if values.get("object_mesh"):
+        changes["mesh"] = str(values["object_mesh"])
+    reach = reach_motions(values.get("reach"))
+    if reach is not None:
+        changes["reach"] = reach
     if "com_offset" in values:
         changes["com_offset"] = tuple(float(v) for v in values["com_offset"])
     size = [float(v) for v in values.get("object_size", [-1.0])]

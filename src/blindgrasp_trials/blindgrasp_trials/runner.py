@@ -33,14 +33,14 @@ import yaml
 
 from blindgrasp_trials.analysis import analyse_bag, summary_text
 from blindgrasp_trials.bagfile import TrialBagWriter
-from blindgrasp_trials.suites import TrialSpec
+from blindgrasp_trials.protocol import ProtocolState, run_protocol
+from blindgrasp_trials.suites import TrialSpec, WrenchPulse
 
 DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgrasp-trial-domains"))
 # Fast DDS: domain ids up to ~100 keep the participant ports below the ephemeral range.
 DOMAIN_RANGE = (1, 100)
 DOMAIN_MAX = 232  # the largest id Fast DDS can map to ports
 CONTROL_PERIOD = 1.0 / 333.0
-DROP_GRACE = 0.5  # s of simulated time recorded after a drop before the trial stops
 DOMAIN_SETTLE = 0.5  # s the recorder listens before judging the domain empty
 ROS2_DAEMON_PREFIX = "_ros2cli_daemon"  # `ros2 daemon`'s node: harmless in a trial's domain
 
@@ -117,6 +117,8 @@ def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
         params["friction"] = spec.friction
     if spec.hold_time is not None:
         params["hold_time"] = spec.hold_time
+    # The motions the simulator's grasp planner keeps reachable (6 values per motion).
+    params["reach"] = [float(v) for motion in spec.reach_motions for v in motion]
     params.update(spec.sim_params)
     return params
 
@@ -352,6 +354,129 @@ class _Session:
         rclpy.try_shutdown(context=self.context)
 
 
+class RosHand:
+    """The protocol's TrialHand over ROS: the simulator's pause/step/apply_wrench, the controller's services."""
+
+    def __init__(
+        self, session: _Session, check: Callable[[], None], *, stall_timeout: float, bar: Any, duration: float
+    ) -> None:
+        self.S = session
+        self.recorder = session.node
+        self.check = check
+        self.stall_timeout = stall_timeout
+        self.bar = bar
+        self.duration = duration
+        self.t0: float | None = None
+        self.track_wall = 0.0
+        self._last_change = [time.monotonic(), self.recorder.sim_time]
+
+    def _stalled(self) -> None:
+        self.check()
+        if self.recorder.sim_time != self._last_change[1]:
+            self._last_change[:] = [time.monotonic(), self.recorder.sim_time]
+        elif time.monotonic() - self._last_change[0] > self.stall_timeout:
+            raise TrialError(f"simulated time stood still for {self.stall_timeout:.0f} s at {self.recorder.sim_time}")
+
+    def pause(self) -> None:
+        S = self.S
+        answer = S.call(S.pause, S.SetBool.Request(data=True), "pause the simulator", self.check)
+        if not answer.success:
+            raise TrialError(f"the simulator refused to pause: {answer.message}")
+
+    def _step(self, ticks: int, what: str) -> float:
+        S = self.S
+        stepped = S.call(S.step, S.StepSimulation.Request(ticks=ticks), what, self.check)
+        if not stepped.success:
+            raise TrialError(f"the simulator refused to step: {stepped.message}")
+        # Wait until this tick's messages are in (the recorder tracks /clock and object_state).
+        S.spin_until(lambda t=float(stepped.sim_time): self.recorder.caught_up(t), 10.0, self.check)
+        return float(stepped.sim_time)
+
+    def wait_for_controller(self) -> None:
+        # The paused simulator published its first state once, possibly before the controller had
+        # subscribed: step until the controller has answered a joint state.
+        for _ in range(100):
+            t_tick = self._step(1, "first tick")
+            if self.S.spin_until(lambda t=t_tick: self.recorder.controller_stamp >= t - 1e-9, 2.0, self.check):
+                return
+        raise TrialError("the controller never answered a joint state (controller_state missing)")
+
+    def hold(self) -> None:
+        S = self.S
+        hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", self.check)
+        if not hold.success:
+            raise TrialError(f"the controller refused HOLD: {hold.message}")
+
+    def step(self) -> bool:
+        self._step(1, "step through the start-up hold")
+        return self.recorder.object_held is not False
+
+    def sim_time(self) -> float:
+        return float(self.recorder.sim_time or 0.0)
+
+    def set_reference(self, spec: TrialSpec) -> tuple[list[float], list[float]]:
+        S = self.S
+        self.t0 = self.sim_time()
+        request = S.SetReference.Request(frame=0, duration=float(spec.ramp_time))
+        request.translation = [float(v) for v in spec.reference[:3]]
+        request.rotation = [float(v) for v in spec.reference[3:]]
+        request.tolerance = [float(v) for v in spec.tolerance]
+        ref = S.call(S.set_reference, request, "set the reference", self.check)
+        if not ref.accepted:
+            raise TrialError(f"the controller refused the reference: {ref.message}")
+        return list(ref.reference_goal), list(ref.tolerance)
+
+    def track(self) -> None:
+        S = self.S
+        track = S.call(S.set_mode, S.SetControllerMode.Request(mode=2, reset_integrator=False), "TRACK", self.check)
+        if not track.success:
+            raise TrialError(f"the controller refused TRACK: {track.message}")
+
+    def dropped(self) -> bool:
+        return bool(self.recorder.object_dropped)
+
+    def apply_wrench(self, pulse: WrenchPulse) -> None:
+        from blindgrasp_msgs.srv import ApplyWrench  # noqa: PLC0415
+
+        S = self.S
+        client = getattr(self, "_wrench_client", None) or S.node.create_client(ApplyWrench, "apply_wrench")
+        self._wrench_client = client
+        request = ApplyWrench.Request(duration=float(pulse.duration))
+        w = request.wrench
+        w.force.x, w.force.y, w.force.z = pulse.force
+        w.torque.x, w.torque.y, w.torque.z = pulse.torque
+        answer = S.call(client, request, "apply the wrench", self.check)
+        if not answer.success:
+            raise TrialError(f"the simulator refused the wrench: {answer.message}")
+
+    def run(self, until: float, stop: Callable[[float], bool], exact: bool) -> None:
+        t0 = self.t0 if self.t0 is not None else self.sim_time()
+        if exact:  # to the tick: step there (lockstep with the controller), a few ticks per call
+            while self.sim_time() < until - 1e-9 and not stop(self.sim_time()):
+                ticks = max(1, min(30, round((until - self.sim_time()) / CONTROL_PERIOD)))
+                self._step(ticks, "step to a wrench pulse")
+                self._update_bar(t0)
+            return
+        S = self.S
+
+        def finished() -> bool:
+            now = self.sim_time() or t0
+            self._update_bar(t0)
+            return stop(now) or now >= until
+
+        S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", self.check)
+        started = time.monotonic()
+        S.spin_until(finished, float("inf"), self._stalled)
+        self.track_wall += time.monotonic() - started
+
+    def _update_bar(self, t0: float) -> None:
+        now = self.sim_time()
+        self.bar.update(max(0.0, min(now - t0, self.duration)) - self.bar.n)
+        if self.recorder.object_dropped and not getattr(self, "_drop_shown", False):
+            self._drop_shown = True
+            self.bar.set_postfix_str(f"object dropped at {now - t0:.2f} s")
+
+
 def run_trial(
     spec: TrialSpec,
     out_dir: Path,
@@ -471,94 +596,31 @@ def _record(
         )
         if not ready:
             raise TrialError(f"simulator/controller not up within {startup_timeout:.0f} s")
-        pause = S.call(S.pause, S.SetBool.Request(data=True), "pause the simulator", check)
-        if not pause.success:
-            raise TrialError(f"the simulator refused to pause: {pause.message}")
-        # The paused simulator published its first state once, possibly before the controller had
-        # subscribed: step until the controller has answered a joint state, then it can take the grasp.
-        for _ in range(100):
-            stepped = S.call(S.step, S.StepSimulation.Request(ticks=1), "first tick", check)
-            if not stepped.success:
-                raise TrialError(f"the simulator refused to step: {stepped.message}")
-            t_tick = float(stepped.sim_time)
-            if S.spin_until(lambda t=t_tick: recorder.controller_stamp >= t - 1e-9, 2.0, check):
-                break
-        else:
-            raise TrialError("the controller never answered a joint state (controller_state missing)")
-        hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", check)
-        if not hold.success:
-            raise TrialError(f"the controller refused HOLD: {hold.message}")
-        # Start-up: the simulator holds the object while the controller establishes the squeeze. It
-        # is stepped tick by tick (the step service, lockstep with the controller) until it lets
-        # the object go, so the reference is commanded exactly one tick after the release whatever
-        # the machine load (running it and pausing on the release would land some ticks later).
-        last_change = [time.monotonic(), recorder.sim_time]
-
-        def stalled() -> None:
-            check()
-            if recorder.sim_time != last_change[1]:
-                last_change[:] = [time.monotonic(), recorder.sim_time]
-            elif time.monotonic() - last_change[0] > stall_timeout:
-                raise TrialError(f"simulated time stood still for {stall_timeout:.0f} s at {recorder.sim_time}")
-
-        step_request = S.StepSimulation.Request(ticks=1)
-        deadline = time.monotonic() + startup_timeout + 120.0
-        while True:
-            stepped = S.call(S.step, step_request, "step through the start-up hold", check)
-            if not stepped.success:
-                raise TrialError(f"the simulator refused to step: {stepped.message}")
-            # Wait until this tick's messages are in (the recorder tracks /clock and object_state).
-            S.spin_until(lambda t=float(stepped.sim_time): recorder.caught_up(t), 10.0, check)
-            if recorder.object_held is False:
-                break
-            if time.monotonic() > deadline:
-                raise TrialError("the simulator never released the object (ObjectState.held stayed true)")
-        released = recorder.sim_time
-        t0 = recorder.sim_time
-        request = S.SetReference.Request(frame=0, duration=float(spec.ramp_time))
-        request.translation = [float(v) for v in spec.reference[:3]]
-        request.rotation = [float(v) for v in spec.reference[3:]]
-        request.tolerance = [float(v) for v in spec.tolerance]
-        ref = S.call(S.set_reference, request, "set the reference", check)
-        if not ref.accepted:
-            raise TrialError(f"the controller refused the reference: {ref.message}")
-        track = S.call(S.set_mode, S.SetControllerMode.Request(mode=2, reset_integrator=False), "TRACK", check)
-        if not track.success:
-            raise TrialError(f"the controller refused TRACK: {track.message}")
-        metadata.update(
-            reference_time=t0,
-            release_time=released,
-            reference_goal=list(ref.reference_goal),
-            tolerance_in_force=list(ref.tolerance),
-        )
-        started = True  # TRACK is commanded: the recording is a trial from here on
-        end = t0 + spec.duration
         bar = _progress(spec, progress)
-        drop_seen: list[float | None] = [None]
-
-        def finished() -> bool:
-            now = recorder.sim_time or t0
-            bar.update(max(0.0, min(now, end) - t0) - bar.n)
-            if recorder.object_dropped and drop_seen[0] is None:
-                drop_seen[0] = now
-                bar.set_postfix_str(f"object dropped at {now - t0:.2f} s")
-            if stop_after_drop and drop_seen[0] is not None and now >= drop_seen[0] + DROP_GRACE:
-                return True
-            return now >= end
-
+        hand = RosHand(session, check, stall_timeout=stall_timeout, bar=bar, duration=spec.duration)
+        state = ProtocolState()
         track_start = time.monotonic()
-        track_wall = 0.0
         try:
-            S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", check)
-            track_start = time.monotonic()
-            S.spin_until(finished, float("inf"), stalled)
-            track_wall = time.monotonic() - track_start
-            S.call(S.pause, S.SetBool.Request(data=True), "pause at the end", check)
+            run_protocol(hand, spec, stop_after_drop=stop_after_drop, state=state)
             S.spin_until(lambda: False, 0.2, check)
         except ProcessCrashError as crash:  # the recording so far is the trial, judged as cut short
-            track_wall = track_wall or time.monotonic() - track_start
-            metadata["crashed"] = crash.record(recorder.sim_time, t0)
+            if not state.tracking:
+                raise
+            metadata["crashed"] = crash.record(recorder.sim_time, state.reference_time)
             bar.set_postfix_str(f"{crash.process} {crash.description}")
+        finally:
+            started = state.tracking  # TRACK was commanded: the recording is a trial from here on
+            if state.tracking:
+                metadata.update(
+                    reference_time=state.reference_time,
+                    release_time=state.release_time,
+                    reference_goal=state.reference_goal,
+                    tolerance_in_force=state.tolerance_in_force,
+                    wrenches_applied=state.wrenches_applied,
+                )
+        track_wall = hand.track_wall or time.monotonic() - track_start
+        t0 = state.reference_time or 0.0
+        drop_seen: list[float | None] = [state.drop_seen]
         bar.close()
         metadata.update(
             end_time=recorder.sim_time,

@@ -11,6 +11,8 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from blindgrasp_bringup import graph
+
 CONTROLLERS = ("proposed", "conventional")
 GAIN_PROFILES = ("paper_hardware", "paper_simulation")
 
@@ -28,22 +30,24 @@ DEFAULT_TOLERANCE = ROTATION_DEMO_TOLERANCE
 # pybullet lacks and the V4's data sheet does not give. 0.01 kg·m² is the smallest round value for
 # which the paper's hardware gains are sampled-data stable at 333 Hz on every demo grasp
 # (λ_max(M⁻¹ D)·T < 2, D the controller's joint-space damping); the sim's own default too.
-JOINT_ARMATURE = 0.01  # kg·m² per joint
+JOINT_ARMATURE = float(graph.DEMO_SIM["joint_armature"][0])  # kg·m² per joint (one definition: graph.py)
 # Static joint friction for the demos (ours): the hardware demos use the dither against static
 # friction; its amplitudes a_j = 0.064–0.122 N·m were set on the hand to break it loose, so the
 # friction is below them. 0.02 N·m: a third of the smallest a_j.
-DEMO_COULOMB_FRICTION = 0.02  # N·m
+DEMO_COULOMB_FRICTION = float(graph.DEMO_SIM["coulomb_friction"])  # N·m (graph.py)
 DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_friction": DEMO_COULOMB_FRICTION}
 # The demos' controller (ours, README "Results"): without a posture for each finger's redundant
 # joint, the thumb's null-space motion runs joint 14 into its limit during the 0.6 rad turn (the
 # same tip position is reachable 0.2 rad inside it); on the hand, joint friction holds that motion.
 # K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ); stiffer (0.2,
 # 0.5) lost the 0.20 kg prism in paper-sim.
-DEMO_CONTROLLER: dict[str, Any] = {"null_space_stiffness": 0.05, "null_space_damping": 0.002}
+DEMO_CONTROLLER: dict[str, Any] = {k: graph.DEMO_CONTROLLER[k] for k in ("null_space_stiffness", "null_space_damping")}
+DEMO_DITHER = bool(graph.DEMO_CONTROLLER["dither_enabled"])
+DEMO_MASS_ESTIMATE = float(graph.DEMO_CONTROLLER["nominal_object_mass"])  # kg
 # The demos' objects "have high friction coefficients to prevent slip" (the paper). Object
 # friction 2.0 (μ = 2 with the tips' 1.0, ours): with μ = 1 the cube's index and middle slide
 # toward each other on its face under the squeeze, and the grasp map's lever arm with them.
-DEMO_FRICTION = 2.0
+DEMO_FRICTION = float(graph.DEMO_SIM["friction"])  # graph.py
 # Demo length after the command (ours): the sphere rotations settle at ≈ 10 s in simulation; 15 s
 # shows they stay (the paper's hardware: 4.56 s and 3.74 s).
 DEMO_DURATION = 15.0
@@ -81,6 +85,57 @@ def _six(name: str, value: tuple[float, ...]) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
+class WrenchPulse:
+    """An external wrench on the object's centre of mass (palm frame), the simulator's apply_wrench."""
+
+    start: float  # s after the reference command (t0)
+    force: tuple[float, float, float] = (0.0, 0.0, 0.0)  # N
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)  # N·m
+    duration: float = 0.1  # s
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force", tuple(float(v) for v in self.force))
+        object.__setattr__(self, "torque", tuple(float(v) for v in self.torque))
+        values = [self.start, self.duration, *self.force, *self.torque]
+        if len(self.force) != 3 or len(self.torque) != 3 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"a wrench pulse needs finite start, duration and 3-vectors, got {self!r}")
+        if self.start < 0 or self.duration <= 0:
+            raise ValueError(f"a wrench pulse needs start >= 0 and duration > 0, got {self!r}")
+
+
+# The best-known configuration (README "Results"; one definition in blindgrasp_bringup.graph, which
+# the simulated bring-up runs too): the default of `trial` and `sweep`. What it adds to the paper's
+# law is listed in every trial summary (analysis.additions_text).
+BEST_KNOWN_CONTROLLER: dict[str, Any] = dict(DEMO_CONTROLLER)
+BEST_KNOWN_SIM: dict[str, Any] = dict(DEMO_SIM)
+# `--paper-law`: the paper's plain law on the same simulated hand: no null-space posture (ours), no
+# dither, no weight feed-forward, no tolerance gating of the integrator (the paper's simulation).
+PAPER_LAW_CONTROLLER: dict[str, Any] = {
+    "null_space_stiffness": 0.0,
+    "null_space_damping": 0.0,
+    "tolerance_gating": False,
+}
+
+
+def configured(spec: TrialSpec, *, paper_law: bool = False) -> TrialSpec:
+    """The spec with the best-known configuration under its own settings (or the paper's plain law).
+
+    The spec's own sim_params / controller_params and an explicit friction win.
+    """
+    if paper_law:
+        ctrl = {**PAPER_LAW_CONTROLLER, **spec.controller_params}
+        return spec.with_changes(
+            mass_estimate=0.0, dither=False, controller_params=ctrl, sim_params={**BEST_KNOWN_SIM, **spec.sim_params},
+            friction=spec.friction if spec.friction is not None else DEMO_FRICTION,
+        )  # fmt: skip
+    return spec.with_changes(
+        controller_params={**BEST_KNOWN_CONTROLLER, **spec.controller_params},
+        sim_params={**BEST_KNOWN_SIM, **spec.sim_params},
+        friction=spec.friction if spec.friction is not None else DEMO_FRICTION,
+    )
+
+
+@dataclass(frozen=True)
 class TrialSpec:
     """One closed-loop trial. Lengths in m, angles in rad, times in s of simulated time."""
 
@@ -102,8 +157,14 @@ class TrialSpec:
     paper: str = ""  # what the paper reports for this case (shown next to the result)
     controller_params: dict[str, Any] = field(default_factory=dict)
     sim_params: dict[str, Any] = field(default_factory=dict)
+    wrench_pulses: tuple[WrenchPulse, ...] = ()  # external disturbances during the manipulation
+    # Motions (Δr, like reference) the simulator's grasp planner keeps reachable; () = the reference.
+    reach: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
+        pulses = tuple(p if isinstance(p, WrenchPulse) else WrenchPulse(**p) for p in self.wrench_pulses)
+        object.__setattr__(self, "wrench_pulses", pulses)
+        object.__setattr__(self, "reach", tuple(_six("reach", r) for r in self.reach))
         if not self.name or any(c in self.name for c in "/\\ "):
             raise ValueError(f"trial name must be non-empty without slashes or spaces, got {self.name!r}")
         if self.controller not in CONTROLLERS:
@@ -130,7 +191,14 @@ class TrialSpec:
         d = asdict(self)
         d["reference"] = list(self.reference)
         d["tolerance"] = list(self.tolerance)
+        d["wrench_pulses"] = [asdict(p) for p in self.wrench_pulses]
+        d["reach"] = [list(r) for r in self.reach]
         return d
+
+    @property
+    def reach_motions(self) -> tuple[tuple[float, ...], ...]:
+        """The motions the grasp is planned for: `reach`, or the reference alone."""
+        return self.reach or (self.reference,)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrialSpec:
@@ -143,6 +211,8 @@ class TrialSpec:
         for key in ("reference", "tolerance"):
             if key in d:
                 d[key] = tuple(d[key])
+        d["wrench_pulses"] = tuple(WrenchPulse(**p) for p in d.get("wrench_pulses", ()))
+        d["reach"] = tuple(tuple(r) for r in d.get("reach", ()))
         return cls(**d)
 
     def with_changes(self, **changes: Any) -> TrialSpec:
@@ -242,8 +312,8 @@ def demo_trials() -> tuple[TrialSpec, ...]:
     common: dict[str, Any] = {
         "controller": "proposed",
         "gain_profile": "paper_hardware",
-        "mass_estimate": 0.10,
-        "dither": True,
+        "mass_estimate": DEMO_MASS_ESTIMATE,
+        "dither": DEMO_DITHER,
         "duration": DEMO_DURATION,
         "friction": DEMO_FRICTION,
         "sim_params": DEMO_SIM,

@@ -15,7 +15,7 @@ there at once: the hand's own reach decides where the object sits. Nothing is fi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -280,14 +280,17 @@ def _best_finger(
     return max(candidates, key=rank)
 
 
-def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 150) -> GraspPlan:
+def solve_grasp(
+    obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float, iterations: int = 150, *, motions: bool = True
+) -> GraspPlan:
     """Place the object and the three tips together (see module docstring) for one tilt.
 
     Besides the 9 tip equations, every link sample point closer to the object than LINK_CLEARANCE
     (and every palm/ring point closer than its clearance) adds a row that pushes it out: a
     damped-least-squares solve with an active set of distance constraints. Every reachable
     candidate of the four scenarios converges within 120 iterations; 150 bound the time spent on
-    an unreachable one.
+    an unreachable one. motions=False skips the reach motions (motion_margins empty; see
+    plan_motion_margins), for a search that scores them only for its best candidates.
 
     With spec.placement the object stays where it was put and the fingers are independent: each
     finger's IK starts from every posture of PLACED_RESTS, and of the solutions on the contact
@@ -326,8 +329,12 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         inside = c + points[i] + (tip_radius - spec.squeeze_depth) * normals[i]
         q_squeeze[idx], _ = solve_fingertip_ik(f, inside, q[4 * i : 4 * i + 4], q[4 * i : 4 * i + 4])
     carried = (obj, c, R_obj)
-    per_motion = tuple(
-        min(margin, motion_margin(q_contact, (delta,), obj=carried, tip_radius=tip_radius)) for delta in spec.reach
+    per_motion = (
+        tuple(
+            min(margin, motion_margin(q_contact, (delta,), obj=carried, tip_radius=tip_radius)) for delta in spec.reach
+        )
+        if motions
+        else ()
     )
     return GraspPlan(
         tilt=tilt,
@@ -341,6 +348,18 @@ def solve_grasp(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float
         limit_margin=margin,
         motion_margins=per_motion,
     )
+
+
+def plan_motion_margins(
+    plan: GraspPlan, obj: ObjectSpec, reach: tuple[tuple[float, ...], ...], tip_radius: float
+) -> GraspPlan:
+    """The plan with motion_margins computed for `reach` (as solve_grasp does with motions=True)."""
+    carried = (obj, plan.object_position, plan.object_rotation)
+    per_motion = tuple(
+        min(plan.limit_margin, motion_margin(plan.q_contact, (delta,), obj=carried, tip_radius=tip_radius))
+        for delta in reach
+    )
+    return replace(plan, motion_margins=per_motion)
 
 
 # Reach motions are checked 10 % farther than asked: the frame overshoots and the tips roll.

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-SHAPES = ("sphere", "cube", "prism", "cylinder")
+SHAPES = ("sphere", "cube", "prism", "box", "cylinder")  # box: another name of the prism (x, y, z edges)
 
 
 @dataclass(frozen=True)
@@ -29,8 +29,13 @@ class ObjectSpec:
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     spinning_friction: float = 0.002
     rolling_friction: float = 0.0005
+    # A mesh file (.obj/.stl) for the collision and visual shape; the primitive above stays its
+    # stand-in for grasp planning and inertia (give the primitive that bounds the mesh). "" = none.
+    mesh: str = ""
 
     def __post_init__(self) -> None:
+        if self.shape == "box":
+            object.__setattr__(self, "shape", "prism")
         expected = {"sphere": 1, "cube": 1, "prism": 3, "cylinder": 2}
         if self.shape not in expected:
             raise ValueError(f"unknown object shape {self.shape!r}; expected one of {SHAPES}")
@@ -43,6 +48,8 @@ class ObjectSpec:
             raise ValueError("object size and mass must be positive and friction non-negative")
         if len(self.com_offset) != 3:
             raise ValueError("com_offset needs 3 values")
+        if self.mesh and not self.mesh.lower().endswith((".obj", ".stl")):
+            raise ValueError(f"mesh must be an .obj or .stl file, got {self.mesh!r}")
 
     def with_changes(self, **changes: object) -> ObjectSpec:
         """A copy with some fields replaced (validated again)."""
@@ -97,6 +104,8 @@ class ObjectSpec:
             geom = f'<box size="{s[0]:.6g} {s[1]:.6g} {s[2]:.6g}"/>'
         else:
             geom = f'<cylinder radius="{s[0]:.6g}" length="{s[1]:.6g}"/>'
+        if self.mesh:
+            geom = f'<mesh filename="{self.mesh}" scale="1 1 1"/>'
         inertia = self.inertia()
         cx, cy, cz = self.com_offset
         return (

@@ -18,16 +18,35 @@ class Scenario:
     grasp: GraspSpec
     hold_time: float = 0.5  # s of simulated time the object is fixed by a constraint
 
-    def with_overrides(
+    def with_overrides(  # noqa: PLR0917 - every field optional, by name in practice
         self,
         mass: float | None = None,
         friction: float | None = None,
         hold_time: float | None = None,
         size: tuple[float, ...] | None = None,
         com_offset: tuple[float, float, float] | None = None,
+        shape: str | None = None,
+        mesh: str | None = None,
+        reach: tuple[tuple[float, ...], ...] | None = None,
     ) -> Scenario:
-        """A copy with object/hold parameters replaced; None keeps the scenario's value."""
+        """A copy with object/hold parameters replaced; None keeps the scenario's value.
+
+        A new shape, size or mesh is another object: the scenario's placement (if any) was found for
+        its own object, so the grasp is planned afresh (World.plan_grasp searches a placement). New
+        reach motions are planned for too: the scenario's placement is tried first.
+        """
+        grasp = self.grasp
+        if shape is not None and shape != self.object.shape:
+            grasp = GraspSpec(reach=grasp.reach)  # another object: nothing of the old grasp applies
+        elif size is not None or mesh:
+            grasp = replace(grasp, placement=None)
+        if reach is not None and tuple(reach) != grasp.reach:
+            grasp = replace(grasp, reach=tuple(tuple(float(v) for v in r) for r in reach))
         changes: dict[str, object] = {}
+        if shape is not None:
+            changes["shape"] = shape
+        if mesh is not None:
+            changes["mesh"] = mesh
         if mass is not None:
             changes["mass"] = mass
         if friction is not None:
@@ -40,7 +59,7 @@ class Scenario:
         hold = self.hold_time if hold_time is None else hold_time
         if not (math.isfinite(hold) and hold >= 0.0):
             raise ValueError(f"hold_time must be finite and >= 0, got {hold}")
-        return replace(self, object=obj, hold_time=hold)
+        return replace(self, object=obj, grasp=grasp, hold_time=hold)
 
 
 # What the paper does with each object (its simulation Δr; the hardware demos' ψ 0.6 rad and z

@@ -21,6 +21,7 @@ import pybullet as p
 
 from allegro_description.geometry import FINGERTIP_RADIUS, TORQUE_LIMIT
 from allegro_description.joints import FINGERS, FINGERTIP_LINKS, JOINT_NAMES, NUM_JOINTS
+from blindgrasp_sim.physics import planner
 from blindgrasp_sim.physics.grasp import GRASP_FINGERS, GraspPlan, euler_beta, solve_grasp
 from blindgrasp_sim.physics.kinematics import fingertip_positions
 from blindgrasp_sim.physics.objects import ObjectSpec
@@ -245,6 +246,11 @@ class World:
         key = (scenario.object, scenario.grasp, self.settings.tip_radius, self.settings.link_clearance)
         if key in _PLANS:
             return _PLANS[key]
+        disk_key = planner.cache_key(*key)
+        cached = planner.load_plan(disk_key)
+        if cached is not None:
+            _PLANS[key] = cached
+            return cached
         failures = []
         best: GraspPlan | None = None
         best_score: tuple[int, bool, float] | None = None
@@ -269,10 +275,34 @@ class World:
                 best, best_score = plan, score
             if score[:2] == perfect:
                 break
+        reach = scenario.grasp.reach
+        if reach and (best is None or not planner.perfect(best, len(reach), MIN_MOTION_MARGIN)):
+            # The scenario's own grasp does not make every motion: search where to put the object.
+            for plan in planner.search_placement(scenario.object, scenario.grasp, self.settings.tip_radius):
+                if best is not None and planner.score(plan) <= planner.score(best):
+                    break
+                if self._planner is None:
+                    self._planner = World(self.settings)
+                self._planner._place(scenario, plan)
+                if self._planner.link_clearance() >= self.settings.link_clearance:
+                    best = plan
+                    break
         if best is None:
             raise RuntimeError(f"no grasp found for scenario {scenario.name!r}: " + "; ".join(failures))
         _PLANS[key] = best
+        planner.save_plan(disk_key, best)
         return best
+
+    def unreachable_motions(self, plan: GraspPlan | None = None) -> list[str]:
+        """The planned grasp's reach motions it cannot make to the end (empty: every one), as text."""
+        plan = plan or self.plan
+        if plan is None or self.scenario is None:
+            return []
+        return [
+            f"Δr {list(motion)} blocked {-margin:.0%} of the way short of its end"
+            for motion, margin in zip(self.scenario.grasp.reach, plan.motion_margins, strict=False)
+            if margin < 0.0
+        ]
 
     def _place(self, scenario: Scenario, plan: GraspPlan) -> None:
         if self.obj is None or self._object_spec != scenario.object:

@@ -1,0 +1,206 @@
+"""A trial in one process without ROS: the simulator's World and the controller's law in lockstep.
+
+The same TrialSpec, the same parameter mapping (runner.sim_parameters / runner.controller_parameters
+over the nodes' defaults: blindgrasp_sim.parameters, blindgrasp_controller.params), the same
+protocol (protocol.run_protocol) and the same metrics (metrics.compute_metrics on a TrialData) as
+a recorded ROS trial; no bag, no processes. `sweep` runs its trials this way.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from blindgrasp_trials.metrics import MetricsConfig, compute_metrics
+from blindgrasp_trials.protocol import ProtocolState, run_protocol
+from blindgrasp_trials.runner import controller_parameters, sim_parameters
+from blindgrasp_trials.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+
+
+class InProcessHand:
+    """The protocol's TrialHand on a World and a controller law in this process (recording every tick)."""
+
+    def __init__(self, spec: TrialSpec) -> None:
+        from blindgrasp_controller.law import make_controller  # noqa: PLC0415 - pybullet/law only when used
+        from blindgrasp_controller.params import config_from, defaults, model_from  # noqa: PLC0415
+        from blindgrasp_sim.parameters import physics_settings, start_scenario  # noqa: PLC0415
+        from blindgrasp_sim.physics import World  # noqa: PLC0415
+
+        self.spec = spec
+        self.sim_params = sim_parameters(spec)
+        values = defaults()
+        values.update(controller_parameters(spec))
+        self.controller_params = values
+        self.law = make_controller(values["controller"], config_from(values), model_from(values))
+        self.torque_limit = float(values.get("torque_limit", 0.65))
+        self.world = World(physics_settings(self.sim_params))
+        self.scenario = start_scenario(self.sim_params)
+        self.plan = self.world.reset(self.scenario)
+        self._rows: dict[str, list[Any]] = {k: [] for k in ROW_KEYS}
+        self._effort = np.zeros(16)
+        self._answer()
+
+    # -- recording ---------------------------------------------------------------------------------
+
+    def _answer(self) -> None:
+        """The controller's answer to the current tick's joint state, recorded with the world's state."""
+        t = self.world.time
+        q, qd, applied = self.world.joint_state()
+        effort, info = self.law.step(t, q, qd)
+        self._effort = effort
+        o = self.world.object_state()
+        contacts = self.world.contacts()
+        r = self._rows
+        r["t"].append(t)
+        r["q"].append(q)
+        r["qd"].append(qd)
+        r["applied"].append(applied)
+        r["effort"].append(effort)
+        r["x"].append(info.x)
+        r["reference"].append(info.reference)
+        r["goal"].append(info.reference_goal)
+        r["tolerance"].append(info.tolerance)
+        r["saturated"].append(info.saturated)
+        r["mode"].append(int(info.mode))
+        r["x_initial"].append(info.x_initial)
+        r["position"].append(o.position)
+        r["quaternion"].append(o.orientation)
+        r["held"].append(o.held)
+        r["dropped"].append(o.dropped)
+        r["drop_time"].append(o.drop_time)
+        r["contacts"].append(o.contacts)
+        r["in_contact"].append([c.in_contact for c in contacts])
+        r["normal_force"].append([c.normal_force for c in contacts])
+        r["slip_speed"].append([c.slip_speed for c in contacts])
+
+    def _tick(self) -> None:
+        self.world.step(self._effort)
+        self._answer()
+
+    # -- TrialHand ---------------------------------------------------------------------------------
+
+    def pause(self) -> None:
+        pass  # time advances only when this hand steps
+
+    def wait_for_controller(self) -> None:
+        pass  # the law answered the first state in __init__
+
+    def hold(self) -> None:
+        ok, message = self.law.set_mode(1, reset_integrator=True)
+        if not ok:
+            raise RuntimeError(f"the controller refused HOLD: {message}")
+
+    def step(self) -> bool:
+        self._tick()
+        return self.world.held
+
+    def sim_time(self) -> float:
+        return self.world.time
+
+    def set_reference(self, spec: TrialSpec) -> tuple[list[float], list[float]]:
+        result = self.law.set_reference(0, spec.reference[:3], spec.reference[3:], spec.tolerance, spec.ramp_time)
+        if not result.accepted:
+            raise RuntimeError(f"the controller refused the reference: {result.message}")
+        return list(map(float, result.reference_goal)), list(map(float, result.tolerance))
+
+    def track(self) -> None:
+        ok, message = self.law.set_mode(2)
+        if not ok:
+            raise RuntimeError(f"the controller refused TRACK: {message}")
+
+    def dropped(self) -> bool:
+        return bool(self.world.dropped)
+
+    def apply_wrench(self, pulse: WrenchPulse) -> None:
+        self.world.apply_wrench(np.asarray(pulse.force), np.asarray(pulse.torque), pulse.duration)
+
+    def run(self, until: float, stop: Callable[[float], bool], exact: bool) -> None:
+        while self.world.time < until - 1e-9 and not stop(self.world.time):
+            self._tick()
+
+    # -- results -----------------------------------------------------------------------------------
+
+    def trial_data(self, metadata: dict[str, Any]) -> TrialData:
+        """What a bag of this run would hold, as the metrics read it."""
+        a = {k: np.asarray(v) for k, v in self._rows.items()}
+        n = a["t"].size
+        t = a["t"].astype(float)
+        return TrialData(
+            controller=ControllerSeries(
+                t=t,
+                x=a["x"],
+                reference=a["reference"],
+                reference_goal=a["goal"],
+                tolerance=a["tolerance"],
+                saturated=a["saturated"].astype(bool),
+                mode=a["mode"].astype(np.uint8),
+                x_initial=a["x_initial"],
+                cycle=np.arange(n, dtype=np.int64),
+            ),
+            joints=JointSeries(t=t, position=a["q"], velocity=a["qd"], effort=a["applied"]),
+            commands=JointSeries(t=t, position=np.zeros((n, 0)), velocity=np.zeros((n, 0)), effort=a["effort"]),
+            object=ObjectSeries(
+                t=t,
+                position=a["position"],
+                quaternion=a["quaternion"],
+                held=a["held"].astype(bool),
+                dropped=a["dropped"].astype(bool),
+                drop_time=a["drop_time"].astype(float),
+                contacts=a["contacts"].astype(np.int64),
+            ),
+            contacts=ContactSeries(
+                t=t,
+                in_contact=a["in_contact"].astype(bool),
+                normal_force=a["normal_force"].astype(float),
+                slip_speed=a["slip_speed"].astype(float),
+            ),
+            clock=t,
+            metadata=metadata,
+        )
+
+    def close(self) -> None:
+        self.world.close()
+
+
+ROW_KEYS = (
+    "t", "q", "qd", "applied", "effort", "x", "reference", "goal", "tolerance", "saturated", "mode", "x_initial",
+    "position", "quaternion", "held", "dropped", "drop_time", "contacts", "in_contact", "normal_force", "slip_speed",
+)  # fmt: skip
+
+
+def run_inprocess(spec: TrialSpec, *, stop_after_drop: bool = True) -> dict[str, Any]:
+    """Run one trial in this process; returns its metrics (metrics.compute_metrics), plus the grasp plan."""
+    started = time.monotonic()
+    hand = InProcessHand(spec)
+    try:
+        state = run_protocol(hand, spec, stop_after_drop=stop_after_drop, state=ProtocolState())
+        metadata = {
+            "spec": spec.to_dict(),
+            "sim_parameters": hand.sim_params,
+            "controller_parameters": {k: hand.controller_params[k] for k in controller_parameters(spec)},
+            "reference_time": state.reference_time,
+            "release_time": state.release_time,
+            "reference_goal": state.reference_goal,
+            "tolerance_in_force": state.tolerance_in_force,
+            "wrenches_applied": state.wrenches_applied,
+            "end_time": state.end_time,
+            "runner": "in-process (blindgrasp_trials.inprocess)",
+        }
+        data = hand.trial_data(metadata)
+        metrics = compute_metrics(data, MetricsConfig(torque_limit=hand.torque_limit))
+        metrics["trial"] = spec.to_dict()
+        metrics["metadata"] = {k: v for k, v in metadata.items() if k != "spec"}
+        metrics["grasp"] = {
+            "tilt": float(hand.plan.tilt),
+            "object_position": [float(v) for v in hand.plan.object_position],
+            "motion_margins": [float(v) for v in hand.plan.motion_margins],
+            "limit_margin": float(hand.plan.limit_margin),
+        }
+        metrics["wall_seconds"] = time.monotonic() - started
+        return metrics
+    finally:
+        hand.close()
