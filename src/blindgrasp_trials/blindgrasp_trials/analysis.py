@@ -144,6 +144,7 @@ def summary_text(metrics: dict[str, Any]) -> str:
         )
         if overrides:
             lines.append("  parameters set for this trial: " + ", ".join(f"{k} = {v}" for k, v in overrides.items()))
+        lines.append("  " + additions_text(spec))
     lines.append(
         "Δr = (" + ", ".join(f"{v:.3g}" for v in metrics["delta"]) + ")   tolerance = ("
         + ", ".join(f"{v:.3g}" for v in metrics["tolerance"]) + f")   t0 = {metrics['reference_time']:.3f} s"
@@ -200,6 +201,35 @@ def summary_text(metrics: dict[str, Any]) -> str:
         )
     lines.append(f"  verdict: {_verdict(metrics)}")
     return "\n".join(lines)
+
+
+def additions_text(spec: dict[str, Any]) -> str:
+    """What the trial adds to the paper's law (ours) and what it assumes of the simulated hand."""
+    ctrl = spec.get("controller_params") or {}
+    sim = spec.get("sim_params") or {}
+    ours = []
+    if float(ctrl.get("null_space_stiffness", 0.0) or 0.0) > 0.0:
+        ours.append(
+            f"null-space posture K_n {ctrl['null_space_stiffness']} N·m/rad, D_n {ctrl.get('null_space_damping', 0)}"
+        )
+    if ctrl.get("kd_scale") is not None:
+        ours.append(f"kd_scale {ctrl['kd_scale']}")
+    measures = []
+    if ctrl.get("dither_enabled", spec.get("dither")):
+        measures.append("dither")
+    if float(spec.get("mass_estimate") or 0.0) > 0.0:
+        measures.append(f"weight feed-forward m̂_o {spec['mass_estimate']:.2f} kg")
+    if ctrl.get("tolerance_gating", True) is not False:
+        measures.append("tolerance gating")
+    hand = [
+        f"object μ {spec['friction']}" if spec.get("friction") is not None else "the scenario's object friction",
+        f"static joint friction {sim.get('coulomb_friction', 0.0)} N·m",
+        f"armature {sim.get('joint_armature', [0.01])} kg·m²",
+    ]
+    return (
+        f"added to the paper's law (ours): {', '.join(ours) or 'nothing'}; the paper's hardware measures: "
+        f"{', '.join(measures) or 'none'}; simulated hand: {', '.join(hand)}"
+    )
 
 
 def _loss_text(loss: dict[str, Any] | None) -> str:

@@ -17,7 +17,15 @@ from typing import Any
 
 import yaml
 
-from blindgrasp_trials.suites import CONTROLLERS, GAIN_PROFILES, SUITES, TrialSpec, get_suite
+from blindgrasp_trials.suites import (
+    CONTROLLERS,
+    DEMO_MASS_ESTIMATE,
+    GAIN_PROFILES,
+    SUITES,
+    TrialSpec,
+    configured,
+    get_suite,
+)
 
 # Exit codes of `trial` and `demo`.
 EXIT_SUCCESS = 0  # reached and kept the tolerance
@@ -85,7 +93,9 @@ def trial_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated seconds after the command")
     p.add_argument("--epsilon", type=_floats(1), help="gains from the ε rule (paper_simulation M̄, K1, K2)")
     p.add_argument("--gains", choices=GAIN_PROFILES, default="paper_hardware", help="controller gain profile")
-    p.add_argument("--mass-estimate", type=_floats(1), default=0.10, help="m̂_o of the weight feed-forward [kg]")
+    p.add_argument(
+        "--mass-estimate", type=_floats(1), help="m̂_o of the weight feed-forward [kg] (default 0.10; --paper-law: 0)"
+    )
     p.add_argument("--no-dither", action="store_true", help="switch the static-friction dither off")
     p.add_argument("--ramp", type=_floats(1), default=2.0, help="reference ramp duration [s]")
     p.add_argument("--hold-time", type=_floats(1), help="simulator start-up hold [s]")
@@ -125,6 +135,19 @@ def trial_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", type=Path, help="a TrialSpec as JSON (used by `suite`); replaces the options above")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--keep-after-drop", action="store_true", help="record the full duration even after a drop")
+    p.add_argument(
+        "--paper-law",
+        action="store_true",
+        help="the paper's plain law (no null-space posture, dither, weight feed-forward or tolerance gating) instead "
+        "of the best-known configuration (the default: the paper-demos settings, listed in the summary)",
+    )
+    p.add_argument(
+        "--object",
+        metavar="SHAPE:KEY=VALUE,...",
+        help="your own object, e.g. sphere:r=0.03,mass=0.15,mu=1.5 | cube:a=0.05,mass=0.2 | box:x=0.05,y=0.04,z=0.06,"
+        "mass=0.2 | cylinder:r=0.025,h=0.08,mass=0.1 (also com=DX/DY/DZ, mesh=FILE.obj); the grasp is planned for it",
+    )
+    p.add_argument("--object-file", type=Path, help="your own object as YAML (shape, size or its keys, mass, mu, ...)")
     return p
 
 
@@ -160,33 +183,61 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
     """The TrialSpec the command line describes."""
     if args.spec is not None:
         return TrialSpec.from_dict(json.loads(args.spec.read_text()))
+    user_object = _user_object(args)
+    if not args.scenario and user_object:
+        # The scenario of the nearest shape: its hold time; the object and its grasp are the user's.
+        args.scenario = {"prism": "cube"}.get(user_object["object_shape"], user_object["object_shape"])
     if not args.scenario:
-        raise ValueError("a SCENARIO is required (or --spec FILE)")
+        raise ValueError("a SCENARIO is required (or --object, --spec FILE)")
     kwargs: dict[str, Any] = {}
     if args.tolerance is not None:
         kwargs["tolerance"] = tuple(args.tolerance)
     name = args.name or f"{args.scenario}-{args.controller}" + ("" if args.mass is None else f"-{args.mass:g}kg")
     if args.task_frame is not None and args.name is None:
         name += f"-{args.task_frame}"
-    return TrialSpec(
+    if user_object:
+        name = args.name or f"{user_object['object_shape']}-{args.controller}"
+    spec = TrialSpec(
         name=name,
         scenario=args.scenario,
         controller=args.controller,
-        mass=args.mass,
+        mass=args.mass if args.mass is not None else user_object.get("mass"),
         reference=tuple(args.reference),
         duration=args.duration,
         epsilon=args.epsilon,
         gain_profile="paper_simulation" if args.epsilon is not None and args.gains == "paper_hardware" else args.gains,
-        mass_estimate=args.mass_estimate,
+        mass_estimate=DEMO_MASS_ESTIMATE if args.mass_estimate is None else args.mass_estimate,
         dither=not args.no_dither,
         ramp_time=args.ramp,
         hold_time=args.hold_time,
-        friction=args.friction,
+        friction=args.friction if args.friction is not None else user_object.get("friction"),
         label=name,
         controller_params=_sensing_controller(args) | _assignments(args.controller_param, "--controller-param"),
-        sim_params=_sensing_sim(args) | _assignments(args.sim_param, "--sim-param"),
+        sim_params=_object_sim(user_object) | _sensing_sim(args) | _assignments(args.sim_param, "--sim-param"),
         **kwargs,
     )
+    # The best-known configuration under the options given (or the paper's plain law).
+    configured_spec = configured(spec, paper_law=args.paper_law)
+    if args.paper_law and args.mass_estimate is not None:
+        configured_spec = configured_spec.with_changes(mass_estimate=args.mass_estimate)
+    return configured_spec
+
+
+def _user_object(args: argparse.Namespace) -> dict[str, Any]:
+    """--object / --object-file as simulator parameters ({} when neither is given)."""
+    from blindgrasp_sim.objectfile import load_object_file, parse_object  # noqa: PLC0415
+
+    if args.object and args.object_file:
+        raise ValueError("give --object or --object-file, not both")
+    if args.object:
+        return parse_object(args.object)
+    if args.object_file:
+        return load_object_file(args.object_file)
+    return {}
+
+
+def _object_sim(user_object: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in user_object.items() if k not in ("mass", "friction")}
 
 
 def trial_main(argv: Sequence[str] | None = None) -> int:

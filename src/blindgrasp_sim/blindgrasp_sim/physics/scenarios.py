@@ -32,16 +32,21 @@ class Scenario:
         """A copy with object/hold parameters replaced; None keeps the scenario's value.
 
         A new shape, size or mesh is another object: the scenario's placement (if any) was found for
-        its own object, so the grasp is planned afresh (World.plan_grasp searches a placement). New
-        reach motions are planned for too: the scenario's placement is tried first.
+        its own object, so the grasp is planned afresh (World.plan_grasp searches a placement), for
+        the `reach` motions given. For the scenario's own object the given motions are added to the
+        scenario's (its grasp is kept when it makes them all).
         """
         grasp = self.grasp
+        other_object = (shape is not None and shape != self.object.shape) or size is not None or bool(mesh)
         if shape is not None and shape != self.object.shape:
             grasp = GraspSpec(reach=grasp.reach)  # another object: nothing of the old grasp applies
-        elif size is not None or mesh:
+        elif other_object:
             grasp = replace(grasp, placement=None)
-        if reach is not None and tuple(reach) != grasp.reach:
-            grasp = replace(grasp, reach=tuple(tuple(float(v) for v in r) for r in reach))
+        if reach is not None:
+            motions = tuple(tuple(float(v) for v in r) for r in reach)
+            if not other_object:
+                motions = grasp.reach + tuple(m for m in motions if m not in grasp.reach)
+            grasp = replace(grasp, reach=motions)
         changes: dict[str, object] = {}
         if shape is not None:
             changes["shape"] = shape

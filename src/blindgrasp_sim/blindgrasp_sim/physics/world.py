@@ -276,7 +276,7 @@ class World:
             if score[:2] == perfect:
                 break
         reach = scenario.grasp.reach
-        if reach and (best is None or not planner.perfect(best, len(reach), MIN_MOTION_MARGIN)):
+        if reach and (best is None or not planner.perfect(best, len(reach), 0.0)):
             # The scenario's own grasp does not make every motion: search where to put the object.
             for plan in planner.search_placement(scenario.object, scenario.grasp, self.settings.tip_radius):
                 if best is not None and planner.score(plan) <= planner.score(best):
