@@ -174,6 +174,10 @@ class ControllerNode(Node):
                 self.get_logger().error(f"startup mode refused: {message}")
         if info.fault:
             self.get_logger().error(info.fault, throttle_duration_sec=1.0)
+        if info.ill_conditioned:
+            self.get_logger().error(
+                "grasp map ill-conditioned (tips nearly collinear): manipulation off", throttle_duration_sec=1.0
+            )
         if info.task_frame != self._active_source:
             self._log_source_change(info.task_frame)
         command = JointState()
@@ -396,6 +400,11 @@ class ControllerNode(Node):
             status.level, status.message = (
                 DiagnosticStatus.WARN,
                 f"task frame {self._controller.config.task_frame} unavailable: following {self._active_source}",
+            )
+        elif self._last_info is not None and self._last_info.ill_conditioned:
+            status.level, status.message = (
+                DiagnosticStatus.ERROR,
+                "grasp map ill-conditioned (tips nearly collinear): manipulation off, squeeze only",
             )
         elif self._last_info is not None and self._last_info.singular:
             status.level, status.message = DiagnosticStatus.ERROR, "virtual frame singular: manipulation off"

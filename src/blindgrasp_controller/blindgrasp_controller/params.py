@@ -113,6 +113,9 @@ PARAMS: dict[str, Param] = {
         0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
     ),
     "palm_frame": Param("palm_link", "frame_id that object_pose must carry (the palm frame)", False),
+    "max_grasp_condition": Param(
+        1e6, "above this cond(G G^T) (tips nearly collinear) the manipulation term is off, ERROR on /diagnostics"
+    ),
     "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
     "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
@@ -268,6 +271,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         object_pose_timeout=float(values["object_pose_timeout"]),
         pose_correction_time=float(values["pose_correction_time"]),
         contact_timeout=float(values["contact_timeout"]),
+        max_grasp_condition=float(values["max_grasp_condition"]),
         joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
         attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
     )

@@ -128,15 +128,21 @@ def test_leaving_off_needs_a_measurement_and_captures_x0():
     assert not controller.set_mode(7)[0]
 
 
-def test_hold_freezes_reference_at_current_frame_and_resets_integrator():
+def test_hold_freezes_reference_at_current_frame_and_keeps_the_integral_unless_asked():
+    """TRACK -> HOLD keeps ∫e (it carries (m - m̂)·g: dropping it would drop the object's weight in one tick)."""
     config = ControllerConfig(gains=PidGains(np.full(6, 100.0), np.full(6, 10.0), np.zeros(6)), **BIG_LIMIT)
     controller = started(ProposedController, config)
     q = SPHERE_GRASP.copy()
     q[1] += 0.05
     for k in range(1, 20):
         controller.step(k * DT, q, np.zeros(16))
-    assert np.any(controller._integral != 0.0)
-    assert controller.set_mode(Mode.HOLD)[0]
+    carried = controller._integral.copy()
+    assert np.any(carried != 0.0)
+    ok, message = controller.set_mode(Mode.HOLD)
+    assert ok
+    assert "integrator kept" in message
+    np.testing.assert_array_equal(controller._integral, carried)
+    assert controller.set_mode(Mode.HOLD, reset_integrator=True)[0]
     np.testing.assert_allclose(controller._integral, 0.0)
     _, info = controller.step(20 * DT, q, np.zeros(16))
     np.testing.assert_allclose(info.error, 0.0, atol=1e-12)
@@ -264,6 +270,29 @@ def test_tolerance_gates_integrator_and_dither():
     assert not info.all_in_tolerance
     assert info.dither_active
     assert info.integrator[2] != 0.0
+
+
+def test_a_zero_tolerance_means_no_band_on_that_axis_and_the_others_still_gate():
+    """The paper's bands are on r_z and r_ψ only: [0, 0, 0.008, 0, 0, 0.06] must gate the integrator."""
+    gains = PidGains(np.zeros(6), np.full(6, 10.0), np.zeros(6))
+    config = bare(gains=gains, dither_enabled=True, tolerance=np.array([0, 0, 0.008, 0, 0, 0.06]))
+    controller = started(ProposedController, config)
+    q = SPHERE_GRASP.copy()
+    q[1] += 0.02  # some error on the unbanded axes, none beyond the bands
+    _, info = controller.step(DT, q, np.zeros(16))
+    assert np.all(np.abs(info.error[[2, 5]]) <= [0.008, 0.06])
+    assert np.any(np.abs(info.error[[0, 1, 3, 4]]) > 0.0)
+    assert info.all_in_tolerance
+    assert info.integrator_frozen
+    assert not info.dither_active
+    controller.set_reference(Frame.INITIAL, [0.0, 0.0, 0.03], [0.0, 0.0, 0.0], duration=0.001)
+    _, info = controller.step(2 * DT, q, np.zeros(16))
+    assert not info.all_in_tolerance  # outside the z band
+    assert info.dither_active
+    none = started(ProposedController, bare(gains=gains, dither_enabled=True))  # no band at all: never gated
+    _, info = none.step(DT, SPHERE_GRASP, np.zeros(16))
+    assert not info.all_in_tolerance
+    assert info.dither_active
 
 
 def test_dither_is_the_papers_table_on_the_used_joints():
@@ -453,3 +482,35 @@ def test_null_space_posture_is_taken_on_entering_hold():
     assert controller.set_mode(Mode.HOLD)[0]  # HOLD again: the current posture is the new one
     tau, _ = controller.step(2 * DT, moved, np.zeros(16))
     np.testing.assert_allclose(tau, 0.0, atol=1e-12)
+
+
+def collinear_model(offset: float) -> HandModel:
+    """A model whose thumb point lies `offset` [m] off the line through the index and middle points."""
+    base = HandModel()
+    kin = base.forward(SPHERE_GRASP)
+    p1, p2 = kin.tip_points[0], kin.tip_points[1]
+    normal = np.cross(p2 - p1, kin.tip_points[3] - p1)
+    normal /= np.linalg.norm(normal)
+    wanted = p1 + 0.5 * (p2 - p1) + offset * normal
+    tip_points = np.zeros((4, 3))
+    tip_points[3] = kin.tip_rotations[3].T @ (wanted - kin.tip_frames[3])
+    return HandModel(tip_points=tip_points)
+
+
+def test_a_nearly_collinear_grasp_switches_the_manipulation_off_before_forces_blow_up():
+    gains = PidGains(np.array([500.0] * 3 + [0.28] * 3), np.zeros(6), np.zeros(6))
+    forces = {}
+    for offset in (1e-2, 1e-5):
+        controller = ProposedController(ControllerConfig(gains=gains, nominal_object_mass=0.1), collinear_model(offset))
+        controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+        assert controller.set_mode(Mode.TRACK)[0]
+        assert controller.set_reference(Frame.INITIAL, [0, 0, 0], [0, 0, 0.2], duration=0.001).accepted
+        for k in (1, 2):
+            _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+        forces[offset] = info
+    assert not forces[1e-2].ill_conditioned
+    assert np.any(forces[1e-2].manipulation_wrench != 0.0)
+    ill = forces[1e-5]
+    assert ill.ill_conditioned
+    np.testing.assert_array_equal(ill.manipulation_wrench, 0.0)
+    assert np.all(np.abs(ill.tau_unsaturated) < 1.0)  # only the squeeze and gravity: no 1/offset forces

@@ -139,6 +139,9 @@ class ControllerConfig:
     object_pose_timeout: float = 0.2  # s without a pose sample: propagate on the fingertips alone
     pose_correction_time: float = 0.1  # s, time constant of blending each pose sample in
     contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
+    # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
+    # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
+    max_grasp_condition: float = 1e6
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -183,6 +186,8 @@ class ControllerConfig:
             value = float(getattr(self, name))
             if not (np.isfinite(value) and 0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1] s, got {value}")
+        if not (np.isfinite(self.max_grasp_condition) and self.max_grasp_condition > 1.0):
+            raise ValueError(f"max_grasp_condition must be finite and > 1, got {self.max_grasp_condition}")
         if not (np.isfinite(self.pose_correction_time) and 0.0 <= self.pose_correction_time <= 5.0):
             raise ValueError(f"pose_correction_time must be in [0, 5] s, got {self.pose_correction_time}")
 
@@ -216,6 +221,7 @@ class StepInfo:
     dt: float
     fault: str = ""  # non-empty when the command was replaced by zero effort
     task_frame: str = TaskFrameSource.FINGERTIPS.value  # source of x this cycle (after any fallback)
+    ill_conditioned: bool = False  # Ĝ near rank loss: manipulation and weight terms off this cycle
 
     @property
     def saturated(self) -> bool:
@@ -332,10 +338,13 @@ class VirtualFrameController:
         if mode == Mode.HOLD:
             self.goal = x.copy()
             self._ramp = QuinticRamp(self._time, 0.0, x, x)
-            self._integral[:] = 0.0
+            # The integral carries (m - m̂)·g and friction: kept from TRACK unless asked to reset.
+            reset = reset_integrator or previous == Mode.OFF
+            if reset:
+                self._integral[:] = 0.0
             self._pending_duration = None
             self.mode = Mode.HOLD
-            return True, "HOLD: reference := current virtual frame, integrator reset"
+            return True, f"HOLD: reference := current virtual frame, integrator {'reset' if reset else 'kept'}"
         if reset_integrator:
             self._integral[:] = 0.0
         if previous != Mode.TRACK:
@@ -533,15 +542,18 @@ class VirtualFrameController:
         error = x - r
         error[3:] = wrap_angle(error[3:])
         error_rate = x_dot - rdot
-        in_tol = np.abs(error) <= self.tolerance
-        all_in = bool(np.all(in_tol))
-        # Gating needs a band on every axis (all-zero tolerances mean "no band") and a finished ramp.
-        gated = bool(
-            self.config.tolerance_gating and all_in and np.all(self.tolerance > 0.0) and self._ramp.done(self._time)
-        )
+        # Per axis: a tolerance of 0 means "no band on this axis" (the paper gives bands on r_z and
+        # r_ψ only), so it neither blocks nor triggers the gating; at least one band is needed.
+        banded = self.tolerance > 0.0
+        in_tol = ~banded | (np.abs(error) <= self.tolerance)
+        all_in = bool(np.all(in_tol) and np.any(banded))
+        gated = bool(self.config.tolerance_gating and all_in and self._ramp.done(self._time))
+        G = grasp_matrix(frame.tips, origin)
+        eigen = np.linalg.eigvalsh(G @ G.T)
+        ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
         task_tau, wrench, frozen = self._task_torques(
             kin=kin, frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
-            dt=dt, gated=gated, singular=singular, x=x, origin=origin,
+            dt=dt, gated=gated, singular=singular, x=x, origin=origin, G=G, ill_conditioned=ill,
         )  # fmt: skip
         if self._posture is not None and (
             self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
@@ -574,7 +586,7 @@ class VirtualFrameController:
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
-            fault, source,
+            fault, source, ill,
         )  # fmt: skip
         return clipped, info
 
@@ -608,6 +620,8 @@ class VirtualFrameController:
         singular: bool,
         x: np.ndarray,
         origin: np.ndarray,
+        G: np.ndarray,
+        ill_conditioned: bool,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         """Torques on the used joints (4n,), the manipulation wrench (6,), integrator frozen."""
         raise NotImplementedError
@@ -633,9 +647,11 @@ class ProposedController(VirtualFrameController):
         singular: bool,
         x: np.ndarray,
         origin: np.ndarray,
+        G: np.ndarray,
+        ill_conditioned: bool,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         g = self.config.gains
-        frozen = self._integrate(error, dt, gated or singular)
+        frozen = self._integrate(error, dt, gated or singular or ill_conditioned)
         u_m = -g.kp * error - g.ki * self._integral - g.kd * error_rate
         if singular:
             u_m = np.zeros(6)
@@ -648,8 +664,9 @@ class ProposedController(VirtualFrameController):
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
-        G = grasp_matrix(frame.tips, origin)
         forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
+        if ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
+            return J_t.T @ forces, np.zeros(6), True
         forces = forces + G.T @ np.linalg.solve(G @ G.T, wrench)
         return J_t.T @ forces, u_m, frozen
 
@@ -726,6 +743,8 @@ class ConventionalController(VirtualFrameController):
         singular: bool,
         x: np.ndarray,
         origin: np.ndarray,
+        G: np.ndarray,
+        ill_conditioned: bool,
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         n = frame.tips.shape[0]
         kp = self.config.gains.kp[:3]
