@@ -15,6 +15,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -27,7 +28,14 @@ from std_srvs.srv import SetBool, Trigger
 
 from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import JOINT_NAMES
-from blindgrasp_msgs.msg import ContactState, ControllerState, FingertipContact, ObjectState
+from blindgrasp_msgs.msg import (
+    ContactState,
+    ControllerState,
+    FingertipContact,
+    ObjectState,
+    TactileContact,
+    TactileContacts,
+)
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.parameters import (
@@ -42,6 +50,7 @@ from blindgrasp_sim.parameters import (
     start_scenario,
 )
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, World, get_scenario
+from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS, sensor_models
 
 MODES = ("lockstep", "paced")
 SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
@@ -102,6 +111,12 @@ class SimNode(Node):
         self.object_pub = self.create_publisher(ObjectState, "object_state", PUBLISHER_QOS)
         self.contact_pub = self.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
+        # What a camera/mocap pipeline and tactile fingertips would give the controller (sensor models).
+        self.pose_pub = self.create_publisher(PoseStamped, "object_pose", PUBLISHER_QOS)
+        self.tactile_pub = self.create_publisher(TactileContacts, "tactile_contacts", PUBLISHER_QOS)
+        self.pose_sensor, self.tactile_sensor = sensor_models(
+            {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS}
+        )
         # The effort subscription lives on a node of its own with its own executor, so the loop can
         # wait for the tick's command anywhere, also inside the step service's callback. It ignores
         # the process's arguments (a launch file's name:= would rename it too: two nodes, one name)
@@ -199,8 +214,29 @@ class SimNode(Node):
         declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
         declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
         declare("tip_spinning_friction", 0.005, "fingertip torsional friction, lever arm [m] (start-up only)")
+        declare("object_pose_rate", 30.0, "object_pose camera/mocap model: samples per simulated second; 0: off")
+        declare("object_pose_latency", 0.03, "object_pose: seconds from the measurement (the stamp) to publication")
+        declare("object_pose_position_noise", 0.001, "object_pose: position noise std per palm axis [m]")
+        declare("object_pose_orientation_noise", 0.01, "object_pose: orientation noise std per palm axis [rad]")
+        declare("object_pose_dropout", 0.0, "object_pose: fraction of samples lost, in [0, 1)")
+        declare(
+            "object_pose_dropout_burst",
+            0.0,
+            "object_pose: mean number of consecutive lost samples (>= 1); 0: each sample lost independently",
+        )
+        declare("tactile_enabled", True, "publish tactile_contacts (the tactile fingertip model) every tick")
+        declare("tactile_position_noise", 0.0005, "tactile: contact point noise std per fingertip axis [m]")
+        declare("tactile_force_threshold", 0.1, "tactile: a contact is valid only above this measured normal force [N]")
+        declare("tactile_force_noise", 0.05, "tactile: normal force noise std [N]")
+        declare("tactile_measure_force", True, "tactile: report the normal force (false: NaN, a sensor without it)")
+        declare("sensor_seed", 0, "seed of the sensor models' noise and dropouts (the same seed, the same run)")
         problems = [self._check(self.get_parameter(name)) for name in names]
         problems = [text for text in problems if text]
+        if not problems:
+            try:  # the sensor parameters together (dropout and its bursts)
+                sensor_models({name: self.get_parameter(name).value for name in SENSOR_PARAMETERS})
+            except ValueError as exc:
+                problems.append(str(exc))
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -238,6 +274,11 @@ class SimNode(Node):
             return "com_offset needs 3 values"
         if name in ("mass", "friction", "hold_time") and not math.isfinite(value):
             return f"{name} must be finite"
+        if name in SENSOR_PARAMETERS:
+            try:
+                sensor_models({name: value})
+            except ValueError as exc:
+                return str(exc)
         return ""
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -247,6 +288,14 @@ class SimNode(Node):
             problem = self._check(param)
             if problem:
                 return SetParametersResult(successful=False, reason=problem)
+        if any(param.name in SENSOR_PARAMETERS for param in params):
+            # New sensor models (their schedules and noise streams restart): refused as a whole if invalid.
+            values = {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS}
+            values.update({param.name: param.value for param in params if param.name in SENSOR_PARAMETERS})
+            try:
+                self.pose_sensor, self.tactile_sensor = sensor_models(values)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         for param in params:
             if param.name == "mode":
                 self.mode = param.value
@@ -275,8 +324,9 @@ class SimNode(Node):
         return self.stamp_ns * 1e-9
 
     def publish_state(self) -> None:
-        """joint_states, then /clock, object_state and contact_state for the current tick."""
+        """object_pose (when due) and tactile_contacts, then joint_states, /clock, object_state, contact_state."""
         stamp = to_time(self.stamp_ns)
+        self.publish_sensors()
         q, qd, effort = self.world.joint_state()
         js = JointState()
         js.header.stamp = stamp
@@ -317,6 +367,31 @@ class SimNode(Node):
             tip.position.x, tip.position.y, tip.position.z = map(float, c.position)
             contacts.fingertips.append(tip)
         self.contact_pub.publish(contacts)
+
+    def publish_sensors(self) -> None:
+        """The sensor models on the world as it is (frozen while waiting for the grasp).
+
+        Published before the tick's joint_states, so a controller has them when it computes the tick.
+        """
+        if self.pose_sensor.enabled:
+            position, quaternion = self.world.object_pose()
+            for sample in self.pose_sensor.update(self.stamp_ns, position, quaternion):
+                pose = PoseStamped()
+                pose.header.stamp = to_time(sample.stamp_ns)  # the measurement time, older than the tick
+                pose.header.frame_id = "palm_link"
+                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, sample.position)
+                q = pose.pose.orientation
+                q.x, q.y, q.z, q.w = map(float, sample.quaternion)
+                self.pose_pub.publish(pose)
+        if self.tactile_sensor is not None:
+            readings = self.tactile_sensor.measure(self.world.contacts(), *self.world.fingertip_frames())
+            tactile = TactileContacts()
+            tactile.header.stamp = to_time(self.stamp_ns)
+            for r in readings:
+                contact = TactileContact(finger=r.finger, valid=r.valid, normal_force=float(r.normal_force))
+                contact.point.x, contact.point.y, contact.point.z = map(float, r.point)
+                tactile.contacts.append(contact)
+            self.tactile_pub.publish(tactile)
 
     def advance(self) -> None:
         """Apply the command in force for one tick (or, waiting for the grasp, only let time pass), then publish."""
@@ -389,6 +464,7 @@ class SimNode(Node):
             return response
         self._time_offset_ns = next_ns
         self.commands.clear()
+        self.pose_sensor.clear()  # samples in flight showed the old object
         self.waiting = self.wait_for_grasp
         # A controller still in HOLD or TRACK holds the old grasp's x(0): it must pass through OFF.
         self._grasp_armed = self._controller_mode in (None, ControllerState.MODE_OFF)
@@ -465,6 +541,8 @@ class SimNode(Node):
             "object_held": str(o.held or self.waiting),
             "object_dropped": str(o.dropped),
             "contacts": str(o.contacts),
+            "object_pose_published": str(self.pose_sensor.delivered),
+            "object_pose_dropped": str(self.pose_sensor.dropped),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

@@ -23,3 +23,16 @@ blindgrasp_sim:
     tip_friction: 1.0         # (start-up only)
     tip_rolling_friction: 0.002   # m, soft-tip rolling resistance lever (start-up only)
     tip_spinning_friction: 0.005  # m, soft-tip torsional friction lever (start-up only)
+    # Sensor models (object_pose: a camera/mocap pipeline; tactile_contacts: tactile fingertips)
+    object_pose_rate: 30.0              # Hz of simulated time; 0: no object_pose
+    object_pose_latency: 0.03           # s from the measurement (the stamp) to publication
+    object_pose_position_noise: 0.001   # m, std per palm axis
+    object_pose_orientation_noise: 0.01 # rad, std per palm axis (a small rotation composed with the true one)
+    object_pose_dropout: 0.0            # fraction of samples lost, [0, 1)
+    object_pose_dropout_burst: 0.0      # mean number of consecutive lost samples (>= 1); 0: independent losses
+    tactile_enabled: true               # tactile_contacts every tick
+    tactile_position_noise: 0.0005      # m, std per fingertip axis
+    tactile_force_threshold: 0.1        # N; a contact is valid only above it
+    tactile_force_noise: 0.05           # N, std
+    tactile_measure_force: true         # false: normal_force NaN (a sensor without force)
+    sensor_seed: 0                      # the same seed, the same noise and dropouts

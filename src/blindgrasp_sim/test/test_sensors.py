@@ -288,3 +288,25 @@ def test_world_fingertip_frames_object_pose_and_tactile_points_on_a_formed_grasp
     np.testing.assert_allclose(quat, state.orientation)
     world.reset(sphere)
     np.testing.assert_allclose(world.object_pose()[0], world.object_state().position, atol=1e-12)
+
+
+def test_sensor_models_from_the_nodes_parameters():
+    from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS, sensor_models
+
+    pose, tactile = sensor_models({})
+    assert (pose.rate, pose.latency, pose.position_noise, pose.orientation_noise) == (30.0, 0.03, 0.001, 0.01)
+    assert tactile is not None
+    assert (tactile.position_noise, tactile.force_threshold, tactile.measure_force) == (0.0005, 0.1, True)
+    pose, tactile = sensor_models({"object_pose_rate": 0.0, "tactile_enabled": False, "sensor_seed": 7, "mode": "x"})
+    assert not pose.enabled
+    assert pose.seed == 7
+    assert tactile is None
+    with pytest.raises(ValueError, match="object_pose_latency must be"):
+        sensor_models({"object_pose_latency": -0.1})
+    with pytest.raises(ValueError, match="tactile_force_threshold must be"):
+        sensor_models({"tactile_force_threshold": math.nan})
+    with pytest.raises(ValueError, match="sensor_seed"):
+        sensor_models({"sensor_seed": -1})
+    assert set(SENSOR_PARAMETERS) >= {"object_pose_rate", "object_pose_latency", "object_pose_position_noise",
+                                      "object_pose_orientation_noise", "object_pose_dropout",
+                                      "tactile_position_noise", "tactile_force_threshold", "sensor_seed"}  # fmt: skip

@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -242,20 +242,79 @@ class TactileSensor:
         tip_positions (4, 3) and tip_rotations (4, 3, 3): the fingertip frames in the palm frame in
         FINGERS order (columns of a rotation = the frame's axes).
         """
-        positions = np.asarray(tip_positions, dtype=float).reshape(len(FINGERS), 3)
-        rotations = np.asarray(tip_rotations, dtype=float).reshape(len(FINGERS), 3, 3)
+        n = len(FINGERS)
+        positions = np.asarray(tip_positions, dtype=float).reshape(n, 3)
+        rotations = np.asarray(tip_rotations, dtype=float).reshape(n, 3, 3)
         by_finger = {c.finger: c for c in contacts}
-        readings = []
+        touching = np.zeros(n, dtype=bool)
+        true_force, where = np.zeros(n), positions.copy()
         for i, finger in enumerate(FINGERS):
             c = by_finger.get(finger)
-            touching = c is not None and bool(c.in_contact)
-            true_force = float(c.normal_force) if touching and c is not None else 0.0
-            force = max(0.0, true_force + self._rng.normal() * self.force_noise)
-            noise = self._rng.normal(0.0, 1.0, 3) * self.position_noise
-            valid = touching and force > self.force_threshold
-            if valid and c is not None:
-                point = rotations[i].T @ (np.asarray(c.position, dtype=float) - positions[i]) + noise
-            else:
-                point = np.zeros(3)
-            readings.append(TactileReading(finger, valid, point, force if self.measure_force else math.nan))
+            if c is not None and c.in_contact:
+                touching[i], true_force[i], where[i] = True, c.normal_force, c.position
+        # One draw per fingertip and cycle whatever the contacts: the noise stream does not depend on them.
+        force = np.maximum(0.0, true_force + self._rng.normal(0.0, 1.0, n) * self.force_noise)
+        noise = self._rng.normal(0.0, 1.0, (n, 3)) * self.position_noise
+        valid = touching & (force > self.force_threshold)
+        # p_local = Rᵀ (p − o) per finger, as row vectors: (p − o) R.
+        points = np.einsum("ij,ijk->ik", where - positions, rotations) + noise
+        points[~valid] = 0.0
+        readings = [
+            TactileReading(finger, bool(valid[i]), points[i], float(force[i]) if self.measure_force else math.nan)
+            for i, finger in enumerate(FINGERS)
+        ]
         return readings
+
+
+# The simulator node's sensor parameters (config/sim.yaml) and their defaults: the models' own.
+SENSOR_PARAMETERS: dict[str, Any] = {
+    "object_pose_rate": 30.0,
+    "object_pose_latency": 0.03,
+    "object_pose_position_noise": 0.001,
+    "object_pose_orientation_noise": 0.01,
+    "object_pose_dropout": 0.0,
+    "object_pose_dropout_burst": 0.0,
+    "tactile_enabled": True,
+    "tactile_position_noise": 0.0005,
+    "tactile_force_threshold": 0.1,
+    "tactile_force_noise": 0.05,
+    "tactile_measure_force": True,
+    "sensor_seed": 0,
+}
+
+
+def sensor_models(values: Mapping[str, Any]) -> tuple[ObjectPoseSensor, TactileSensor | None]:
+    """The node's sensor models from its parameter values (a name left out keeps its default).
+
+    The tactile model is None when tactile_enabled is false; the pose model is off at rate 0.
+    ValueError (naming the parameter) if a value is out of range.
+    """
+    v = {**SENSOR_PARAMETERS, **{k: values[k] for k in SENSOR_PARAMETERS if k in values}}
+    seed = v["sensor_seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"sensor_seed must be an integer >= 0, got {seed!r}")
+    try:
+        pose = ObjectPoseSensor(
+            rate=v["object_pose_rate"],
+            latency=v["object_pose_latency"],
+            position_noise=v["object_pose_position_noise"],
+            orientation_noise=v["object_pose_orientation_noise"],
+            dropout=v["object_pose_dropout"],
+            dropout_burst=v["object_pose_dropout_burst"],
+            seed=seed,
+        )
+    except ValueError as exc:
+        raise ValueError(f"object_pose_{exc}") from None
+    if not v["tactile_enabled"]:
+        return pose, None
+    try:
+        tactile = TactileSensor(
+            position_noise=v["tactile_position_noise"],
+            force_threshold=v["tactile_force_threshold"],
+            force_noise=v["tactile_force_noise"],
+            measure_force=v["tactile_measure_force"],
+            seed=seed,
+        )
+    except ValueError as exc:
+        raise ValueError(f"tactile_{exc}") from None
+    return pose, tactile

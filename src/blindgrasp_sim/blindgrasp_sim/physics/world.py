@@ -447,13 +447,11 @@ class World:
 
         The fingertip frame of TactileContact: origin at the tip-sphere centre, axes of the distal link.
         """
-        positions, rotations = np.zeros((len(FINGERS), 3)), np.zeros((len(FINGERS), 3, 3))
-        for i, f in enumerate(FINGERS):
-            link = self.tip_links[f]
-            state = p.getLinkState(self.hand, link, computeForwardKinematics=1, physicsClientId=self.client)
-            positions[i] = state[4]
-            rotations[i] = np.reshape(p.getMatrixFromQuaternion(state[5], physicsClientId=self.client), (3, 3))
-        return positions, rotations
+        links = [self.tip_links[f] for f in FINGERS]
+        states = p.getLinkStates(self.hand, links, computeForwardKinematics=1, physicsClientId=self.client)
+        positions = np.array([state[4] for state in states])
+        rotations = np.array([p.getMatrixFromQuaternion(state[5], physicsClientId=self.client) for state in states])
+        return positions, rotations.reshape(len(FINGERS), 3, 3)
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Pose of the object's frame in the palm frame: (its geometric centre [m], quaternion x, y, z, w).
