@@ -6,7 +6,7 @@ import yaml
 
 from blindgrasp_trials import runner
 from blindgrasp_trials.cli import spec_from_args, trial_parser
-from blindgrasp_trials.suites import TrialSpec, get_suite
+from blindgrasp_trials.suites import DEMO_CONTROLLER, DEMO_SIM, TrialSpec, get_suite
 
 
 def test_parameters_follow_the_spec() -> None:
@@ -14,8 +14,9 @@ def test_parameters_follow_the_spec() -> None:
     spec = TrialSpec(name="t", scenario="sphere", mass=0.2, epsilon=0.04, mass_estimate=0.1, dither=True,
                      ramp_time=3.0, hold_time=0.4, controller_params=extra)  # fmt: skip
     sim = runner.sim_parameters(spec)
+    # reach: the motions the simulator plans the grasp for, the reference (here none).
     assert sim == {"scenario": "sphere", "mode": "lockstep", "start_paused": True, "lockstep_timeout": 5.0,
-                   "mass": 0.2, "hold_time": 0.4}  # fmt: skip
+                   "mass": 0.2, "hold_time": 0.4, "reach": [0.0] * 6}  # fmt: skip
     ctrl = runner.controller_parameters(spec)
     assert ctrl["gain_profile"] == "custom_epsilon"
     assert ctrl["epsilon"] == 0.04
@@ -65,8 +66,9 @@ def test_command_line_to_spec(tmp_path: Path) -> None:
     assert spec.scenario == "cube"
     assert spec.reference == (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
     assert not spec.dither
-    assert spec.controller_params == {"kd_scale": [1, 1, 1, 0.1, 0.1, 0.1]}
-    assert spec.sim_params == {"tip_friction": 1.5}
+    # The best-known configuration under what the command line sets.
+    assert spec.controller_params == {"kd_scale": [1, 1, 1, 0.1, 0.1, 0.1], **DEMO_CONTROLLER}
+    assert spec.sim_params == {"tip_friction": 1.5, **DEMO_SIM}
     # --epsilon implies the ε rule.
     assert spec_from_args(trial_parser().parse_args(["paper-prism", "--epsilon", "0.02"])).gain_profile == (
         "paper_simulation"
