@@ -378,7 +378,47 @@ def _paper_demos() -> Suite:
     )
 
 
-SUITES: dict[str, Suite] = {s.name: s for s in (_paper_sim(), _epsilon_sweep(), _paper_demos())}
+# The task frame's sources (the controller's task_frame parameter): the paper's blind law, and its
+# "Extension to Additional Sensing Modalities" with the simulator's tactile and camera models.
+TASK_FRAMES = ("fingertips", "contacts", "object_pose")
+
+
+def sensing_trials() -> tuple[TrialSpec, ...]:
+    """The four demos and a 0.3 kg sphere turn of 0.4 rad, each under every task frame."""
+    demos = demo_trials()
+    heavy = replace(
+        demos[0],
+        name="sphere-0.30kg-rotate0.4",
+        mass=0.30,
+        reference=(0.0, 0.0, 0.0, 0.0, 0.0, 0.4),
+        label="",
+        paper="",
+    )
+    return tuple(
+        replace(
+            spec,
+            name=f"{spec.name}-{frame}",
+            label=f"{spec.name} {frame}",
+            paper="",
+            controller_params={**spec.controller_params, "task_frame": frame},
+        )
+        for spec in (*demos, heavy)
+        for frame in TASK_FRAMES
+    )
+
+
+def _sensing() -> Suite:
+    trials = sensing_trials()
+    return Suite(
+        "sensing",
+        "The paper's four demos and a 0.3 kg sphere turn of 0.4 rad under each task frame: fingertips (blind), "
+        "tactile contacts, a camera's object pose (30 Hz, 30 ms late, 1 mm / 0.01 rad noise).",
+        trials,
+        figure_rows=tuple(dict.fromkeys(spec.label.rsplit(" ", 1)[0] for spec in trials)),
+    )
+
+
+SUITES: dict[str, Suite] = {s.name: s for s in (_paper_sim(), _epsilon_sweep(), _paper_demos(), _sensing())}
 
 
 def get_suite(name: str) -> Suite:

@@ -74,3 +74,18 @@ def test_bad_specs_are_refused() -> None:
         TrialSpec.from_dict({"name": "a", "scenario": "sphere", "gain": 3})
     with pytest.raises(ValueError, match="unknown suite"):
         get_suite("nope")
+
+
+def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_frame():
+    from blindgrasp_trials.suites import TASK_FRAMES, demo_trials, get_suite
+
+    suite = get_suite("sensing")
+    frames = [spec.controller_params["task_frame"] for spec in suite.trials]
+    assert sorted(set(frames)) == sorted(TASK_FRAMES)
+    assert len(suite.trials) == (len(demo_trials()) + 1) * len(TASK_FRAMES)
+    assert len({spec.name for spec in suite.trials}) == len(suite.trials)
+    heavy = [spec for spec in suite.trials if spec.name.startswith("sphere-0.30kg")]
+    assert {(spec.mass, spec.reference[5]) for spec in heavy} == {(0.30, 0.4)}
+    for spec in suite.trials:  # the demos' own settings, only the task frame differs
+        base = {k: v for k, v in spec.controller_params.items() if k != "task_frame"}
+        assert base == demo_trials()[0].controller_params
