@@ -36,7 +36,9 @@ from blindgrasp_trials.trialdata import (
     ContactSeries,
     ControllerSeries,
     JointSeries,
+    MeasuredPoseSeries,
     ObjectSeries,
+    TactileSeries,
     TrialData,
 )
 
@@ -51,8 +53,12 @@ TOPICS: dict[str, str] = {
     # Not in the issue's list, but cheap (1 Hz) and it carries the simulator's lockstep timeouts and
     # the controller's loop statistics: the evidence that a run was deterministic.
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    # The sensing inputs of the task frame (docs/architecture.md): a camera/mocap pose, tactile contacts.
+    "object_pose": "geometry_msgs/msg/PoseStamped",
+    "tactile_contacts": "blindgrasp_msgs/msg/TactileContacts",
 }
-CUSTOM_MESSAGES = ("FingertipContact", "ObjectState", "ContactState", "ControllerState")
+CUSTOM_MESSAGES = ("FingertipContact", "ObjectState", "ContactState", "ControllerState", "TactileContact",
+                   "TactileContacts")  # fmt: skip
 METADATA_PREFIX = "blindgrasp."
 ROS_DISTRO = "jazzy"  # what Jazzy's recorder writes as ros_distro (rosbags writes "rosbags")
 _FOREVER = QosTime(sec=0, nsec=0)
@@ -370,6 +376,60 @@ class _ContactCollector:
         return ContactSeries(**self.columns.arrays()) if self.columns.n else None
 
 
+class _PoseCollector:
+    """object_pose (geometry_msgs/PoseStamped)."""
+
+    def __init__(self, capacity: int) -> None:
+        self.columns = _Columns(
+            capacity,
+            t=((), np.float64, 0.0),
+            position=((3,), np.float64, np.nan),
+            quaternion=((4,), np.float64, np.nan),
+        )
+        self.frames: dict[str, None] = {}
+
+    def add(self, msg: Any) -> None:
+        i = self.columns.row()
+        cols = self.columns.data
+        p, q = msg.pose.position, msg.pose.orientation
+        cols["t"][i] = _stamp(msg.header)
+        cols["position"][i] = (p.x, p.y, p.z)
+        cols["quaternion"][i] = (q.x, q.y, q.z, q.w)
+        self.frames.setdefault(str(msg.header.frame_id))
+
+    def series(self) -> MeasuredPoseSeries | None:
+        return MeasuredPoseSeries(**self.columns.arrays(), frame_id=tuple(self.frames)) if self.columns.n else None
+
+
+class _TactileCollector:
+    """tactile_contacts (blindgrasp_msgs/TactileContacts): fingers in FINGER_ORDER, unknown names ignored."""
+
+    def __init__(self, capacity: int) -> None:
+        four = (len(FINGER_ORDER),)
+        self.columns = _Columns(
+            capacity,
+            t=((), np.float64, 0.0),
+            valid=(four, np.bool_, False),
+            point=((*four, 3), np.float64, np.nan),
+            normal_force=(four, np.float64, np.nan),
+        )
+
+    def add(self, msg: Any) -> None:
+        i = self.columns.row()
+        cols = self.columns.data
+        cols["t"][i] = _stamp(msg.header)
+        for contact in msg.contacts:
+            if contact.finger in FINGER_ORDER:
+                k = FINGER_ORDER.index(contact.finger)
+                cols["valid"][i, k] = bool(contact.valid)
+                cols["normal_force"][i, k] = float(contact.normal_force)
+                if contact.valid:
+                    cols["point"][i, k] = (contact.point.x, contact.point.y, contact.point.z)
+
+    def series(self) -> TactileSeries | None:
+        return TactileSeries(**self.columns.arrays()) if self.columns.n else None
+
+
 class _ClockCollector:
     def __init__(self, capacity: int) -> None:
         self.columns = _Columns(capacity, t=((), np.float64, 0.0))
@@ -415,6 +475,8 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
         obj = _ObjectCollector(sizes.get("object_state", 0))
         contact = _ContactCollector(sizes.get("contact_state", 0))
         clock = _ClockCollector(sizes.get("clock", 0))
+        pose = _PoseCollector(sizes.get("object_pose", 0))
+        tactile = _TactileCollector(sizes.get("tactile_contacts", 0))
         diagnostics = _DiagnosticsCollector(0)
         collectors: dict[str, Any] = {
             "joint_states": joints,
@@ -424,6 +486,8 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
             "contact_state": contact,
             "clock": clock,
             "diagnostics": diagnostics,
+            "object_pose": pose,
+            "tactile_contacts": tactile,
         }
         for conn, _t, data in reader.messages(connections=conns):
             collector = collectors.get(_topic_key(conn.topic))
@@ -438,6 +502,8 @@ def read_trial(path: Path | str, topics: Iterable[str] | None = None) -> TrialDa
         object=obj.series(),
         contacts=contact.series(),
         clock=clock.series(),
+        measured_pose=pose.series(),
+        tactile=tactile.series(),
         metadata=metadata,
         message_counts=counts,
         diagnostics=diagnostics.last,

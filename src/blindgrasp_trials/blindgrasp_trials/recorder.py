@@ -13,13 +13,14 @@ import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from blindgrasp_msgs.msg import ContactState, ControllerState, ObjectState
+from blindgrasp_msgs.msg import ContactState, ControllerState, ObjectState, TactileContacts
 from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter
 
 MSG_CLASSES = {
@@ -29,6 +30,8 @@ MSG_CLASSES = {
     "blindgrasp_msgs/msg/ContactState": ContactState,
     "rosgraph_msgs/msg/Clock": Clock,
     "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "blindgrasp_msgs/msg/TactileContacts": TactileContacts,
 }
 RECORD_QOS = QoSProfile(depth=2000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -2,7 +2,8 @@
 
 Times are seconds of the stack's clock (simulated time in simulation, the hand's time on
 hardware), taken from the messages' header stamps. Each group is optional: a bag recorded with
-``ros2 bag record`` on hardware has no object ground truth and no contact state.
+``ros2 bag record`` on hardware has no object ground truth and no contact state, and bags from
+before the sensing inputs (issue 13) have no measured pose and no tactile contacts.
 """
 
 from __future__ import annotations
@@ -94,6 +95,32 @@ class ContactSeries:
 
 
 @dataclass
+class MeasuredPoseSeries:
+    """object_pose: the object's pose as a camera / mocap pipeline (or the simulator's model of one) measured it."""
+
+    t: FloatArray  # (N,) header stamps: the measurement times [s], not the arrival
+    position: FloatArray  # (N, 3) the object frame's origin in the palm frame [m] (the simulator: geometric centre)
+    quaternion: FloatArray  # (N, 4) x, y, z, w
+    frame_id: tuple[str, ...] = ()  # the frame_ids seen (the contract: only the palm's)
+
+    def __post_init__(self) -> None:
+        _check_times("object_pose", self.t, self.position, self.quaternion)
+
+
+@dataclass
+class TactileSeries:
+    """tactile_contacts: per fingertip (columns in FINGER_ORDER) the measured contact, one row per message."""
+
+    t: FloatArray  # (N,) header stamps: the measurement times [s]
+    valid: BoolArray  # (N, 4); a finger not listed in a message is not valid
+    point: FloatArray  # (N, 4, 3) contact point in the fingertip frame [m]; NaN where not valid
+    normal_force: FloatArray  # (N, 4) [N]; NaN where not measured or not listed
+
+    def __post_init__(self) -> None:
+        _check_times("tactile_contacts", self.t, self.valid, self.point, self.normal_force)
+
+
+@dataclass
 class TrialData:
     """Everything recorded in one trial; metadata is the bag's custom_data (decoded)."""
 
@@ -103,6 +130,8 @@ class TrialData:
     object: ObjectSeries | None = None
     contacts: ContactSeries | None = None
     clock: FloatArray | None = None
+    measured_pose: MeasuredPoseSeries | None = None  # object_pose; None when not recorded (older bags)
+    tactile: TactileSeries | None = None  # tactile_contacts; None when not recorded
     metadata: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, int] = field(default_factory=dict)
     diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)  # last /diagnostics per status name

@@ -10,6 +10,7 @@ from allegro_description import JOINT_NAMES
 from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore
 
 DT = 0.003
+SENSOR_TOPICS = ("object_pose", "tactile_contacts")
 
 
 def _stamp(types: dict, t: float):
@@ -30,15 +31,21 @@ def write_synthetic_bag(
     skipped: Collection[int] = (),
     lost: Mapping[str, Collection[int]] | None = None,
     metadata: Mapping[str, object] | None = None,
+    with_sensors: bool = False,
 ) -> None:
     """``skipped``: ticks the controller does not answer; ``lost``: per topic, ticks whose message is
-    published (cycle numbers advance) but missing in the bag; ``metadata``: added to the bag's."""
+    published (cycle numbers advance) but missing in the bag; ``metadata``: added to the bag's;
+    ``with_sensors``: also object_pose (every 11th tick, stamped 10 ticks before, 1 mm behind the truth
+    in x) and tactile_contacts (every tick) as the simulator's sensor models publish them; without,
+    the bag has neither topic (as bags from before them)."""
     store = make_typestore()
     T = store.types
     meta = {"scenario": "sphere", "controller": "proposed", "mass": 0.2, "reference_time": 0.3, **(metadata or {})}
     lost = lost or {}
     cycle = 0
     topics = TOPICS if with_truth else {k: v for k, v in TOPICS.items() if k in ("joint_states", "controller_state")}
+    if not with_sensors:
+        topics = {k: v for k, v in topics.items() if k not in SENSOR_TOPICS}
     with TrialBagWriter(path, meta, topics=topics, typestore=store) as bag:
         names = list(JOINT_NAMES)[::-1] if reverse_names else list(JOINT_NAMES)
         for k in range(ticks):
@@ -121,6 +128,8 @@ def write_synthetic_bag(
             bag.write_message(
                 "contact_state", ns, T["blindgrasp_msgs/msg/ContactState"](header=_header(T, t), fingertips=tips)
             )
+            if with_sensors:
+                _write_sensors(bag, T, k, ns)
             sec = int(np.floor(t))
             clock = T["rosgraph_msgs/msg/Clock"](clock=_stamp(T, t))
             assert sec >= 0
@@ -132,6 +141,34 @@ def write_synthetic_bag(
                 )  # fmt: skip
                 diag = T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(T, t), status=[status])
                 bag.write_message("/diagnostics", ns, diag)
+
+
+def _yaw(t: float) -> float:
+    return 0.0 if t < 0.3 else 0.6 * (1 - np.exp(-(t - 0.3) / 0.2))
+
+
+def _write_sensors(bag: TrialBagWriter, T: dict, k: int, ns: int) -> None:
+    if k % 11 == 10:  # measured 10 ticks (30 ms) ago, published now
+        m = (k - 10) * DT
+        yaw = _yaw(m)
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=-0.001, y=0.0, z=0.1),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=np.sin(yaw / 2), w=np.cos(yaw / 2)),
+        )
+        header = T["std_msgs/msg/Header"](stamp=_stamp(T, m), frame_id="palm_link")
+        bag.write_message("object_pose", ns, T["geometry_msgs/msg/PoseStamped"](header=header, pose=pose))
+    contacts = [
+        T["blindgrasp_msgs/msg/TactileContact"](
+            finger=f,
+            valid=f != "ring",
+            point=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0 if f == "ring" else 0.012),
+            normal_force=1.5 if f != "ring" else 0.0,
+        )
+        for f in ("thumb", "ring", "index", "middle")  # any order
+    ]
+    header = T["std_msgs/msg/Header"](stamp=_stamp(T, k * DT), frame_id="")
+    tactile = T["blindgrasp_msgs/msg/TactileContacts"](header=header, contacts=contacts)
+    bag.write_message("tactile_contacts", ns, tactile)
 
 
 @pytest.fixture

@@ -243,3 +243,62 @@ def test_reading_holds_one_deserialized_message_at_a_time(tmp_path: Path, synthe
     assert data.controller is not None
     assert data.controller.t.size == 60
     assert most[0] <= 2  # the message being copied (and at most the previous one, not yet collected)
+
+
+def test_sensing_inputs_are_recorded_and_read_back(tmp_path: Path, synthetic_bag) -> None:
+    from blindgrasp_trials.bagfile import TOPICS
+
+    assert TOPICS["object_pose"] == "geometry_msgs/msg/PoseStamped"
+    assert TOPICS["tactile_contacts"] == "blindgrasp_msgs/msg/TactileContacts"
+    bag = tmp_path / "bag"
+    synthetic_bag(bag, ticks=200, with_sensors=True)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert topics["/object_pose"] == 18  # every 11th tick from tick 10
+    assert topics["/tactile_contacts"] == 200
+    with AnyReader([bag]) as reader:  # the custom type's definition travels in the bag
+        conn = next(c for c in reader.connections if c.topic == "/tactile_contacts")
+        first = reader.deserialize(next(reader.messages(connections=[conn]))[2], conn.msgtype)
+    assert [c.finger for c in first.contacts] == ["thumb", "ring", "index", "middle"]
+
+    data = read_trial(bag)
+    pose = data.measured_pose
+    assert pose is not None
+    assert pose.t.size == 18
+    # Stamped with the measurement time (10 ticks before publication), not the arrival.
+    np.testing.assert_allclose(pose.t, (np.arange(18) * 11) * DT, atol=1e-9)
+    np.testing.assert_allclose(pose.position[:, 0], -0.001)
+    assert pose.frame_id == ("palm_link",)
+    yaw = 2 * np.arctan2(pose.quaternion[:, 2], pose.quaternion[:, 3])
+    assert data.object is not None
+    truth = 2 * np.arctan2(data.object.quaternion[:, 2], data.object.quaternion[:, 3])
+    np.testing.assert_allclose(yaw, np.interp(pose.t, data.object.t, truth), atol=1e-9)
+
+    tactile = data.tactile
+    assert tactile is not None
+    assert tactile.t.size == 200
+    np.testing.assert_allclose(np.diff(tactile.t), DT, atol=1e-9)
+    # Columns in FINGER_ORDER (index, middle, ring, thumb) whatever the message's order.
+    assert tactile.valid.all(axis=0).tolist() == [True, True, False, True]
+    assert not tactile.valid[:, 2].any()
+    np.testing.assert_array_equal(tactile.point[:, [0, 1, 3], 2], 0.012)
+    assert np.isnan(tactile.point[:, 2]).all()  # not valid: no point
+    np.testing.assert_array_equal(tactile.normal_force[:, [0, 1, 3]], 1.5)
+
+
+def test_bags_without_the_sensing_inputs_read_as_before(tmp_path: Path, synthetic_bag) -> None:
+    bag = tmp_path / "bag"
+    synthetic_bag(bag, ticks=50)  # written without object_pose and tactile_contacts, as older bags are
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
+    assert "/object_pose" not in names
+    assert "/tactile_contacts" not in names
+    data = read_trial(bag)
+    assert data.measured_pose is None
+    assert data.tactile is None
+    assert data.controller is not None
+    assert data.controller.t.size == 50
+    # A hardware-style bag (joint states and controller state only).
+    hw = tmp_path / "hw"
+    synthetic_bag(hw, ticks=50, with_truth=False)
+    assert read_trial(hw).measured_pose is None
