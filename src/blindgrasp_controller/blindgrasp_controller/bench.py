@@ -66,6 +66,7 @@ def bench_law(kind: str, cycles: int, warmup: int, with_messages: bool) -> tuple
     """Per-step wall time [µs] of one law (optionally with the node's message work)."""
     values = defaults()
     values["dither_enabled"] = True
+    values["check_reach"] = False  # the synthetic grasp sits near a joint limit; the step is what is timed
     controller = make_controller(kind, config_from(values))
     q, qdot = _samples(cycles + warmup)
     controller.step(0.0, q[0], qdot[0])

@@ -113,6 +113,9 @@ PARAMS: dict[str, Param] = {
         0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
     ),
     "palm_frame": Param("palm_link", "frame_id that object_pose must carry (the palm frame)", False),
+    "check_reach": Param(True, "set_reference refuses a goal the fingers cannot reach from this grasp (own model)"),
+    "reach_margin": Param(0.01, "joint-limit margin the reach check keeps along the motion [rad]"),
+    "allow_unreachable": Param(False, "accept an unreachable goal anyway, with a warning in the reply"),
     "max_grasp_condition": Param(
         1e6, "above this cond(G G^T) (tips nearly collinear) the manipulation term is off, ERROR on /diagnostics"
     ),
@@ -272,6 +275,9 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         pose_correction_time=float(values["pose_correction_time"]),
         contact_timeout=float(values["contact_timeout"]),
         max_grasp_condition=float(values["max_grasp_condition"]),
+        check_reach=bool(values["check_reach"]),
+        reach_margin=float(values["reach_margin"]),
+        allow_unreachable=bool(values["allow_unreachable"]),
         joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
         attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
     )

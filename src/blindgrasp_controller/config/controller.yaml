@@ -50,6 +50,9 @@ controller:
     pose_correction_time: 0.1       # s, blending of each pose sample
     contact_timeout: 0.05           # s
     palm_frame: palm_link           # frame_id object_pose must carry
+    check_reach: true               # set_reference refuses goals the fingers cannot reach (controller's model)
+    reach_margin: 0.01              # rad kept from the joint limits along the motion
+    allow_unreachable: false        # true: accept such goals with a warning
     max_grasp_condition: 1000000.0  # cond(G G^T) above which the manipulation term is off (sphere grasp: 2.8e3)
     joint_damping: -1.0             # conventional: < 0 = K_d * 0.1^2 / n
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2

@@ -514,3 +514,22 @@ def test_a_nearly_collinear_grasp_switches_the_manipulation_off_before_forces_bl
     assert ill.ill_conditioned
     np.testing.assert_array_equal(ill.manipulation_wrench, 0.0)
     assert np.all(np.abs(ill.tau_unsaturated) < 1.0)  # only the squeeze and gravity: no 1/offset forces
+
+
+def test_set_reference_refuses_a_goal_the_fingers_cannot_reach_and_says_why():
+    controller = started(ProposedController, ControllerConfig(**BIG_LIMIT, check_reach=True), mode=Mode.HOLD)
+    goal = controller.goal.copy()
+    near = controller.set_reference(Frame.INITIAL, [0, 0, 0.005], [0, 0, 0.05])
+    assert near.accepted, near.message
+    far = controller.set_reference(Frame.INITIAL, [0, 0, 0.049], [0, 0, 0.0])
+    assert not far.accepted
+    assert "not reachable from this grasp" in far.message
+    assert "joint" in far.message or "cannot reach" in far.message
+    np.testing.assert_array_equal(controller.goal, near.reference_goal)  # the refusal changed nothing
+    assert not np.array_equal(controller.goal, goal)
+    lenient = started(
+        ProposedController, ControllerConfig(**BIG_LIMIT, check_reach=True, allow_unreachable=True), mode=Mode.HOLD
+    )
+    taken = lenient.set_reference(Frame.INITIAL, [0, 0, 0.049], [0, 0, 0.0])
+    assert taken.accepted
+    assert "WARNING: not reachable" in taken.message

@@ -27,6 +27,7 @@ from blindgrasp_controller.law.frame import (
     wrap_angle,
 )
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
+from blindgrasp_controller.law.reach import check_motion
 from blindgrasp_controller.law.reference import QuinticRamp
 from blindgrasp_controller.law.task_frame import (
     ContactMeasurement,
@@ -142,6 +143,11 @@ class ControllerConfig:
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
     max_grasp_condition: float = 1e6
+    # set_reference checks on the controller's model that the fingers can carry the tips to the
+    # goal (reach.py), keeping reach_margin inside the joint limits; allow_unreachable: accept anyway.
+    check_reach: bool = False  # the node's parameter defaults to True
+    reach_margin: float = 0.01  # rad
+    allow_unreachable: bool = False
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -186,6 +192,8 @@ class ControllerConfig:
             value = float(getattr(self, name))
             if not (np.isfinite(value) and 0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1] s, got {value}")
+        if not (np.isfinite(self.reach_margin) and 0.0 <= self.reach_margin <= 0.5):
+            raise ValueError(f"reach_margin must be in [0, 0.5] rad, got {self.reach_margin}")
         if not (np.isfinite(self.max_grasp_condition) and self.max_grasp_condition > 1.0):
             raise ValueError(f"max_grasp_condition must be finite and > 1, got {self.max_grasp_condition}")
         if not (np.isfinite(self.pose_correction_time) and 0.0 <= self.pose_correction_time <= 5.0):
@@ -442,6 +450,15 @@ class VirtualFrameController:
             duration = self.config.ramp_duration
         if duration > self.config.max_ramp_duration:
             return refuse(f"refused: duration {duration} s exceeds max_ramp_duration {self.config.max_ramp_duration} s")
+        warning = ""
+        if self.config.check_reach and self._last_q is not None and self._last_x is not None:
+            reach = check_motion(
+                self.model, self._last_q, self.config.fingers[:3], self._last_x, goal, margin=self.config.reach_margin
+            )
+            if not reach.reachable and not self.config.allow_unreachable:
+                return refuse(f"refused: not reachable from this grasp: {reach.reason}")
+            if not reach.reachable:
+                warning = f" WARNING: not reachable from this grasp ({reach.reason}), accepted (allow_unreachable)"
         if tol is not None and np.any(tol > 0.0):
             self.tolerance = tol
         self.goal = goal
@@ -451,7 +468,7 @@ class VirtualFrameController:
         else:
             self._pending_duration = duration
             note = f"stored; a ramp of {duration:.3f} s starts on entering TRACK"
-        return ReferenceResult(True, f"accepted: {note}", self.goal.copy(), self.tolerance.copy())
+        return ReferenceResult(True, f"accepted: {note}{warning}", self.goal.copy(), self.tolerance.copy())
 
     def _start_ramp(self, duration: float) -> None:
         if self._ramp is None:

@@ -1,0 +1,81 @@
+"""Can the hand make a commanded motion from its current grasp? A check on the controller's own model.
+
+The tip triangle is moved rigidly with the task frame from x to the goal (what the law asks of the
+joints), in steps along the ramp's straight line, each finger following by damped least-squares
+IK on the controller's HandModel. The motion is reachable when every step keeps the used joints
+`margin` inside their limits and every tip on its target. Pure NumPy; used by set_reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from allegro_description.joints import FINGER_JOINTS, FINGERS
+from allegro_description.transforms import euler_xyz_matrix
+from blindgrasp_controller.hand_model import HandModel
+
+STEPS = 10  # points along the motion
+IK_ITERATIONS = 6
+IK_DAMPING = 1e-4  # m², damped least squares
+MAX_RESIDUAL = 0.002  # m a tip may miss its target
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The answer: reachable, and where and why not."""
+
+    reachable: bool
+    margin: float  # smallest joint-limit margin along the motion [rad] (negative: past a limit)
+    fraction: float  # how far along the motion the check got (1.0 when reachable)
+    reason: str
+
+
+def check_motion(
+    model: HandModel,
+    q: np.ndarray,
+    fingers: tuple[str, ...],
+    x_from: np.ndarray,
+    x_to: np.ndarray,
+    *,
+    margin: float,
+    rotation_of: object = euler_xyz_matrix,
+) -> Reach:
+    """Whether the fingers can carry their tips rigidly from task frame x_from to x_to."""
+    q = np.array(q, dtype=float)
+    idx = [FINGERS.index(f) for f in fingers]
+    tips0 = model.fingertip_positions(q)[idx]
+    p0, r0 = x_from[:3], rotation_of(x_from[3:])  # type: ignore[operator]
+    local = (tips0 - p0) @ r0  # tips in the frame at the start (rows)
+    joints = [list(FINGER_JOINTS[f]) for f in fingers]
+    lower, upper = model.limits[:, 0], model.limits[:, 1]
+    worst = np.inf
+    for k in range(1, STEPS + 1):
+        s = k / STEPS
+        x = x_from + s * (x_to - x_from)
+        targets = x[:3] + local @ rotation_of(x[3:]).T  # type: ignore[operator]
+        for _ in range(IK_ITERATIONS):
+            kin = model.forward(q)
+            jac = kin.tip_jacobians()
+            for i, f in enumerate(idx):
+                error = targets[i] - kin.tip_points[f]
+                J = jac[f]
+                q[joints[i]] += J.T @ np.linalg.solve(J @ J.T + IK_DAMPING * np.eye(3), error)
+        residual = np.linalg.norm(model.fingertip_positions(q)[idx] - targets, axis=1)
+        used = [j for js in joints for j in js]
+        room = np.minimum(q[used] - lower[used], upper[used] - q[used])
+        worst = min(worst, float(room.min()))
+        if residual.max() > MAX_RESIDUAL:
+            finger = fingers[int(np.argmax(residual))]
+            return Reach(False, worst, s, f"the {finger} tip cannot reach its target {s:.0%} of the way")
+        if room.min() < margin:
+            joint = used[int(np.argmin(room))]
+            return Reach(
+                False,
+                worst,
+                s,
+                f"joint {joint} ({FINGERS[joint // 4]}) would come within {room.min():.3f} rad of its limit "
+                f"{s:.0%} of the way (margin {margin} rad)",
+            )
+    return Reach(True, worst, 1.0, f"reachable, {worst:.3f} rad from the nearest joint limit")
