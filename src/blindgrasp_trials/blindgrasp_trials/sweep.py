@@ -226,9 +226,10 @@ def plan_object(point: dict[str, Any], config: SweepConfig) -> str:
         try:
             world.reset(start_scenario(params))
         except RuntimeError as exc:
-            return f"{point.get('object')}: {exc}"
+            return f"{point.get('object')} μ {point.get('friction', 2.0)}: {exc}"
         blocked = world.unreachable_motions()
-    return f"{point.get('object')}: planned" + (f"; out of reach: {'; '.join(blocked)}" if blocked else "")
+    name = f"{point.get('object')} μ {point.get('friction', 2.0)}"
+    return f"{name}: planned" + (f"; out of reach: {'; '.join(blocked)}" if blocked else "")
 
 
 def _write_json(path: Path, value: dict[str, Any]) -> None:
@@ -289,8 +290,9 @@ def run_sweep(
     todo = [(p, law) for p in points for law in config.laws if trial_id(p, law) not in done]
     started = time.monotonic()
     if todo:
-        # One grasp plan per object first (cached on disk), so the trials do not all plan it at once.
-        objects = {p.get("object"): p for p, _ in todo}
+        # One grasp plan per object and friction first (the fingers' spread depends on μ; cached on
+        # disk), so the trials do not all plan it at once.
+        objects = {(p.get("object"), p.get("friction")): p for p, _ in todo}
         for line in client.gather([client.submit(plan_object, p, config, pure=False) for p in objects.values()]):
             print(f"  grasp: {line}", flush=True)
         futures = [client.submit(run_one, p, law, config, str(out), pure=False) for p, law in todo]
