@@ -533,3 +533,21 @@ def test_set_reference_refuses_a_goal_the_fingers_cannot_reach_and_says_why():
     taken = lenient.set_reference(Frame.INITIAL, [0, 0, 0.049], [0, 0, 0.0])
     assert taken.accepted
     assert "WARNING: not reachable" in taken.message
+
+
+def test_the_reach_check_goes_the_short_way_round_across_the_angle_wrap():
+    """A frame at γ ≈ π turning by +0.05 reaches a wrapped goal ≈ −π + 0.05: no 2π detour."""
+    from blindgrasp_controller.law.reach import check_motion
+
+    model = HandModel()
+    x = compute_frame(model.fingertip_positions(SPHERE_GRASP)[USED]).x
+    x_from = x.copy()
+    x_from[5] = np.pi - 0.02
+    goal = x_from.copy()
+    goal[5] = wrap_angle(goal[5] + 0.05)
+    assert goal[5] < 0.0
+    short = check_motion(model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, goal, margin=0.0)
+    direct = check_motion(
+        model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, x_from + [0, 0, 0, 0, 0, 0.05], margin=0.0
+    )
+    assert short.margin == pytest.approx(direct.margin, abs=1e-9)

@@ -51,6 +51,8 @@ def check_motion(
     joints = [list(FINGER_JOINTS[f]) for f in fingers]
     lower, upper = model.limits[:, 0], model.limits[:, 1]
     worst = np.inf
+    x_to = np.array(x_to, dtype=float)
+    x_to[3:] = x_from[3:] + (x_to[3:] - x_from[3:] + np.pi) % (2.0 * np.pi) - np.pi  # the short way round
     for k in range(1, STEPS + 1):
         s = k / STEPS
         x = x_from + s * (x_to - x_from)
