@@ -17,9 +17,9 @@ from allegro_description.transforms import euler_xyz_matrix
 from blindgrasp_controller.hand_model import HandModel
 
 STEPS = 10  # points along the motion
-IK_ITERATIONS = 6
-IK_DAMPING = 1e-4  # m², damped least squares
-MAX_RESIDUAL = 0.002  # m a tip may miss its target
+IK_ITERATIONS = 10
+IK_DAMPING = 1e-5  # m², damped least squares
+MAX_RESIDUAL = 0.003  # m a tip may miss its target
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class Reach:
     """The answer: reachable, and where and why not."""
 
     reachable: bool
-    margin: float  # smallest joint-limit margin along the motion [rad] (negative: past a limit)
+    margin: float  # smallest joint-limit margin along the motion [rad]
     fraction: float  # how far along the motion the check got (1.0 when reachable)
     reason: str
 
@@ -42,17 +42,24 @@ def check_motion(
     margin: float,
     rotation_of: object = euler_xyz_matrix,
 ) -> Reach:
-    """Whether the fingers can carry their tips rigidly from task frame x_from to x_to."""
+    """Whether the fingers can carry their tips rigidly from task frame x_from to x_to.
+
+    The joints are held `margin` inside their limits (a joint already nearer stays where it is
+    or moves away), as the hand's stops hold them; the motion is out of reach where a tip then
+    misses its target by more than MAX_RESIDUAL.
+    """
     q = np.array(q, dtype=float)
     idx = [FINGERS.index(f) for f in fingers]
     tips0 = model.fingertip_positions(q)[idx]
     p0, r0 = x_from[:3], rotation_of(x_from[3:])  # type: ignore[operator]
     local = (tips0 - p0) @ r0  # tips in the frame at the start (rows)
     joints = [list(FINGER_JOINTS[f]) for f in fingers]
-    lower, upper = model.limits[:, 0], model.limits[:, 1]
-    worst = np.inf
+    used = [j for js in joints for j in js]
+    lower = np.minimum(model.limits[:, 0] + margin, q)
+    upper = np.maximum(model.limits[:, 1] - margin, q)
     x_to = np.array(x_to, dtype=float)
     x_to[3:] = x_from[3:] + (x_to[3:] - x_from[3:] + np.pi) % (2.0 * np.pi) - np.pi  # the short way round
+    worst = np.inf
     for k in range(1, STEPS + 1):
         s = k / STEPS
         x = x_from + s * (x_to - x_from)
@@ -61,23 +68,20 @@ def check_motion(
             kin = model.forward(q)
             jac = kin.tip_jacobians()
             for i, f in enumerate(idx):
-                error = targets[i] - kin.tip_points[f]
                 J = jac[f]
-                q[joints[i]] += J.T @ np.linalg.solve(J @ J.T + IK_DAMPING * np.eye(3), error)
+                q[joints[i]] += J.T @ np.linalg.solve(J @ J.T + IK_DAMPING * np.eye(3), targets[i] - kin.tip_points[f])
+            q = np.clip(q, lower, upper)
         residual = np.linalg.norm(model.fingertip_positions(q)[idx] - targets, axis=1)
-        used = [j for js in joints for j in js]
-        room = np.minimum(q[used] - lower[used], upper[used] - q[used])
+        room = np.minimum(q[used] - model.limits[used, 0], model.limits[used, 1] - q[used])
         worst = min(worst, float(room.min()))
         if residual.max() > MAX_RESIDUAL:
-            finger = fingers[int(np.argmax(residual))]
-            return Reach(False, worst, s, f"the {finger} tip cannot reach its target {s:.0%} of the way")
-        if room.min() < margin:
-            joint = used[int(np.argmin(room))]
+            i = int(np.argmax(residual))
+            at_limit = [j for j in joints[i] if q[j] <= lower[j] + 1e-9 or q[j] >= upper[j] - 1e-9]
+            why = f" (joint {', '.join(map(str, at_limit))} at its limit)" if at_limit else ""
             return Reach(
                 False,
                 worst,
                 s,
-                f"joint {joint} ({FINGERS[joint // 4]}) would come within {room.min():.3f} rad of its limit "
-                f"{s:.0%} of the way (margin {margin} rad)",
+                f"the {fingers[i]} tip misses its target by {residual[i] * 1e3:.1f} mm {s:.0%} of the way{why}",
             )
     return Reach(True, worst, 1.0, f"reachable, {worst:.3f} rad from the nearest joint limit")
