@@ -548,6 +548,6 @@ def test_the_reach_check_goes_the_short_way_round_across_the_angle_wrap():
     assert goal[5] < 0.0
     short = check_motion(model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, goal, margin=0.0)
     direct = check_motion(
-        model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, x_from + [0, 0, 0, 0, 0, 0.05], margin=0.0
+        model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, x_from + np.array([0, 0, 0, 0, 0, 0.05]), margin=0.0
     )
     assert short.margin == pytest.approx(direct.margin, abs=1e-9)
