@@ -78,6 +78,11 @@ class EmulatedHand:
         answer_serial: bool = True,
     ) -> None:
         self.bus = bus
+        if hasattr(bus, "preserve_timestamps"):
+            # python-can's virtual bus stamps frames when they are sent; a thread switch between the four
+            # frames of a set would then spread them over milliseconds. The hand stamps them itself,
+            # back to back as on the wire (what SocketCAN's receive timestamps show on a real bus).
+            bus.preserve_timestamps = True
         self.device_id = device_id
         self.model = model or JointModel()
         self.serial = serial
@@ -186,8 +191,10 @@ class EmulatedHand:
         dev = self.device_id
         if stream == 0:
             counts = rad_to_counts(self.q)
+            stamp = time.time()
             for f in range(NUM_FINGERS):
-                self._send(codec.encode_position(f, counts[4 * f : 4 * f + 4].tolist(), dev))
+                msg = codec.encode_position(f, counts[4 * f : 4 * f + 4].tolist(), dev)
+                self._send(msg, stamp)  # one stamp for the set: never later than the frame really left
             self.stats.position_sets_sent += 1
         elif stream == 1:
             self._send(codec.encode_imu((0, 0, 0, 0x4000), dev))  # identity quaternion, 1.0 = 2^14
@@ -266,7 +273,8 @@ class EmulatedHand:
             f = message_id - MessageId.TEMPERATURE_0
             self._send(codec.encode_temperature(f, (self.temperature,) * 4, dev))
 
-    def _send(self, msg: can.Message) -> None:
+    def _send(self, msg: can.Message, stamp: float | None = None) -> None:
+        msg.timestamp = time.time() if stamp is None else stamp
         # A real hand does not report its own transmit failures either.
         with contextlib.suppress(can.CanError, OSError):
             self.bus.send(msg)

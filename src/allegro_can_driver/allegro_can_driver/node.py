@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import math
+import signal
 import sys
 import threading
 import time
@@ -156,6 +157,11 @@ class AllegroDriver(Node):
         self._diag_prev: tuple[float, int, int, int] | None = None
         self._diag_timer = self.create_timer(float(self._values()["diagnostics_period"]), self._publish_diagnostics)
         self._reported_state: SessionState | None = None
+        # Set by the session thread when it dies; the executor's watch timer then leaves active.
+        self.session_failure = ""
+        self.session_failures = 0
+        self._failure_pending = False
+        self.create_timer(0.05, self._watch_session_thread)
 
     # ---- parameters ------------------------------------------------------------------------------
     def _values(self, overrides: list[Parameter] | None = None) -> dict[str, Any]:
@@ -222,7 +228,8 @@ class AllegroDriver(Node):
                 )
                 self.emulator.start()
             interface, channel, bitrate = values["interface"], values["channel"], int(values["bitrate"])
-            self.session = HandSession(lambda: open_bus(interface, channel, bitrate), config)
+            device = config.device_id
+            self.session = HandSession(lambda: open_bus(interface, channel, bitrate, device), config)
             self.session.open()
         except Exception as exc:  # any failure to open the hardware is a failed transition
             # rclpy would swallow an exception from a transition callback silently: log it.
@@ -250,6 +257,7 @@ class AllegroDriver(Node):
             self.get_logger().error(f"activate failed: {exc}")
             return TransitionCallbackReturn.FAILURE
         self._stop.clear()
+        self.session_failure = ""
         self._thread = threading.Thread(target=self._session_loop, name="allegro-session", daemon=True)
         self._active = True
         self._thread.start()
@@ -318,6 +326,39 @@ class AllegroDriver(Node):
     def _session_loop(self) -> None:
         session = self.session
         assert session is not None
+        try:
+            self._session_cycles(session)
+        except BaseException as exc:
+            self._session_died(session, exc)
+
+    def _session_died(self, session: HandSession, exc: BaseException) -> None:
+        """The session thread is dying: zero torque, servo off, streaming off at once, then leave active.
+
+        Runs in the dying thread (the sends are serialised with any other by the session's lock); the
+        lifecycle transition is the executor's (:meth:`_watch_session_thread`), and /diagnostics says
+        ERROR with the reason until the node is activated again.
+        """
+        self._active = False  # commands are ignored from now on
+        self.session_failures += 1
+        self.session_failure = f"session thread died: {type(exc).__name__}: {exc}"
+        try:
+            session.stop()
+        except Exception as stop_exc:
+            self.session_failure += f"; zero torque failed too: {stop_exc}"
+        self._failure_pending = True
+        if self.context.ok():
+            self.get_logger().error(f"{self.session_failure}: zero torque, servo off and streaming off sent")
+
+    def _watch_session_thread(self) -> None:
+        if not self._failure_pending:
+            return
+        self._failure_pending = False
+        if self._state_machine.current_state[1] == "active":
+            # From the executor thread: deactivate (the session has already been stopped).
+            self.trigger_deactivate()
+        self._publish_diagnostics()
+
+    def _session_cycles(self, session: HandSession) -> None:
         while not self._stop.is_set():
             sample = session.poll(0.02)
             if sample is not None:
@@ -370,6 +411,8 @@ class AllegroDriver(Node):
 
     # ---- diagnostics -------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
+        if not self.context.ok():
+            return  # shutting down (Ctrl-C): publishing would raise RCLError out of the executor
         values = self._values()
         status = DiagnosticStatus(
             name="allegro_can_driver: hand", hardware_id=f"{values['interface']}:{values['channel']}"
@@ -379,6 +422,8 @@ class AllegroDriver(Node):
         kv["commands_rejected"] = str(self.commands_rejected)
         if self.last_reject:
             kv["last_command_reject"] = self.last_reject
+        if self.session_failure:
+            kv["session_failure"] = self.session_failure
         if session is None:
             status.level, status.message = DiagnosticStatus.WARN, "not configured"
         else:
@@ -420,6 +465,8 @@ class AllegroDriver(Node):
                 "error_frames",
                 "second_sender_frames",
                 "foreign_host_frames",
+                "own_echo_frames",
+                "bus_offs",
                 "position_losses",
                 "reconnect_attempts",
                 "reconnects",
@@ -434,6 +481,8 @@ class AllegroDriver(Node):
         self._diag_pub.publish(array)
 
     def _level(self, session: HandSession) -> tuple[bytes, str]:
+        if self.session_failure:
+            return DiagnosticStatus.ERROR, self.session_failure
         state = session.state
         if state is SessionState.FAULT:
             return DiagnosticStatus.ERROR, session.fault
@@ -473,10 +522,29 @@ def main(args: list[str] | None = None) -> None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # Ctrl-C: rclpy's handler shuts the context down from another thread, so a callback the
+        # executor had already picked (a diagnostics timer) can fail to publish (RCLError, "context
+        # is invalid"). That is the shutdown, not a failure: exit 0 after the zero torque below.
+        if rclpy.ok():
+            raise
     finally:
+        finish(node)
+
+
+def finish(node: AllegroDriver | None) -> None:
+    """The way out: zero torque, servo off, streaming off, node destroyed, context shut down.
+
+    A second Ctrl-C (or the first one's KeyboardInterrupt, delivered late) must not cut this short:
+    SIGINT and SIGTERM are ignored from here on.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
         if node is not None:
             node.shutdown_hardware()  # zero torque and servo off whatever state we were in
             node.destroy_node()
+    finally:
         rclpy.try_shutdown()
 
 

@@ -210,6 +210,8 @@ class SessionStats:
     error_frames: int = 0
     second_sender_frames: int = 0
     foreign_host_frames: int = 0  # servo/periodic-read frames from another host program
+    own_echo_frames: int = 0  # our own frames handed back by the adapter (gs_usb echo, is_rx False): ignored
+    bus_offs: int = 0  # times the controller went bus-off (each one re-opens the bus)
     position_losses: int = 0
     reconnect_attempts: int = 0
     reconnects: int = 0  # losses recovered
@@ -227,6 +229,8 @@ class HandSession:
         bus: can.BusABC | Callable[[], can.BusABC],
         config: SessionConfig | None = None,
         clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.config = (config or SessionConfig()).validate()
         self._factory: Callable[[], can.BusABC] | None
@@ -235,6 +239,8 @@ class HandSession:
         else:
             self._factory, self.bus = bus, None
         self._clock = clock
+        self._wall = wall_clock  # the epoch clock the bus timestamps are on (injected in tests)
+        self._sleep = sleep
         self.state = SessionState.CLOSED if self.bus is None else SessionState.IDLE
         self.fault = ""
         self.hand = HandInfo()
@@ -243,6 +249,10 @@ class HandSession:
         self._dev = self.config.device_id
         self._counts = [0] * NUM_JOINTS
         self._mask = 0
+        self._set_start = 0.0  # bus timestamp of the first frame of the set being assembled
+        # The four frames of one cycle leave the hand back to back; the next cycle's come a period
+        # later. A frame more than half a period after its set's first frame belongs to another cycle.
+        self._set_window = 0.5 * self.config.position_period_ms / 1000.0
         self._cycle = 0
         self._velocity = VelocityEstimator(
             NUM_JOINTS, self.config.position_period_ms / 1000.0, self.config.velocity_cutoff_hz
@@ -334,11 +344,19 @@ class HandSession:
         self.state = SessionState.IDLE
 
     def start_streaming(self) -> None:
-        """Set periodic read (positions every position_period_ms) and servo on; commands start at zero."""
+        """Listen before talking, then set periodic read (positions every position_period_ms) and servo on.
+
+        The socket is drained first (a stream a crashed process left running, frames queued since
+        :meth:`open`) and the bus is listened to for ``second_sender_listen`` again: another
+        program may have taken the hand since :meth:`open` (SecondSenderError, nothing sent).
+        Commands start at zero.
+        """
         if self.state is SessionState.FAULT:
             raise SecondSenderError(self.fault)
         if self.bus is None:
             raise SessionError("open() the session first")
+        self._drain()
+        self._listen_for_second_sender(self.config.second_sender_listen)
         self._send_startup_streaming()
         now = self._clock()
         self._last_set_time = now
@@ -403,7 +421,7 @@ class HandSession:
 
     def _receive_one(self, timeout: float) -> JointSample | None:
         if self.bus is None:
-            time.sleep(max(0.0, min(timeout, 0.01)))
+            self._sleep(max(0.0, min(timeout, 0.01)))
             return None
         try:
             msg = self.bus.recv(timeout=max(0.0, timeout))
@@ -412,7 +430,7 @@ class HandSession:
             self.stats.last_error = f"receive: {exc}"
             self._bus_broken = True
             self._bus_idle = True  # nothing is coming from a broken bus
-            time.sleep(0.005)  # a broken socket fails at once; do not spin
+            self._sleep(0.005)  # a broken socket fails at once; do not spin
             return None
         if msg is None:
             self._bus_idle = True
@@ -424,12 +442,19 @@ class HandSession:
         started = time.perf_counter()
         self.stats.frames_received += 1
         self._last_frame_stamp = msg.timestamp
+        if getattr(msg, "is_rx", True) is False:
+            # An adapter's echo of a frame this session sent (gs_usb hands them back): not a second sender.
+            self.stats.own_echo_frames += 1
+            return None
         if msg.is_error_frame:
             self.stats.error_frames += 1
             classes = error_classes(msg.arbitration_id)
             self.stats.error_classes.update(classes)
-            self.stats.bus_state = next_bus_state(self.stats.bus_state, msg.arbitration_id, bytes(msg.data))
+            previous = self.stats.bus_state
+            self.stats.bus_state = next_bus_state(previous, msg.arbitration_id, bytes(msg.data))
             self.stats.last_error = f"error frame: {', '.join(classes) or 'unspecified'}"
+            if self.stats.bus_state is BusState.BUS_OFF and previous is not BusState.BUS_OFF:
+                self._on_bus_off()
             return None
         frame = self._decoder.decode(msg)
         if frame is None:
@@ -458,10 +483,15 @@ class HandSession:
     def _on_position(self, frame: codec.Position, stamp: float, started: float) -> JointSample | None:
         self.stats.position_frames += 1
         bit = 1 << frame.finger
-        if self._mask & bit:
-            # The same finger again before the set completed: a frame of the last cycle was lost.
+        if self._mask and (self._mask >= bit or abs(stamp - self._set_start) > self._set_window):
+            # The V4 sends the four frames of a cycle back to back in finger order. A finger that is
+            # not after every finger of the set so far (the same one again, or the next cycle's
+            # first), or a frame more than half a period after the set's first one (bus timestamps),
+            # means a frame was lost or delayed: the partial set is dropped and counted, never mixed.
             self.stats.incomplete_sets += 1
             self._mask = 0
+        if not self._mask:
+            self._set_start = stamp
         self._counts[4 * frame.finger : 4 * frame.finger + 4] = frame.counts
         self._mask |= bit
         if self._mask != _ALL_FINGERS:
@@ -470,11 +500,13 @@ class HandSession:
         now = self._clock()
         self._last_set_time = now
         if self.state is SessionState.RECONNECTING:
+            if self._bus_broken:
+                return None  # bus-off or a failed socket: the bus is re-opened and the start-up re-run first
             self.stats.reconnects += 1
             self.state = SessionState.STREAMING
         if self.state is not SessionState.STREAMING:
             return None
-        wall = time.time()
+        wall = self._wall()
         if abs(wall - stamp) > _EPOCH_SLACK:
             stamp = wall  # this interface's timestamps are not on the epoch clock: use the host's
         command = self._command
@@ -510,20 +542,32 @@ class HandSession:
             self.state = SessionState.FAULT
             self._command = None
 
+    def _on_bus_off(self) -> None:
+        # The controller left the bus: nothing we send arrives. Drop the command (stale by the time the
+        # bus is back), re-open the bus and re-run the start-up as after a position loss (README).
+        self.stats.bus_offs += 1
+        self._bus_broken = True
+        if self.state is SessionState.STREAMING:
+            self.stats.position_losses += 1
+            self._enter_reconnecting("the CAN controller went bus-off")
+
+    def _enter_reconnecting(self, why: str) -> None:
+        self.stats.last_error = why
+        self.state = SessionState.RECONNECTING
+        self._command = None  # commands from before the loss are stale by definition
+        self._velocity.reset()
+        self._mask = 0
+        self._last_attempt = -math.inf
+
     # ---- watchdogs and reconnect ----------------------------------------------------------------------
     def _watchdogs(self, now: float) -> None:
         # A host stall leaves frames queued in the socket: that is not a lost hand. Only judge the
         # position watchdog once caught up (bus idle, or the last frame read is recent).
-        caught_up = self._bus_idle or time.time() - self._last_frame_stamp < self.config.position_timeout / 2
+        caught_up = self._bus_idle or self._wall() - self._last_frame_stamp < self.config.position_timeout / 2
         if self.state is SessionState.STREAMING:
             if caught_up and now - self._last_set_time > self.config.position_timeout:
                 self.stats.position_losses += 1
-                self.stats.last_error = f"no position set for {now - self._last_set_time:.3f} s"
-                self.state = SessionState.RECONNECTING
-                self._command = None  # commands from before the loss are stale by definition
-                self._velocity.reset()
-                self._mask = 0
-                self._last_attempt = -math.inf
+                self._enter_reconnecting(f"no position set for {now - self._last_set_time:.3f} s")
             elif self.config.info_period and now - self._last_info_request >= self.config.info_period:
                 # Information carries the status bits and the palm temperature.
                 self._last_info_request = now
@@ -570,6 +614,7 @@ class HandSession:
         self.bus = None
         self.bus = self._factory()
         self._bus_broken = False
+        self.stats.bus_state = BusState.ACTIVE  # a fresh socket (and controller restart): the old state is gone
         if self.state is SessionState.CLOSED:
             self.state = SessionState.IDLE
 

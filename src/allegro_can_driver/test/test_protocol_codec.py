@@ -40,11 +40,19 @@ def test_set_periodic_read_vendor_and_manual_lengths():
         codec.encode_set_periodic_read(3, 0, 0, 100, length=6)
 
 
-def test_requests_are_remote_frames_with_the_answer_length():
+def test_requests_are_remote_frames_with_dlc_0_as_the_vendor_sends_them():
     info = codec.encode_request(MessageId.INFORMATION)
     serial = codec.encode_request(MessageId.SERIAL, device_id=1)
-    assert (info.arbitration_id, info.is_remote_frame, info.dlc) == (0x200, True, 7)
-    assert (serial.arbitration_id, serial.is_remote_frame, serial.dlc) == (0x221, True, 8)
+    position = codec.encode_request(MessageId.POSITION_2)
+    assert (info.arbitration_id, info.is_remote_frame, info.dlc) == (0x200, True, 0)
+    assert (serial.arbitration_id, serial.is_remote_frame, serial.dlc) == (0x221, True, 0)
+    assert (position.arbitration_id, position.is_remote_frame, position.dlc) == (0x088, True, 0)
+
+
+def test_a_request_with_any_dlc_is_decoded_as_the_request():
+    # Vendor traffic uses DLC 0; other hosts send the answer's length. Both are the same request.
+    for dlc in (0, 7, 8):
+        assert decode(_frame(0x200, remote=True, dlc=dlc)) == codec.Request(MessageId.INFORMATION)
     with pytest.raises(ValueError, match="RTR"):
         codec.encode_request(MessageId.SET_TORQUE_0)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import errno
 import math
 import threading
 import time
@@ -11,7 +10,6 @@ import uuid
 import can
 import numpy as np
 import pytest
-from can.interfaces.virtual import VirtualBus
 
 from allegro_can_driver.emulator import EmulatedHand
 from allegro_can_driver.protocol import codec
@@ -298,40 +296,7 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
     assert session.command_age() > 0.03
 
 
-# The machine's own stalls (5-170 ms, toolchain.md) land on top of the induced one and can starve the
-# in-process hand or the catch-up; seen in 2 of 3 fresh-clone CI runs, never in isolation: rerun.
-@pytest.mark.flaky(reruns=2)
-def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood(hand, make_session):
-    # The longest command timeout a session takes; the command is renewed before each stall, so it is
-    # still fresh (≈ stall + 0.1 s old) while the backlog is worked through.
-    session = make_session(position_timeout=0.2, command_timeout=0.5)
-    session.start()
-    stall = 0.3
-    for _attempt in range(3):
-        run_for(session, 0.05)
-        assert wait_until(lambda: session.state is SessionState.STREAMING, 2.0, session)
-        session.set_command(np.full(16, 0.02))
-        sent = session.stats.torque_frames_sent
-        losses = session.stats.position_losses
-        queued_from = hand.stats.position_sets_sent
-        time.sleep(stall)  # the host stalls longer than position_timeout while the hand streams on
-        backlog = hand.stats.position_sets_sent - queued_from
-        samples = run_for(session, 0.1)
-        # The premise needs the emulated hand (a thread of this process) to have streamed on through
-        # the stall; on a loaded machine it can be starved as well, which is a real gap: try again.
-        if backlog >= 0.8 * stall / 0.003:
-            break
-    else:
-        pytest.skip(f"the machine stalled the emulated hand too in 3 attempts (last backlog {backlog} sets)")
-    assert session.stats.position_losses == losses
-    assert session.state is SessionState.STREAMING
-    assert len(samples) >= backlog - 2  # the backlog is published: every measurement counts for the velocity
-    # ... but the unchanged command is not resent for each queued set
-    assert session.stats.skipped_torque_sets > backlog / 2
-    assert session.stats.torque_frames_sent - sent < 4 * len(samples) - 2 * backlog
-    session.set_command(np.full(16, 0.03))  # a new command always goes out at the next set
-    before = session.stats.torque_frames_sent
-    assert wait_until(lambda: session.stats.torque_frames_sent >= before + 4, 1.0, session)
+# The host-stall catch-up is tested on a scripted bus with a manual clock (test_session_scripted.py).
 
 
 # ---- reconnect ------------------------------------------------------------------------------------------
@@ -420,38 +385,7 @@ def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_se
 
 
 # ---- bus errors ---------------------------------------------------------------------------------------
-class TinyTxQueueBus(VirtualBus):
-    """A virtual bus whose transmit queue overflows like SocketCAN's with txqueuelen 10."""
-
-    def __init__(self, channel: str, every: int) -> None:
-        super().__init__(channel=channel)
-        self.every = every
-        self.sends = 0
-
-    def send(self, msg, timeout=None):
-        self.sends += 1
-        if self.sends % self.every == 0:
-            raise can.CanOperationError("Failed to transmit: No buffer space available", errno.ENOBUFS)
-        super().send(msg, timeout)
-
-
-# A host stall during the 0.3 s (seen in a loaded CI run) records "no position set" as the last error
-# after the ENOBUFS one: the machine's gap, not the case under test, so the test runs again.
-@pytest.mark.flaky(reruns=2)
-def test_enobufs_is_counted_and_the_session_carries_on(hand, channel):
-    bus = TinyTxQueueBus(channel, every=7)
-    session = HandSession(bus, SessionConfig())
-    try:
-        session.start()
-        samples = run_for(session, 0.3, command=np.full(16, 0.02))
-        assert len(samples) > 10
-        assert session.stats.enobufs > 0
-        assert session.stats.send_errors == session.stats.enobufs
-        assert "No buffer space" in session.stats.last_error
-        assert session.state is SessionState.STREAMING
-    finally:
-        session.close()
-        bus.shutdown()
+# ENOBUFS: test_session_scripted.py (a scripted bus whose every 7th send fails; no wall time).
 
 
 def test_error_frames_and_malformed_frames_are_counted_not_fatal(hand, channel, make_session):

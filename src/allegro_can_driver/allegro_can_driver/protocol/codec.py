@@ -272,10 +272,13 @@ def encode_set_periodic_read(
 
 
 def encode_request(message_id: int, device_id: int = 0) -> can.Message:
-    """RTR request for information, serial, a finger's position or temperature."""
+    """RTR request for information, serial, a finger's position or temperature, with DLC 0.
+
+    DLC 0 is what the vendor's own traffic uses (the decoder takes a request with any DLC).
+    """
     if message_id not in _REQUESTABLE:
         raise ValueError(f"message 0x{int(message_id):03X} cannot be requested by RTR")
-    return _msg(message_id, device_id, remote=True, dlc=_EXPECTED_LENGTH[message_id])
+    return _msg(message_id, device_id, remote=True, dlc=0)
 
 
 def encode_position(finger: int, counts: Sequence[int], device_id: int = 0) -> can.Message:

@@ -37,8 +37,8 @@ PROBE_ID = 0x7FF  # recorder start-up probe: device 3 of message 0x1FF, ignored 
 # Wire frames from allegro-v4.md, device 0, as `candump -L` prints them.
 SERVO_ON = "100#"
 SERVO_OFF = "104#"
-INFO_REQUEST = "200#R7"  # RTR with the DLC of the answer
-SERIAL_REQUEST = "220#R8"
+INFO_REQUEST = "200#R"  # RTR with DLC 0, as the vendor's traffic has it
+SERIAL_REQUEST = "220#R"
 PERIODIC_3MS_TEMP_1S = "204#03000000E803"  # uint16 LE: position 3 ms, IMU off, temperature 1000 ms
 PERIODIC_10MS_TEMP_1S = "204#0A000000E803"
 # The emulated hand is a Python process: under the guest's software emulation it cannot keep the
@@ -446,19 +446,25 @@ def _set_link(interface: str, state: str) -> None:
     subprocess.run(["ip", "link", "set", interface, state], check=True, capture_output=True)
 
 
-def test_a_bus_off_error_frame_is_counted_and_streaming_goes_on(hand, interface, session_factory):
+def test_a_bus_off_error_frame_reopens_the_bus_and_streaming_resumes(hand, interface, session_factory):
     import can
 
+    from allegro_can_driver.protocol.bus_errors import BusState
     from allegro_can_driver.session import SessionState
 
-    session = session_factory()
+    session = session_factory(reconnect_period=0.05)
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
+    old_bus = session.bus
     # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it.
     with can.Bus(interface="socketcan", channel=interface) as injector:
         injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
-    assert len(run_cycles(session, 20, timeout=10)) == 20
+    assert len(run_cycles(session, 20, timeout=20)) == 20
     assert session.stats.error_frames == 1
+    assert session.stats.bus_offs == 1
+    assert session.stats.reconnects == 1  # the bus was re-opened and the start-up re-run ...
+    assert session.bus is not old_bus
+    assert session.stats.bus_state is BusState.ACTIVE  # ... and the bus state starts afresh
     assert session.state is SessionState.STREAMING
     session.stop()
 
@@ -564,3 +570,24 @@ def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, sessio
     assert [f.payload for f in frames[:off_again] if f.ident in TORQUE_IDS][-4:] == [ZERO_TORQUE] * 4
     # That the hand's stream then ends is the emulator's behaviour (its own tests): under emulation
     # it lags seconds behind its receive queue, so it is not timed here.
+
+
+def test_kernel_filters_keep_other_hands_traffic_out_of_python(interface):
+    import can
+
+    from allegro_can_driver.bus import open_bus
+
+    own = open_bus("socketcan", interface, device_id=1)
+    try:
+        with can.Bus(interface="socketcan", channel=interface) as other:
+            other.send(can.Message(arbitration_id=0x080, data=bytes(8), is_extended_id=False))  # hand 0
+            other.send(can.Message(arbitration_id=0x08A, data=bytes(8), is_extended_id=False))  # hand 2
+            other.send(can.Message(arbitration_id=0x081, data=bytes(8), is_extended_id=True))  # 29-bit
+            other.send(can.Message(arbitration_id=0x085, data=bytes(8), is_extended_id=False))  # hand 1
+        first = own.recv(5.0)
+        second = own.recv(0.5)
+    finally:
+        own.shutdown()
+    assert first is not None
+    assert (first.arbitration_id, first.is_extended_id) == (0x085, False)
+    assert second is None

@@ -36,9 +36,10 @@ def test_bench_on_socketcan_reports_every_figure(vcan):
 
 @pytest.mark.integration
 @pytest.mark.slow  # ≈90 s under qemu TCG: three Python/ROS processes start
-# Seen once in 5 fresh-clone CI runs (2026-12-12): the driver exited 1 on Ctrl-C in the guest, cause
-# not known (its log was lost; the failure message now carries both logs). Run again once meanwhile.
-@pytest.mark.flaky(reruns=1)
+# The driver once exited 1 on Ctrl-C here: rclpy's handler shuts the context down from another thread,
+# and a diagnostics timer already picked by the executor then published on it (RCLError out of
+# spin_once). Fixed in node.py; test_node_safety.py reproduces it in-process. No rerun: exit 0 is the
+# zero-torque shutdown.
 def test_driver_node_and_emulator_processes_over_socketcan(vcan, ros_process, rclpy_node, spin):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
