@@ -119,7 +119,9 @@ PARAMS: dict[str, Param] = {
     "max_grasp_condition": Param(
         1e6, "above this cond(G G^T) (tips nearly collinear) the manipulation term is off, ERROR on /diagnostics"
     ),
-    "joint_damping": Param(-1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched to K_d"),
+    "joint_damping": Param(
+        -1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched: the proposed law's -K_d de/dt through G^+"
+    ),
     "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
     "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),

@@ -54,7 +54,7 @@ controller:
     reach_margin: 0.01              # rad kept from the joint limits along the motion
     allow_unreachable: false        # true: accept such goals with a warning
     max_grasp_condition: 1000000.0  # cond(G G^T) above which the manipulation term is off (sphere grasp: 2.8e3)
-    joint_damping: -1.0             # conventional: < 0 = K_d * 0.1^2 / n
+    joint_damping: -1.0             # conventional: < 0 = matched (the proposed law's K_d de/dt through G^+)
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
     joint_state_timeout: 0.05
     watchdog_period: 0.01

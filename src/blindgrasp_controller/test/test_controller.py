@@ -360,7 +360,7 @@ def test_conventional_position_spring_and_gain_matching():
     gains = PidGains(np.array([500.0, 500, 500, 0.28, 0.28, 0.28]), np.zeros(6), np.array([0.008] * 3 + [0.16] * 3))
     controller = started(ConventionalController, bare(gains=gains))
     assert controller.attitude_gain == pytest.approx(0.14)
-    assert controller.joint_damping == pytest.approx(0.008 * 0.1**2 / 3)
+    assert controller.joint_damping is None  # matched: the proposed law's derivative action
     controller.set_reference(Frame.INITIAL, [0.0, 0.002, -0.004], [0, 0, 0], duration=0.001)
     tau, info = controller.step(DT, SPHERE_GRASP, np.zeros(16))
     wrench = wrench_of(tip_forces(tau))
@@ -369,7 +369,16 @@ def test_conventional_position_spring_and_gain_matching():
     qdot = np.zeros(16)
     qdot[USED_JOINTS] = 1.0
     tau_moving, _ = controller.step(2 * DT, SPHERE_GRASP, qdot)
-    np.testing.assert_allclose(tau_moving[USED_JOINTS] - tau[USED_JOINTS], -controller.joint_damping, atol=1e-9)
+    # The damping the joints feel equals the proposed law's for the same motion (gains matched).
+    proposed = started(ProposedController, bare(gains=PidGains(np.zeros(6), np.zeros(6), gains.kd)))
+    p_static, _ = proposed.step(DT, SPHERE_GRASP, np.zeros(16))
+    p_moving, _ = proposed.step(2 * DT, SPHERE_GRASP, qdot)
+    np.testing.assert_allclose(tau_moving - tau, p_moving - p_static, atol=1e-9)
+    assert np.linalg.norm((tau_moving - tau)[USED_JOINTS]) > 1e-3
+    joint = started(ConventionalController, bare(gains=gains, joint_damping=0.01))
+    j_static, _ = joint.step(DT, SPHERE_GRASP, np.zeros(16))
+    j_moving, _ = joint.step(2 * DT, SPHERE_GRASP, qdot)
+    np.testing.assert_allclose(j_moving[USED_JOINTS] - j_static[USED_JOINTS], -0.01, atol=1e-9)
 
 
 def test_make_controller_and_config_validation():

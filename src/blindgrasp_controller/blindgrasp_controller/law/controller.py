@@ -126,9 +126,8 @@ class ControllerConfig:
     max_abs_beta: float = 1.3  # keep goals away from the Euler singularity at |β| = π/2 [rad]
     min_cos_beta: float = 0.1  # below it the manipulation wrench is switched off (singular S)
     max_dt: float = 0.05  # longer sample gaps do not advance the controller clock [s]
-    joint_damping: float | None = None  # conventional: C [N m s/rad]; None = matched to K_d
+    joint_damping: float | None = None  # conventional: C [N m s/rad]; None = the proposed law's K_d ė (matched)
     attitude_gain: float | None = None  # conventional: K_o [N m]; None = mean(K_p rotation) / 2
-    damping_length: float = 0.1  # nominal lever arm [m] for matching C to K_d (C = K_d ℓ² / n)
     # Posture of the redundant joints (ours, both laws): 4 joints per finger move a 3-D tip, and the
     # paper leaves that 1-D null space to viscous friction; torques projected into the null space of
     # each finger's Ĵᵀ pull it to the posture taken at HOLD without changing the tip forces.
@@ -175,7 +174,7 @@ class ControllerConfig:
             value = float(getattr(self, name))
             if not np.isfinite(value) or value < 0.0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        for name in ("max_ramp_duration", "max_translation", "max_rotation", "max_dt", "damping_length"):
+        for name in ("max_ramp_duration", "max_translation", "max_rotation", "max_dt"):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -717,8 +716,10 @@ class ConventionalController(VirtualFrameController):
 
     τ_i = k_f Ĵ_iᵀ(p_a - p_ti) - (K_p/n) Ĵ_iᵀ(p_a - p_a^d) + K_o Ĵ_iᵀ Σ_l (∂ρ_l/∂p_ti)ᵀ ρ_l^d - C q̇_i.
     Gains matched to the proposed law: K_p = its translational K_p; K_o = mean rotational K_p / 2
-    (the attitude spring's moment is ≈ 2 K_o θ for a small rotation θ); C = K_d ℓ² / n, the joint
-    damping whose centroid damping equals the translational K_d for a nominal lever arm ℓ.
+    (the attitude spring's moment is ≈ 2 K_o θ for a small rotation θ); the damping is the proposed
+    law's own derivative action -K_d ė through Ĝ† P⁻ᵀ (a joint damping C q̇ instead when
+    joint_damping is set: a scalar C cannot match K_d on all six axes, and one matched on the
+    translation gave 500–10,000x less rotational damping than the proposed law's at the demo grasps).
     """
 
     name = "conventional"
@@ -738,12 +739,9 @@ class ConventionalController(VirtualFrameController):
         return float(np.mean(self.config.gains.kp[3:]) / 2.0)
 
     @property
-    def joint_damping(self) -> float:
-        """C [N m s/rad] on the used joints."""
-        if self.config.joint_damping is not None:
-            return float(self.config.joint_damping)
-        n = len(self.config.fingers)
-        return float(np.mean(self.config.gains.kd[:3]) * self.config.damping_length**2 / n)
+    def joint_damping(self) -> float | None:
+        """C [N m s/rad] on the used joints, or None: the damping is the proposed law's -K_d ė (matched)."""
+        return None if self.config.joint_damping is None else float(self.config.joint_damping)
 
     def _task_torques(
         self,
@@ -772,8 +770,19 @@ class ConventionalController(VirtualFrameController):
         forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
         forces = forces + np.tile(position_force / n, n) + attitude
         moment = k_o * cross(frame.rotation.T, desired.T).sum(axis=0)
-        tau = J_t.T @ forces - self.joint_damping * qdot_used
-        return tau, np.concatenate([position_force, moment]), True
+        if self.config.joint_damping is not None:
+            return (
+                J_t.T @ forces - self.config.joint_damping * qdot_used,
+                np.concatenate([position_force, moment]),
+                True,
+            )
+        # Matched damping: the proposed law's derivative action, -K_d ė mapped through the same Ĝ†
+        # and P⁻ᵀ, so the comparison differs in the integral and the springs, not in the damping.
+        if not (singular or ill_conditioned):
+            kd = self.config.gains.kd
+            damping = np.concatenate([-kd[:3] * error_rate[:3], s_transpose_solve(x[3:], -kd[3:] * error_rate[3:])])
+            forces = forces + G.T @ np.linalg.solve(G @ G.T, damping)
+        return J_t.T @ forces, np.concatenate([position_force, moment]), True
 
 
 CONTROLLERS: dict[str, type[VirtualFrameController]] = {
