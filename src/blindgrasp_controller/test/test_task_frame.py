@@ -257,3 +257,19 @@ def test_the_baseline_refuses_the_object_pose_frame():
         ConventionalController(config(task_frame="object_pose"))
     with pytest.raises(ValueError, match="task_frame must be one of"):
         config(task_frame="vision")
+
+
+def test_a_flickering_contact_neither_switches_the_source_nor_moves_the_reference():
+    """A reading that drops a finger every other cycle (force near the threshold) is held, not a loss."""
+    controller = hold(ProposedController, config(task_frame="contacts"))
+    points = np.zeros((4, 3))
+    points[:, 2] = 0.006  # on each tip's surface, in its fingertip frame
+    sources = []
+    for k in range(1, 60):
+        valid = np.array([True, k % 2 == 0, False, True])  # the middle finger flickers
+        assert controller.offer_contacts(k * DT, points, valid) == ""
+        _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+        sources.append(info.task_frame)
+    assert sources[5:] == ["contacts"] * len(sources[5:])
+    assert controller.reanchored <= 1  # once, onto the contacts
+    np.testing.assert_allclose(info.error, 0.0, atol=1e-9)

@@ -30,7 +30,7 @@ from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
 from blindgrasp_controller.law.reach import check_motion
 from blindgrasp_controller.law.reference import QuinticRamp
 from blindgrasp_controller.law.task_frame import (
-    ContactMeasurement,
+    ContactTracker,
     ObjectPoseEstimator,
     TaskFrameSource,
     check_contacts,
@@ -275,7 +275,7 @@ class VirtualFrameController:
         self._bound_for: ControllerConfig | None = None
         self._bound = np.full(6, np.inf)
         self._pose = ObjectPoseEstimator(self.config.object_pose_timeout, self.config.pose_correction_time)
-        self._contacts: ContactMeasurement | None = None
+        self._contacts = ContactTracker()
         self.contacts_refused = 0
         self.last_contact_refusal = ""
         self._frame_key: tuple[str, str] | None = None  # (requested source, points used) of the last cycle
@@ -298,7 +298,7 @@ class VirtualFrameController:
             self.contacts_refused += 1
             self.last_contact_refusal = reason
             return reason
-        self._contacts = ContactMeasurement(float(stamp), np.array(points, dtype=float), np.array(valid, dtype=bool))
+        self._contacts.offer(float(stamp), np.asarray(points, dtype=float), np.asarray(valid, dtype=bool))
         return ""
 
     def task_frame_change_allowed(self) -> bool:
@@ -306,14 +306,8 @@ class VirtualFrameController:
         return self.mode != Mode.TRACK
 
     def _contact_points(self, t: float) -> np.ndarray | None:
-        """The used fingers' contact points in their fingertip frames, if fresh and all valid."""
-        c = self._contacts
-        if c is None or t - c.stamp > self.config.contact_timeout or c.stamp > t + 0.005:
-            return None
-        idx = list(self._fidx)
-        if not np.all(c.valid[idx]):
-            return None
-        return c.points[idx]
+        """The used fingers' contact points in their fingertip frames, if each was seen recently."""
+        return self._contacts.points(t, list(self._fidx), self.config.contact_timeout)
 
     # ----------------------------------------------------------------------------- modes
     def set_mode(self, mode: int, reset_integrator: bool = False) -> tuple[bool, str]:

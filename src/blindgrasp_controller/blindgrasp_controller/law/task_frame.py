@@ -218,13 +218,36 @@ class ObjectPoseEstimator:
         self._newest_stamp = stamp
 
 
-@dataclass(frozen=True)
-class ContactMeasurement:
-    """Measured contact points per finger (index, middle, ring, thumb) in their fingertip frames."""
+class ContactTracker:
+    """Each finger's contact point in its fingertip frame, smoothed, held through brief losses.
 
-    stamp: float
-    points: np.ndarray  # (4, 3) [m]
-    valid: np.ndarray  # (4,) bool
+    A contact point moves slowly over the fingertip as it rolls, while a tactile reading flickers
+    (noise, a force near the threshold): each finger keeps its last valid point, low-pass
+    filtered over `smoothing` seconds, and counts as in contact until `timeout` after it was last
+    seen. So the task frame switches between contacts and tip points only on a real loss.
+    """
+
+    def __init__(self, smoothing: float = 0.02) -> None:
+        self.smoothing = smoothing
+        self._points = np.zeros((4, 3))
+        self._seen = np.full(4, -np.inf)  # stamp of each finger's last valid contact
+
+    def offer(self, stamp: float, points: np.ndarray, valid: np.ndarray) -> None:
+        """Take a checked measurement (check_contacts)."""
+        for f in np.flatnonzero(valid):
+            if np.isfinite(self._seen[f]) and stamp >= self._seen[f]:
+                alpha = 1.0 if self.smoothing <= 0.0 else min(1.0, (stamp - self._seen[f]) / self.smoothing)
+                self._points[f] += alpha * (points[f] - self._points[f])
+            else:
+                self._points[f] = points[f]
+            self._seen[f] = max(self._seen[f], stamp)
+
+    def points(self, t: float, fingers: list[int], timeout: float) -> np.ndarray | None:
+        """The fingers' contact points (n, 3) if each was seen within timeout of t (and not after it)."""
+        seen = self._seen[fingers]
+        if np.any(t - seen > timeout) or np.any(seen > t + FUTURE_TOLERANCE):
+            return None
+        return self._points[fingers].copy()
 
 
 def check_contacts(stamp: float, points: np.ndarray, valid: np.ndarray, max_offset: float = 0.05) -> str:
