@@ -205,6 +205,8 @@ class ControllerNode(Node):
         self._state_pub.publish(self._state_message(msg, info, period, compute))
 
     def _on_object_pose(self, msg: PoseStamped) -> None:
+        if self._controller.config.task_frame != "object_pose":
+            return  # not the task frame's source: no work at the pose rate
         if msg.header.frame_id != self._values["palm_frame"]:
             reason = f"frame_id {msg.header.frame_id!r} is not the palm frame {self._values['palm_frame']!r}"
             self._controller.pose_estimator.refused += 1
@@ -220,6 +222,8 @@ class ControllerNode(Node):
             self.get_logger().warning(f"object_pose refused: {reason}", throttle_duration_sec=1.0)
 
     def _on_contacts(self, msg: TactileContacts) -> None:
+        if self._controller.config.task_frame != "contacts":
+            return  # not the task frame's source: no work at 333 Hz
         points, valid = np.zeros((len(FINGERS), 3)), np.zeros(len(FINGERS), dtype=bool)
         reason = ""
         for contact in msg.contacts:
