@@ -250,9 +250,11 @@ class HandSession:
         self._counts = [0] * NUM_JOINTS
         self._mask = 0
         self._set_start = 0.0  # bus timestamp of the first frame of the set being assembled
-        # The four frames of one cycle leave the hand back to back; the next cycle's come a period
-        # later. A frame more than half a period after its set's first frame belongs to another cycle.
-        self._set_window = 0.5 * self.config.position_period_ms / 1000.0
+        # The four frames of one cycle leave the hand back to back (≈ 0.5 ms at 1 Mbit/s); a set that
+        # mixes two cycles despite the finger order (four or more frames lost in a row) spans more than
+        # a period. One period, not less: an emulated hand under software emulation (the vcan guest)
+        # spreads its four sends over milliseconds.
+        self._set_window = self.config.position_period_ms / 1000.0
         self._cycle = 0
         self._velocity = VelocityEstimator(
             NUM_JOINTS, self.config.position_period_ms / 1000.0, self.config.velocity_cutoff_hz
@@ -486,7 +488,7 @@ class HandSession:
         if self._mask and (self._mask >= bit or abs(stamp - self._set_start) > self._set_window):
             # The V4 sends the four frames of a cycle back to back in finger order. A finger that is
             # not after every finger of the set so far (the same one again, or the next cycle's
-            # first), or a frame more than half a period after the set's first one (bus timestamps),
+            # first), or a frame more than a period after the set's first one (bus timestamps),
             # means a frame was lost or delayed: the partial set is dropped and counted, never mixed.
             self.stats.incomplete_sets += 1
             self._mask = 0

@@ -61,7 +61,7 @@ def test_a_lost_frame_never_mixes_two_cycles_into_a_set():
 
 def test_a_frame_delayed_into_the_next_cycle_is_dropped_not_mixed():
     _clock, _bus, hand, session = scripted()
-    hand.delayed = {(12, 3): 0.0024, (25, 0): 0.0025}  # just before the next cycle's first frame
+    hand.delayed = {(12, 3): 0.0035, (25, 0): 0.0025}  # after the next cycle's first frame / after its own set
     session.start()
     samples = cycles(session, 50)
     assert all(len(sample_cycles(s.position)) == 1 for s in samples)
