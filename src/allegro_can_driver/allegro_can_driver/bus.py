@@ -38,6 +38,7 @@ BITRATE_INTERFACES = frozenset(
         "vector",
     }
 )
+ECHO_INTERFACES = frozenset({"gs_usb"})  # adapters that return our own frames (is_rx False)
 LOOPBACK_INTERFACE = "blindgrasp_loopback"  # allegro_can_driver.loopback: frames between processes, no wire
 
 
@@ -77,10 +78,13 @@ def open_bus(interface: str, channel: str, bitrate: int = 1_000_000, device_id: 
             from allegro_can_driver.loopback import LoopbackBus  # noqa: PLC0415 - only for the emulated hand
 
             return LoopbackBus(channel, **kwargs)
-        return can.Bus(interface=interface, channel=channel, **kwargs)
+        bus = can.Bus(interface=interface, channel=channel, **kwargs)
     except OSError as exc:
         # python-can's own error names neither the interface nor the channel ("No such device").
         hint = " (is it up? `ip link show`)" if interface == "socketcan" else ""
         raise OSError(
             exc.errno, f"cannot open CAN {interface} channel {channel!r}: {exc.strerror or exc}{hint}"
         ) from exc
+    # gs_usb hands every sent frame back flagged is_rx False: the session ignores those there only.
+    bus.echoes_own_frames = interface in ECHO_INTERFACES  # type: ignore[attr-defined]
+    return bus

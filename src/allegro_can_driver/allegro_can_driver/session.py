@@ -444,8 +444,10 @@ class HandSession:
         started = time.perf_counter()
         self.stats.frames_received += 1
         self._last_frame_stamp = msg.timestamp
-        if getattr(msg, "is_rx", True) is False:
+        if msg.is_rx is False and getattr(self.bus, "echoes_own_frames", False):
             # An adapter's echo of a frame this session sent (gs_usb hands them back): not a second sender.
+            # Only there: SocketCAN flags every frame of a local socket is_rx False (MSG_DONTROUTE), and
+            # another local program's torque frames are exactly what must be seen.
             self.stats.own_echo_frames += 1
             return None
         if msg.is_error_frame:

@@ -163,6 +163,7 @@ def test_an_adapters_echo_of_our_own_frames_is_not_a_second_sender():
         bus.schedule(copy, clock.t + 0.0001)
 
     bus.on_send.append(echo)
+    bus.echoes_own_frames = True  # what open_bus marks a gs_usb bus with
     session.start()
     samples = cycles(session, 30, command=np.full(16, 0.05))
     assert len(samples) == 30
@@ -258,3 +259,17 @@ def test_kernel_filters_pass_only_this_hands_standard_frames():
         own.shutdown()
         other.shutdown()
     assert [m.arbitration_id if m else None for m in received] == [0x085, None]
+
+
+def test_on_socketcan_a_local_programs_frames_flagged_is_rx_false_are_still_a_second_sender():
+    # SocketCAN flags every frame from a local socket is_rx False (MSG_DONTROUTE): on such a bus the
+    # flag says nothing about the frame being ours, and another local program's torque must be seen.
+    clock, bus, _hand, session = scripted()
+    session.start()
+    cycles(session, 5)
+    msg = codec.encode_set_torque(0, [5, 5, 5, 5])
+    msg.is_rx = False
+    bus.schedule(msg, clock.t)
+    cycles(session, 5)
+    assert session.state is SessionState.FAULT
+    assert session.stats.second_sender_frames == 1
