@@ -92,6 +92,7 @@ class SimNode(Node):
         self.paced_answer_window: float = self.get_parameter("paced_answer_window").value
         self.paused: bool = self.get_parameter("start_paused").value
         self._time_offset_ns = 0  # simulated time never jumps back: resets continue the clock
+        self._reset_ns = 0  # commands stamped before the last reset are stale
         self._answered = False
         # Until the controller takes the grasp (HOLD or TRACK on controller_state) the world stands
         # still at the formed grasp while time runs on: a person may take seconds to type set_mode.
@@ -409,7 +410,7 @@ class SimNode(Node):
 
     def _on_command(self, msg: JointState) -> None:
         stamp = from_time(msg.header.stamp)
-        if not self.commands.offer(msg.name, msg.effort, self.sim_time, stamp, self._time_offset_ns):
+        if not self.commands.offer(msg.name, msg.effort, self.sim_time, stamp, self._reset_ns):
             self.get_logger().warn(f"effort command rejected: {self.commands.last_error}", throttle_duration_sec=1.0)
             return
         if stamp == self.stamp_ns:
@@ -463,6 +464,7 @@ class SimNode(Node):
             response.message = str(exc)
             return response
         self._time_offset_ns = next_ns
+        self._reset_ns = next_ns
         self.commands.clear()
         self.pose_sensor.clear()  # samples in flight showed the old object
         self.waiting = self.wait_for_grasp

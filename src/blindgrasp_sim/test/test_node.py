@@ -339,6 +339,7 @@ def test_the_world_waits_for_the_controllers_grasp_and_one_node_answers_by_its_n
     assert objects[-1].held
     assert not objects[-1].dropped
     assert np.all(np.diff([stamp_ns(m) for m in hand.states]) == 3_000_000), "time runs on while waiting"
+    assert "stale command" not in sim.output(), "answers to the waiting ticks are no stale commands"
 
     names = rclpy_node.get_node_names()
     assert names.count("blindgrasp_sim") == 1, names
