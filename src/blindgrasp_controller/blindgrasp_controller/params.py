@@ -130,7 +130,7 @@ PARAMS: dict[str, Param] = {
         0.05, f"joint states older than this: publish zero effort, (0, {MAX_JOINT_STATE_TIMEOUT}] [s]"
     ),
     "clock_wall_timeout": Param(
-        1.0,
+        5.0,
         "with use_sim_time: wall seconds without a joint state (a stalled or killed simulator freezes the "
         f"node clock) before zero effort and a WARN, (0, {MAX_CLOCK_WALL_TIMEOUT}] [s]",
     ),

@@ -57,6 +57,7 @@ controller:
     joint_damping: -1.0             # conventional: < 0 = matched (the proposed law's K_d de/dt through G^+)
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
     joint_state_timeout: 0.05
+    clock_wall_timeout: 5.0         # s, with use_sim_time: no joint state for this long (sim stalled or gone): zero effort, WARN
     watchdog_period: 0.01
     diagnostics_period: 1.0
     executor: events

@@ -128,9 +128,8 @@ class SimNode(Node):
             use_global_arguments=False,
             start_parameter_services=False,
         )
-        self._cmd_node.create_subscription(
-            JointState, self.resolve_topic_name("effort_commands"), self._on_command, COMMAND_QOS
-        )
+        self._effort_topic = self.resolve_topic_name("effort_commands")
+        self._cmd_node.create_subscription(JointState, self._effort_topic, self._on_command, COMMAND_QOS)
         self._state_topic = self.resolve_topic_name("controller_state")
         self._cmd_node.create_subscription(ControllerState, self._state_topic, self._on_controller_state, PUBLISHER_QOS)
         self._cmd_executor = EventsExecutor(context=self.context)
@@ -189,8 +188,9 @@ class SimNode(Node):
         )
         declare(
             "paced_answer_window",
-            0.002,
-            "paced, when behind wall time: wall seconds a tick still waits for the answer to the last state",
+            0.01,
+            "paced: wall seconds past a tick's wall time it still waits for the controller's answer to the last "
+            "state (a loaded machine then runs slower than wall time instead of on stale commands)",
         )
         declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
         declare("start_paused", False, "start paused (advance with the step service)")
@@ -591,11 +591,12 @@ class SimNode(Node):
                 self._next_wall = now  # far behind (a long stall): do not try to catch up
             if self._next_wall >= now:
                 self._wait(self._next_wall, False, serve)
-            else:
-                # Catching up after a stall: still give the controller up to paced_answer_window
-                # to answer the last state (step as soon as it has), so a burst of catch-up ticks
-                # does not run on stale commands.
-                self._wait(now + self.paced_answer_window, True, serve)
+            # Then give the controller up to paced_answer_window past the tick's wall time to
+            # answer the last state (step as soon as it has): on a loaded machine the simulator
+            # then runs slower than wall time instead of on stale commands, and a burst of
+            # catch-up ticks after a stall does not run open loop.
+            if not self._answered and self._cmd_node.count_publishers(self._effort_topic) > 0:
+                self._wait(max(now, self._next_wall) + self.paced_answer_window, True, serve)
         self.advance()
 
     def run(self, executor: SingleThreadedExecutor) -> None:

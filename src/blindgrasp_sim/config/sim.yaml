@@ -9,7 +9,7 @@ blindgrasp_sim:
     com_offset: [0.0, 0.0, 0.0]  # m, centre of mass from the object's centre (object frame)
     hold_time: -1.0           # s the object is held after a reset; < 0 keeps the scenario's (0.5)
     lockstep_timeout: 0.5     # wall s to wait for the tick's command
-    paced_answer_window: 0.002  # paced, behind wall time: wall s a tick still waits for the answer
+    paced_answer_window: 0.01   # paced: wall s past a tick's wall time it still waits for the answer
     command_timeout: 0.05     # simulated s a good command is held, then zero
     start_paused: false
     wait_for_grasp: true      # the world stands still at the grasp until the controller reports HOLD/TRACK (or the start service)
