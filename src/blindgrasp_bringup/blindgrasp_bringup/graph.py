@@ -97,8 +97,9 @@ _USE_SIM_TIME = Arg("use_sim_time", "false", "true with the simulator", bool)
 _EMULATE = Arg("emulate", "false", "virtual bus + in-process hand emulator (no hardware)", bool)
 _AUTOSTART = Arg("autostart", "false", "configure and activate at start (else: ros2 lifecycle set)", bool)
 
-# The paper-demos settings (blindgrasp_trials.suites; a test keeps them equal): the bring-up a
-# person types service calls into runs what the recorded demos run.
+# The paper-demos settings, the best-known configuration: defined here only (this module stays
+# light), imported by blindgrasp_trials.suites (the demos, `trial` and `sweep` defaults), so the
+# bring-up a person types service calls into runs what the recorded demos run.
 DEMO_SIM: dict[str, Any] = {"friction": 2.0, "coulomb_friction": 0.02, "joint_armature": [0.01]}
 DEMO_CONTROLLER: dict[str, Any] = {
     "dither_enabled": True,
