@@ -84,6 +84,9 @@ PARAMS: dict[str, Param] = {
     "dither_offset": Param(PAPER_DITHER_OFFSET.tolist(), "dither b_j per joint, driver order [N m]"),
     "tolerance": Param([0.0] * 6, "default set-point tolerance [m x3, rad x3]; 0 = no band"),
     "tolerance_gating": Param(True, "freeze the integrator and stop the dither inside the tolerance"),
+    "gating_fraction": Param(
+        1.0, "the gate closes when every banded axis is within this fraction of its band, opens outside it (1 = paper)"
+    ),
     "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on abs(K_i int e) [N x3, N m x3]"),
     "freeze_integrator_on_saturation": Param(True, "do not grow the integral while a joint torque is clipped"),
     "torque_limit": Param(0.65, f"per-joint torque limit applied last, (0, {MAX_MOTOR_TORQUE}] [N m]"),
@@ -252,6 +255,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         freeze_integrator_on_saturation=bool(values["freeze_integrator_on_saturation"]),
         tolerance=_vector(values, "tolerance", 6),
         tolerance_gating=bool(values["tolerance_gating"]),
+        gating_fraction=float(values["gating_fraction"]),
         hand_gravity_compensation=bool(values["hand_gravity_compensation"]),
         gravity=_vector(values, "gravity", 3),
         nominal_object_mass=float(values["nominal_object_mass"]),

@@ -560,3 +560,16 @@ def test_the_reach_check_goes_the_short_way_round_across_the_angle_wrap():
         model, SPHERE_GRASP, ("index", "middle", "thumb"), x_from, x_from + np.array([0, 0, 0, 0, 0, 0.05]), margin=0.0
     )
     assert short.margin == pytest.approx(direct.margin, abs=1e-9)
+
+
+def test_the_gate_closes_deep_inside_the_band_and_opens_only_outside_it():
+    gains = PidGains(np.zeros(6), np.full(6, 10.0), np.zeros(6))
+    config = bare(gains=gains, tolerance=np.full(6, 0.01), gating_fraction=0.5)
+    controller = started(ProposedController, config)
+    states = []
+    for k, offset in enumerate([0.007, 0.004, 0.007, 0.012, 0.007], start=1):
+        controller.set_reference(Frame.INITIAL, [0.0, 0.0, offset], [0.0, 0.0, 0.0], duration=0.001)
+        _, info = controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+        states.append((info.all_in_tolerance, info.integrator_frozen))
+    # 7 mm: in the band, not deep enough; 4 mm: gate closes; 7 mm again: stays closed; 12 mm: opens; 7 mm: open.
+    assert states == [(True, False), (True, True), (True, True), (False, False), (True, False)]

@@ -145,6 +145,7 @@ class ControllerConfig:
     # set_reference checks on the controller's model that the fingers can carry the tips to the
     # goal (reach.py), keeping reach_margin inside the joint limits; allow_unreachable: accept anyway.
     check_reach: bool = False  # the node's parameter defaults to True
+    gating_fraction: float = 1.0  # the gate closes inside this fraction of the band (1 = the paper)
     reach_margin: float = 0.01  # rad
     allow_unreachable: bool = False
 
@@ -191,6 +192,8 @@ class ControllerConfig:
             value = float(getattr(self, name))
             if not (np.isfinite(value) and 0.0 < value <= 1.0):
                 raise ValueError(f"{name} must be in (0, 1] s, got {value}")
+        if not (np.isfinite(self.gating_fraction) and 0.0 < self.gating_fraction <= 1.0):
+            raise ValueError(f"gating_fraction must be in (0, 1], got {self.gating_fraction}")
         if not (np.isfinite(self.reach_margin) and 0.0 <= self.reach_margin <= 0.5):
             raise ValueError(f"reach_margin must be in [0, 0.5] rad, got {self.reach_margin}")
         if not (np.isfinite(self.max_grasp_condition) and self.max_grasp_condition > 1.0):
@@ -280,6 +283,7 @@ class VirtualFrameController:
         self.last_contact_refusal = ""
         self._frame_key: tuple[str, str] | None = None  # (requested source, points used) of the last cycle
         self.reanchored = 0  # reference shifts on a change of the task frame's source
+        self._gate_latched = False
 
     # ----------------------------------------------------------------------------- sensing inputs
     @property
@@ -557,7 +561,13 @@ class VirtualFrameController:
         banded = self.tolerance > 0.0
         in_tol = ~banded | (np.abs(error) <= self.tolerance)
         all_in = bool(np.all(in_tol) and np.any(banded))
-        gated = bool(self.config.tolerance_gating and all_in and self._ramp.done(self._time))
+        # Hysteresis (ours; fraction 1 = the paper): the gate closes once every banded axis is within
+        # gating_fraction of its band and opens again only when one leaves the band itself, so a
+        # noisy measurement of x (object_pose) does not leave the object resting on the band's edge.
+        deep = bool(np.all(~banded | (np.abs(error) <= self.config.gating_fraction * self.tolerance)))
+        latch = self._gate_latched and all_in
+        gated = bool(self.config.tolerance_gating and (deep or latch) and all_in and self._ramp.done(self._time))
+        self._gate_latched = gated
         G = grasp_matrix(frame.tips, origin)
         eigen = np.linalg.eigvalsh(G @ G.T)
         ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
