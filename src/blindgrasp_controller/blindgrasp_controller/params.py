@@ -111,7 +111,9 @@ PARAMS: dict[str, Param] = {
         "object_pose (a measured pose on object_pose, J_a = P^-1); changes in OFF and HOLD only, re-anchored",
     ),
     "object_pose_timeout": Param(0.2, "object_pose older than this: x follows the fingertips alone, WARN [s]"),
-    "pose_correction_time": Param(0.1, "time constant of blending each object_pose sample into x [s]"),
+    "pose_correction_time": Param(
+        0.3, "time constant of blending each object_pose sample into x [s]: averages the camera noise"
+    ),
     "contact_timeout": Param(
         0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
     ),

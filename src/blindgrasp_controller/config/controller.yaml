@@ -48,7 +48,7 @@ controller:
     null_space_damping: 0.0         # D_n [N m s/rad]
     task_frame: fingertips          # fingertips | contacts (tactile_contacts) | object_pose (vision/mocap)
     object_pose_timeout: 0.2        # s; older: x follows the fingertips alone (no jump), WARN
-    pose_correction_time: 0.1       # s, blending of each pose sample
+    pose_correction_time: 0.3       # s, blending of each pose sample (averages the camera noise)
     contact_timeout: 0.05           # s
     palm_frame: palm_link           # frame_id object_pose must carry
     check_reach: true               # set_reference refuses goals the fingers cannot reach (controller's model)

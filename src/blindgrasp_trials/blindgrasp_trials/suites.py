@@ -381,10 +381,6 @@ def _paper_demos() -> Suite:
 # The task frame's sources (the controller's task_frame parameter): the paper's blind law, and its
 # "Extension to Additional Sensing Modalities" with the simulator's tactile and camera models.
 TASK_FRAMES = ("fingertips", "contacts", "object_pose")
-# With a camera (ours): the pose carries ~0.01 rad of noise, so the integrator's gate closes only
-# inside half the band (and opens outside it); at the band's edge the estimate and the object
-# could sit on either side of it. The joint-measured frames keep the paper's gate.
-SENSING_CONTROLLER: dict[str, dict[str, Any]] = {"object_pose": {"gating_fraction": 0.5}}
 
 
 def sensing_trials() -> tuple[TrialSpec, ...]:
@@ -404,7 +400,7 @@ def sensing_trials() -> tuple[TrialSpec, ...]:
             name=f"{spec.name}-{frame}",
             label=f"{spec.name} {frame}",
             paper="",
-            controller_params={**spec.controller_params, "task_frame": frame, **SENSING_CONTROLLER.get(frame, {})},
+            controller_params={**spec.controller_params, "task_frame": frame},
         )
         for spec in (*demos, heavy)
         for frame in TASK_FRAMES

@@ -86,9 +86,6 @@ def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_f
     assert len({spec.name for spec in suite.trials}) == len(suite.trials)
     heavy = [spec for spec in suite.trials if spec.name.startswith("sphere-0.30kg")]
     assert {(spec.mass, spec.reference[5]) for spec in heavy} == {(0.30, 0.4)}
-    for spec in suite.trials:  # the demos' own settings; the task frame (and a camera's gate) differ
-        base = {k: v for k, v in spec.controller_params.items() if k not in ("task_frame", "gating_fraction")}
+    for spec in suite.trials:  # the demos' own settings, only the task frame differs
+        base = {k: v for k, v in spec.controller_params.items() if k != "task_frame"}
         assert base == demo_trials()[0].controller_params
-        assert spec.controller_params.get("gating_fraction", 1.0) == (
-            0.5 if spec.controller_params["task_frame"] == "object_pose" else 1.0
-        )

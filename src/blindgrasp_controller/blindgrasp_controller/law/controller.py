@@ -137,7 +137,7 @@ class ControllerConfig:
     # measured object pose; with a stale or lost input x follows the fingertips without a jump.
     task_frame: str = TaskFrameSource.FINGERTIPS.value
     object_pose_timeout: float = 0.2  # s without a pose sample: propagate on the fingertips alone
-    pose_correction_time: float = 0.1  # s, time constant of blending each pose sample in
+    pose_correction_time: float = 0.3  # s, time constant of blending each pose sample in
     contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
