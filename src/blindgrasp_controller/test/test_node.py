@@ -404,11 +404,21 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
         pose_pub.publish(msg)
 
     rclpy_node.create_timer(1.0 / 30.0, publish_pose)
+
+    def stamp(state) -> float:
+        return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+
     mode = rclpy_node.create_client(SetControllerMode, "set_mode")
     ref = rclpy_node.create_client(SetReference, "set_reference")
     assert spin(rclpy_node, lambda: len(hand.states) > 20, timeout=30), proc.output()
     assert call(rclpy_node, spin, mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD)).success
-    assert spin(rclpy_node, lambda: hand.states[-1].task_frame == "object_pose", timeout=10), proc.output()
+    held_at = hand.stamp_seconds(hand.tick)
+
+    def anchored() -> bool:  # HOLD re-ties the object frame to the hand with the next samples
+        last = hand.states[-1]
+        return last.mode == 1 and last.task_frame == "object_pose" and stamp(last) > held_at + 0.1
+
+    assert spin(rclpy_node, anchored, timeout=10), proc.output()
     stream["turn"] = 0.05
     assert spin(rclpy_node, lambda: abs(hand.states[-1].error[5] - 0.05) < 0.01, timeout=10), proc.output()
     request = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL, duration=0.5)
@@ -418,9 +428,11 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     assert spin(rclpy_node, lambda: abs(hand.states[-1].error[5]) < 0.005, timeout=10), proc.output()
 
     stream["frame"] = "camera_link"  # refused: not the palm frame; nothing changes
-    count = len(hand.states)
-    assert spin(rclpy_node, lambda: len(hand.states) > count + 30, timeout=10)
-    assert hand.states[-1].task_frame == "fingertips"  # the refused samples did not count as fresh
+    since = hand.stamp_seconds(hand.tick)
+
+    # Past the 0.1 s pose timeout on the hand's clock: the refused samples did not count as fresh.
+    assert spin(rclpy_node, lambda: stamp(hand.states[-1]) > since + 0.2, timeout=10)
+    assert hand.states[-1].task_frame == "fingertips"
 
     def refusals() -> int:
         values = [

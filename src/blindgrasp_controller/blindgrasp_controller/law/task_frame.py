@@ -26,7 +26,9 @@ from allegro_description.transforms import euler_xyz_angles
 
 HISTORY_SECONDS = 0.5  # fingertip-frame history for latency compensation [s]
 QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | above this: refused (not a rotation)
-FUTURE_TOLERANCE = 0.005  # s a stamp may lead the joint-state clock (sampling of the two clocks)
+# s a stamp may lead the newest joint state (a sample taken now arrives before the joint state of
+# the same instant, or the two clocks are sampled apart): a few control periods.
+FUTURE_TOLERANCE = 0.02
 # Fastest correction of the object frame relative to the fingertips: a stream that returns after an
 # outage pulls x back at these rates, not in one tick.
 MAX_CORRECTION_RATE = (0.05, 1.0)  # m/s, rad/s
