@@ -262,7 +262,9 @@ def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
     rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
     rclpy_node.create_subscription(ContactState, "contact_state", contacts.append, 10)
     reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
-    ok = call(rclpy_node, spin, reset, ResetScenario.Request())
+    # A 5 cm cube does not fit the 6 cm cube's stored placement: the simulator searches one at
+    # start-up before it offers its services (tens of seconds on a loaded machine, cached after).
+    ok = call(rclpy_node, spin, reset, ResetScenario.Request(), timeout=300.0)
     assert ok.success, sim.output()
     assert "cube [0.05] m" in ok.message
     assert "CoM offset [0.005, 0.0, 0.0]" in ok.message
