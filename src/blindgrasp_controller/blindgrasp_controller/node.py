@@ -208,9 +208,9 @@ class ControllerNode(Node):
         if self._controller.config.task_frame != "object_pose":
             return  # not the task frame's source: no work at the pose rate
         if msg.header.frame_id != self._values["palm_frame"]:
-            reason = f"frame_id {msg.header.frame_id!r} is not the palm frame {self._values['palm_frame']!r}"
-            self._controller.pose_estimator.refused += 1
-            self._controller.pose_estimator.last_refusal = reason
+            reason = self._controller.pose_estimator.refuse(
+                f"frame_id {msg.header.frame_id!r} is not the palm frame {self._values['palm_frame']!r}"
+            )
         else:
             p, o = msg.pose.position, msg.pose.orientation
             reason = self._controller.offer_object_pose(
@@ -237,8 +237,7 @@ class ControllerNode(Node):
             points[i] = (contact.point.x, contact.point.y, contact.point.z)
             valid[i] = contact.valid
         if reason:
-            self._controller.contacts_refused += 1
-            self._controller.last_contact_refusal = reason
+            self._controller.refuse_contacts(reason)
         else:
             reason = self._controller.offer_contacts(
                 msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, points, valid

@@ -51,6 +51,21 @@ class HandStandIn:
         self._msg_type = JointState
         node.create_timer(0.005, self._publish)
 
+    def run_clock(self, with_the_hand: bool) -> None:
+        """Publish /clock at the joint-state stamps (as the simulator does); stop it with the hand or not."""
+        from rosgraph_msgs.msg import Clock
+
+        pub = self.node.create_publisher(Clock, "/clock", 10)
+
+        def tick() -> None:
+            if self.enabled or not with_the_hand:
+                msg = Clock()
+                seconds = self.stamp_seconds(self.tick)
+                msg.clock.sec, msg.clock.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
+                pub.publish(msg)
+
+        self.node.create_timer(0.005, tick)
+
     def commands(self) -> list:
         """Efforts computed from our joint states (stamps ~100 s), not the watchdog's (wall-clock stamps)."""
         return [m for m in self.efforts if m.header.stamp.sec < 10**6]
@@ -245,19 +260,10 @@ def test_node_publishes_diagnostics_and_refuses_bad_parameters(ros_process, rclp
 
 def test_node_runs_on_sim_time(ros_process, rclpy_node, spin):
     """With use_sim_time the watchdog and its zero commands follow /clock, not the wall clock."""
-    from rosgraph_msgs.msg import Clock
 
     proc = ros_process("blindgrasp_controller", "controller", params={**NODE_PARAMS, "use_sim_time": True})
     hand = HandStandIn(rclpy_node)
-    clock_pub = rclpy_node.create_publisher(Clock, "/clock", 10)
-
-    def tick_clock() -> None:
-        msg = Clock()
-        seconds = hand.stamp_seconds(hand.tick)  # the clock follows the joint-state stamps, like the sim
-        msg.clock.sec, msg.clock.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
-        clock_pub.publish(msg)
-
-    rclpy_node.create_timer(0.005, tick_clock)
+    hand.run_clock(with_the_hand=False)  # the clock runs on when the joint states stop
     assert spin(rclpy_node, lambda: len(hand.commands()) > 20, timeout=30), proc.output()
     hand.enabled = False  # joint states stop, the clock keeps running (paused hand, running sim clock)
 
@@ -307,25 +313,15 @@ def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, 
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from rosgraph_msgs.msg import Clock
 
     from blindgrasp_msgs.srv import SetControllerMode
 
     params = {**NODE_PARAMS, "use_sim_time": True, "clock_wall_timeout": 0.5, "startup_mode": "OFF"}
     proc = ros_process("blindgrasp_controller", "controller", params=params)
     hand = HandStandIn(rclpy_node)
-    clock_pub = rclpy_node.create_publisher(Clock, "/clock", 10)
+    hand.run_clock(with_the_hand=True)  # a stalled simulator stops both
     diagnostics: list = []
     rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
-
-    def tick_clock() -> None:
-        if hand.enabled:
-            msg = Clock()
-            seconds = hand.stamp_seconds(hand.tick)
-            msg.clock.sec, msg.clock.nanosec = int(seconds), round((seconds - int(seconds)) * 1e9)
-            clock_pub.publish(msg)
-
-    rclpy_node.create_timer(0.005, tick_clock)
     hold = rclpy_node.create_client(SetControllerMode, "set_mode")
     assert spin(rclpy_node, lambda: len(hand.commands()) > 20, timeout=30), proc.output()
     assert call(rclpy_node, spin, hold, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_HOLD)).success

@@ -299,11 +299,15 @@ class VirtualFrameController:
         """Measured contact points (4, 3) in the fingertip frames; "" or why they were refused."""
         reason = check_contacts(stamp, points, valid)
         if reason:
-            self.contacts_refused += 1
-            self.last_contact_refusal = reason
-            return reason
+            return self.refuse_contacts(reason)
         self._contacts.offer(float(stamp), np.asarray(points, dtype=float), np.asarray(valid, dtype=bool))
         return ""
+
+    def refuse_contacts(self, reason: str) -> str:
+        """Count a contact measurement refused here or by the caller (e.g. an unknown finger)."""
+        self.contacts_refused += 1
+        self.last_contact_refusal = reason
+        return reason
 
     def task_frame_change_allowed(self) -> bool:
         """task_frame may change in OFF and HOLD (re-anchored there), not while tracking."""

@@ -8,6 +8,7 @@ IK on the controller's HandModel. The motion is reachable when every step keeps 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,7 @@ def check_motion(
     x_to: np.ndarray,
     *,
     margin: float,
-    rotation_of: object = euler_xyz_matrix,
+    rotation_of: Callable[[np.ndarray], np.ndarray] = euler_xyz_matrix,
 ) -> Reach:
     """Whether the fingers can carry their tips rigidly from task frame x_from to x_to.
 
@@ -51,7 +52,7 @@ def check_motion(
     q = np.array(q, dtype=float)
     idx = [FINGERS.index(f) for f in fingers]
     tips0 = model.fingertip_positions(q)[idx]
-    p0, r0 = x_from[:3], rotation_of(x_from[3:])  # type: ignore[operator]
+    p0, r0 = x_from[:3], rotation_of(x_from[3:])
     local = (tips0 - p0) @ r0  # tips in the frame at the start (rows)
     joints = [list(FINGER_JOINTS[f]) for f in fingers]
     used = [j for js in joints for j in js]
@@ -63,7 +64,7 @@ def check_motion(
     for k in range(1, STEPS + 1):
         s = k / STEPS
         x = x_from + s * (x_to - x_from)
-        targets = x[:3] + local @ rotation_of(x[3:]).T  # type: ignore[operator]
+        targets = x[:3] + local @ rotation_of(x[3:]).T
         for _ in range(IK_ITERATIONS):
             kin = model.forward(q)
             jac = kin.tip_jacobians()

@@ -125,9 +125,7 @@ class ObjectPoseEstimator:
         """Take one pose sample (palm frame, measurement time `stamp`); returns "" or why it was refused."""
         reason = self._check(stamp, position, quaternion)
         if reason:
-            self.refused += 1
-            self.last_refusal = reason
-            return reason
+            return self.refuse(reason)
         q = np.asarray(quaternion, dtype=float)
         self._pending.append(
             (float(stamp), np.asarray(position, dtype=float), quaternion_matrix(q / np.linalg.norm(q)))
@@ -135,6 +133,12 @@ class ObjectPoseEstimator:
         self._newest_offered = float(stamp)
         self.accepted += 1
         return ""
+
+    def refuse(self, reason: str) -> str:
+        """Count a sample refused here or by the caller (e.g. its frame_id); returns the reason."""
+        self.refused += 1
+        self.last_refusal = reason
+        return reason
 
     def _check(self, stamp: float, position: np.ndarray, quaternion: np.ndarray) -> str:
         position, quaternion = np.asarray(position, dtype=float), np.asarray(quaternion, dtype=float)
@@ -205,8 +209,7 @@ class ObjectPoseEstimator:
     def _take(self, stamp: float, p_m: np.ndarray, r_m: np.ndarray) -> None:
         hand = self._hand_at(stamp)
         if hand is None:
-            self.refused += 1
-            self.last_refusal = f"stamp {stamp:.3f} s is older than the {HISTORY_SECONDS} s history"
+            self.refuse(f"stamp {stamp:.3f} s is older than the {HISTORY_SECONDS} s history")
             return
         p_a, r_a = hand
         if self._anchor is None:
