@@ -12,6 +12,7 @@ from rosbags.highlevel import AnyReaderError
 
 from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
 from blindgrasp_trials.plots import plot_comparison
+from blindgrasp_trials.provenance import generated_by, suite_command
 from blindgrasp_trials.suites import SUITES, Suite, TrialSpec, get_suite
 
 
@@ -143,6 +144,12 @@ def write_suite_report(suite: Suite, out: Path, names: Sequence[str]) -> str:
             title=f"{suite.name}: virtual-frame error (grey: tolerance; red: drop)",
         )
     variant = "".join(f"\n**Variant** (parameters changed from the suite's definition): {v}\n" for v in variants)
-    text = f"# suite {suite.name}\n\n{suite.description}\n{variant}\n{table}\n![comparison]({figure.name})\n"
+    marker_file = out / "suite.json"
+    marker = json.loads(marker_file.read_text()) if marker_file.is_file() else {"trials": list(names)}
+    command = suite_command(suite.name, marker, [t.name for t in suite.trials])
+    text = (
+        f"{generated_by(command)}\n# suite {suite.name}\n\n{suite.description}\n{variant}\n{table}\n"
+        f"![comparison]({figure.name})\n"
+    )
     (out / "summary.md").write_text(text)
     return text + f"\n(written {out / 'summary.md'} and {figure})"

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import itertools
-import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from blindgrasp_trials.provenance import commit
 
 
 def _rate(rows: Sequence[dict[str, Any]], key: str) -> str:
@@ -15,19 +16,6 @@ def _rate(rows: Sequence[dict[str, Any]], key: str) -> str:
         return "—"
     k = sum(bool(r.get(key)) for r in ran)
     return f"{100.0 * k / len(ran):.0f} % ({k}/{len(ran)})"
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def write_summary(
@@ -46,7 +34,7 @@ def write_summary(
         f"{len(rows)} in-process trials ({sampled}"
         f", each with {' and '.join(laws)}), {config.duration:g} s after the command, ramp {config.ramp:g} s; "
         f"{'the paper’s plain law' if config.paper_law else 'the best-known configuration'}. "
-        f"Wall time {wall:.0f} s on {info.get('workers')} Dask workers; commit {_commit()}.",
+        f"Wall time {wall:.0f} s on {info.get('workers')} Dask workers; commit {commit()}.",
         "",
         f"Success: {SUCCESS}. *Reachable*: the planned grasp makes the commanded motion to its end "
         "(grasp.motion_margin ≥ 0); the object's own in-tolerance at the end is reported beside.",
