@@ -40,6 +40,52 @@ def collect(bus, seconds):
     return frames
 
 
+def collect_until(bus, done, timeout=10.0):
+    """Frames until done(frames) holds (the deadline bounds a hang; it is not a check on speed)."""
+    frames = []
+    deadline = time.monotonic() + timeout
+    while not done(frames) and time.monotonic() < deadline:
+        msg = bus.recv(timeout=0.01)
+        if msg is not None:
+            frames.append(codec.decode(msg))
+    return frames
+
+
+def drain(bus):
+    frames = []
+    while (msg := bus.recv(timeout=0.0)) is not None:
+        frames.append(codec.decode(msg))
+    return frames
+
+
+@pytest.fixture
+def stepped():
+    """A hand with no serving thread, on the test's clock: ``tell(frame)`` hands it a host frame,
+    ``advance(seconds)`` runs its emission loop in 1 ms steps of that clock. Counts are exact."""
+    channel = f"emu-{uuid.uuid4().hex[:10]}"
+    hand_bus = can.Bus(interface="virtual", channel=channel)
+    host = can.Bus(interface="virtual", channel=channel)
+    hand = EmulatedHand(hand_bus)
+    clock = [0.0]
+
+    def tell(msg):
+        host.send(msg)
+        while (received := hand_bus.recv(timeout=0.0)) is not None:
+            hand._handle(received)
+        started = [due - p / 1000.0 for due, p in zip(hand._next, hand.periods_ms, strict=True) if p]
+        if started:  # the periods were set on the real clock: go on from there, half a step off the dues
+            clock[0] = started[0] + 0.0005
+
+    def advance(seconds):
+        for _ in range(round(seconds / 0.001)):
+            clock[0] += 0.001
+            hand._emit_due(clock[0])
+
+    yield hand, host, tell, advance
+    hand_bus.shutdown()
+    host.shutdown()
+
+
 def test_silent_until_asked_and_answers_requests(pair):
     hand, host = pair
     assert collect(host, 0.05) == []  # a V4 streams nothing before set periodic read
@@ -47,7 +93,7 @@ def test_silent_until_asked_and_answers_requests(pair):
     host.send(codec.encode_request(MessageId.SERIAL))
     host.send(codec.encode_request(MessageId.POSITION_3))
     host.send(codec.encode_request(MessageId.TEMPERATURE_1))
-    frames = collect(host, 0.1)
+    frames = collect_until(host, lambda got: len(got) >= 7)  # information, serial, position, 4 temperatures
     info = next(f for f in frames if isinstance(f, codec.Information))
     assert (info.hardware_version, info.right_hand, info.status.servo_on) == (0x0400, True, False)
     assert codec.Serial("AH4R0042") in frames
@@ -58,48 +104,47 @@ def test_silent_until_asked_and_answers_requests(pair):
     assert hand.stats.requests_answered == 4
 
 
-def test_obeys_the_periodic_read_setting(pair):
-    _hand, host = pair
-    host.send(codec.encode_set_periodic_read(10, 0, 50, 20, length=8))
-    frames = collect(host, 0.5)
+def test_obeys_the_periodic_read_setting(stepped):
+    # 0.5 s of the hand's clock at 10 ms positions, 50 ms temperatures, 20 ms status: counted per period.
+    hand, host, tell, advance = stepped
+    tell(codec.encode_set_periodic_read(10, 0, 50, 20, length=8))
+    assert hand.periods_ms == [10, 0, 50, 20]
+    advance(0.5)
+    frames = drain(host)
     sets = sum(isinstance(f, codec.Position) and f.finger == 3 for f in frames)
     temps = sum(isinstance(f, codec.Temperature) and f.finger == 0 for f in frames)
     statuses = sum(isinstance(f, codec.Status) for f in frames)
-    assert 35 <= sets <= 55  # 10 ms for 0.5 s on a shared machine
-    assert 6 <= temps <= 12
-    assert 15 <= statuses <= 30
-    host.send(codec.encode_set_periodic_read(0))
-    time.sleep(0.05)
-    while host.recv(timeout=0.0) is not None:
-        pass
-    assert collect(host, 0.1) == []
+    assert (sets, temps, statuses) == (50, 10, 25)
+    assert not any(isinstance(f, codec.Imu) for f in frames)  # period 0: that stream is off
+    assert hand.stats.position_sets_sent == 50
+    tell(codec.encode_set_periodic_read(0))
+    advance(0.5)
+    assert drain(host) == []
 
 
-def test_position_frames_of_a_cycle_come_in_finger_order(pair):
-    _hand, host = pair
-    host.send(codec.encode_set_periodic_read(3))
-    frames = [f for f in collect(host, 0.2) if isinstance(f, codec.Position)]
-    fingers = [f.finger for f in frames]
-    first = fingers.index(0)
-    usable = fingers[first : first + 4 * ((len(fingers) - first) // 4)]
-    assert len(usable) >= 40
-    assert usable == [0, 1, 2, 3] * (len(usable) // 4)
+def test_position_frames_of_a_cycle_come_in_finger_order(stepped):
+    _hand, host, tell, advance = stepped
+    tell(codec.encode_set_periodic_read(3))
+    advance(0.3)
+    fingers = [f.finger for f in drain(host) if isinstance(f, codec.Position)]
+    assert fingers == [0, 1, 2, 3] * 100
 
 
-def test_torque_moves_joints_only_with_the_servo_on(pair):
-    hand, host = pair
+def test_torque_moves_joints_only_with_the_servo_on(stepped):
+    hand, _host, tell, advance = stepped
     start = hand.q.copy()
-    host.send(codec.encode_set_periodic_read(3))
-    host.send(codec.encode_set_torque(0, [0, 60, 0, 0]))  # 0.05 N·m on joint 1
-    time.sleep(0.1)
+    tell(codec.encode_set_periodic_read(3))
+    tell(codec.encode_set_torque(0, [0, 60, 0, 0]))  # 0.05 N·m on joint 1
+    advance(0.1)
     np.testing.assert_allclose(hand.q, start)  # servo off: torque frames are stored, not applied
-    host.send(codec.encode_servo_on())
-    host.send(codec.encode_set_torque(0, [0, 60, 0, 0]))
-    time.sleep(0.2)
+    tell(codec.encode_servo_on())
+    tell(codec.encode_set_torque(0, [0, 60, 0, 0]))
+    sets = hand.stats.position_sets_sent
+    advance(0.2)
+    assert hand.stats.position_sets_sent - sets == 66  # the model moves one period per set
     assert hand.q[1] > start[1] + 0.05
     np.testing.assert_allclose(np.delete(hand.q, 1), np.delete(start, 1))
-    host.send(codec.encode_servo_off())
-    time.sleep(0.02)
+    tell(codec.encode_servo_off())
     assert not hand.servo_on
     assert hand.pwm.tolist() == [0] * 16
 
@@ -121,11 +166,10 @@ def test_joint_model_is_exact_first_order_and_stops_at_limits():
         bus.shutdown()
 
 
-def test_config_frames_are_ignored(pair):
-    hand, host = pair
-    host.send(can.Message(arbitration_id=0x1A0, data=b"\x01\x00", is_extended_id=False))
-    host.send(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))  # malformed servo on
-    time.sleep(0.05)
+def test_config_frames_are_ignored(stepped):
+    hand, _host, tell, _advance = stepped
+    tell(can.Message(arbitration_id=0x1A0, data=b"\x01\x00", is_extended_id=False))
+    tell(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))  # malformed servo on
     assert hand.stats.config_frames_ignored == 1
     assert hand.stats.rejected["wrong_length"] == 1
     assert not hand.servo_on

@@ -102,7 +102,20 @@ def run_for(session, seconds, command=None):
     return samples
 
 
-def command_until(session, command, predicate, timeout=2.0):
+def run_sets(session, count, command=None, timeout=30.0):
+    """Run the cycle until ``count`` samples (re-sending the command at each); the timeout bounds a hang."""
+    samples = []
+    deadline = time.monotonic() + timeout
+    while len(samples) < count and time.monotonic() < deadline:
+        sample = session.poll(0.02)
+        if sample is not None:
+            samples.append(sample)
+            if command is not None:
+                session.set_command(command)
+    return samples
+
+
+def command_until(session, command, predicate, timeout=10.0):
     """Run the cycle, re-sending the command at every sample, until predicate() holds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -133,8 +146,7 @@ def test_start_up_sequence_order_and_hand_info(hand, sniffer, make_session):
     assert session.hand.serial == "EMU00001"
     assert session.hand.hardware_version == 0x0400
     assert session.hand.right_hand is True
-    run_for(session, 0.2)
-    assert session.hand.joint_temperatures == [32] * 16
+    assert wait_until(lambda: session.hand.joint_temperatures == [32] * 16, 10.0, session)
     host = [
         i
         for i in sniffer.ids()
@@ -163,7 +175,7 @@ def test_stop_sends_zero_torque_servo_off_and_streaming_off(hand, sniffer, make_
     assert wait_until(hand.pwm.any, 1.0, session)
     session.stop()
     assert wait_until(lambda: not hand.servo_on and hand.periods_ms == [0, 0, 0, 0], 1.0)
-    time.sleep(0.05)  # let the sniffer catch up
+    assert wait_until(lambda: sniffer.ids().count(MessageId.SET_PERIODIC_READ) == 2, 10.0)  # the sniffer's copy
     frames = [(split_id(m.arbitration_id)[0], bytes(m.data)) for m in sniffer.frames]
     host = [t for t in frames if t[0] in (*codec.TORQUE_MESSAGE_IDS, MessageId.SERVO_OFF, MessageId.SET_PERIODIC_READ)]
     assert host[-7][1] != bytes(8)  # the last command before stop was not zero ...
@@ -193,19 +205,20 @@ def test_a_hand_that_does_not_answer_the_serial_request_still_starts(hand, make_
 def test_one_sample_and_four_torque_frames_per_position_set(hand, sniffer, make_session):
     session = make_session()
     session.start()
-    samples = run_for(session, 1.0, command=np.zeros(16))
+    samples = run_sets(session, 300, command=np.zeros(16))
+    assert len(samples) == 300
+    assert hand.periods_ms[0] == 3  # it streams at the period the session asked for
     session.stop()
-    time.sleep(0.05)
     assert session.stats.position_sets == len(samples)
     # every set the session read while streaming became exactly one sample
     assert session.stats.position_frames == 4 * len(samples)
     assert hand.stats.position_sets_sent >= len(samples)
-    assert session.stats.torque_frames_sent == 4 * len(samples) + 4  # + the zero frames of stop()
+    # one burst per set (a catch-up after a stall skips repeats of unchanged frames) + the zero frames of stop()
+    assert session.stats.torque_frames_sent == 4 * (len(samples) - session.stats.skipped_torque_sets) + 4
     assert session.stats.incomplete_sets == 0
     assert [s.cycle for s in samples] == list(range(1, len(samples) + 1))
-    # the hand's period, judged by the median of the last-frame send times (robust to machine stalls)
-    stamps = [m.timestamp for m in sniffer.frames if split_id(m.arbitration_id)[0] == MessageId.POSITION_3]
-    assert np.median(np.diff(stamps)) == pytest.approx(0.003, abs=0.0005)
+    assert wait_until(lambda: hand.periods_ms == [0, 0, 0, 0], 10.0)  # and streaming off after stop()
+    assert hand.stats.periodic_read_received == 2
     sample = samples[-1]
     np.testing.assert_allclose(sample.position, hand.q, atol=RAD_PER_COUNT)
     assert sample.position.shape == sample.velocity.shape == sample.effort.shape == (16,)
@@ -214,7 +227,7 @@ def test_one_sample_and_four_torque_frames_per_position_set(hand, sniffer, make_
 def test_every_torque_burst_follows_a_complete_position_set(hand, sniffer, make_session):
     session = make_session()
     session.start()
-    run_for(session, 0.3, command=np.full(16, 0.01))
+    assert len(run_sets(session, 100, command=np.full(16, 0.01))) == 100
     bursts_sent = session.stats.torque_frames_sent // 4
     assert wait_until(lambda: sniffer.ids().count(MessageId.SET_TORQUE_0) >= bursts_sent, 2.0)
     ids = sniffer.ids()
@@ -233,8 +246,10 @@ def test_every_torque_burst_follows_a_complete_position_set(hand, sniffer, make_
         elif mid == MessageId.SET_TORQUE_0:
             bursts += 1
             assert bursts <= sets, "a torque burst went out before the complete position set it answers"
-    assert bursts > 50
-    assert bursts == bursts_sent  # (the hand streams on after the loop: later sets have no burst yet)
+    # one burst per set, none skipped: each set had a fresh command (the first set's burst is zero torque)
+    assert bursts == bursts_sent == session.stats.position_sets - session.stats.skipped_torque_sets
+    assert session.stats.skipped_torque_sets == 0
+    assert bursts >= 100  # (the hand streams on after the loop: later sets have no burst yet)
 
 
 def test_velocity_follows_the_emulated_motion(hand, make_session):
@@ -243,7 +258,8 @@ def test_velocity_follows_the_emulated_motion(hand, make_session):
     command = np.zeros(16)
     command[1] = 0.02  # index proximal: steady 0.4 rad/s in the emulator (τ/b)
     hand.q[1] = 0.0
-    samples = run_for(session, 0.6, command=command)
+    samples = run_sets(session, 200, command=command)
+    assert len(samples) == 200
     moving = [s.velocity[1] for s in samples[-60:]]
     assert np.median(moving) == pytest.approx(command[1] / hand.model.damping, rel=0.15)
     assert abs(np.median([s.velocity[0] for s in samples[-60:]])) < 1e-6
@@ -268,7 +284,7 @@ def test_newton_metre_limit_and_echoed_effort(hand, make_session):
     expected = np.clip(command, -0.1, 0.1)
     expected_pwm = np.clip(np.rint(expected * 1200), -PWM_CLAMPS, PWM_CLAMPS)
     assert command_until(session, command, lambda: hand.pwm.tolist() == expected_pwm.tolist())
-    samples = run_for(session, 0.05, command=command)
+    samples = run_sets(session, 3, command=command)
     np.testing.assert_allclose(samples[-1].effort, expected_pwm / 1200.0)
 
 
@@ -280,7 +296,7 @@ def test_bad_commands_change_nothing(hand, make_session):
     for bad in (np.full(16, np.nan), np.full(15, 0.0), np.full(16, np.inf)):
         with pytest.raises(ValueError, match=r"finite|16"):
             session.set_command(bad)
-    samples = run_for(session, 0.03)
+    samples = run_sets(session, 3)
     np.testing.assert_allclose(samples[-1].effort, np.rint(good * 1200) / 1200)
 
 
@@ -289,8 +305,8 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, make_session):
     session.start()
     assert command_until(session, np.full(16, 0.1), hand.pwm.any)
     zero_before = session.stats.zero_torque_cycles
-    samples = run_for(session, 0.15)  # no new commands
-    assert wait_until(lambda: not hand.pwm.any(), 0.5, session)
+    assert wait_until(lambda: not hand.pwm.any(), 10.0, session)  # no new commands
+    samples = run_sets(session, 3)
     assert session.stats.zero_torque_cycles > zero_before
     assert not samples[-1].effort.any()
     assert session.command_age() > 0.03
@@ -315,8 +331,8 @@ def test_reconnect_after_the_hand_drops_out_and_resets(hand, make_session):
     assert session.stats.reconnect_attempts >= 1
     assert hand.stats.periodic_read_received >= 2
     assert hand.servo_on
-    samples = run_for(session, 0.1)
-    assert len(samples) > 5
+    samples = run_sets(session, 10)
+    assert len(samples) == 10
     assert not samples[-1].effort.any()  # zero until a fresh command arrives
 
 
@@ -327,7 +343,7 @@ def test_reconnect_reopens_a_broken_bus(hand, channel, make_session):
     old_bus.shutdown()  # the socket dies under the session (interface down, adapter unplugged)
     assert wait_until(lambda: session.stats.receive_errors > 0, 1.0, session)
     assert wait_until(lambda: session.state is SessionState.STREAMING and session.bus is not old_bus, 2.0, session)
-    assert len(run_for(session, 0.1)) > 5
+    assert len(run_sets(session, 10)) == 10
 
 
 # ---- another sender ------------------------------------------------------------------------------------
@@ -398,7 +414,7 @@ def test_error_frames_and_malformed_frames_are_counted_not_fatal(hand, channel, 
         noise.send(can.Message(arbitration_id=0x080, data=b"\x00\x01", is_extended_id=False))
         noise.send(can.Message(arbitration_id=0x3FC, data=b"", is_extended_id=False))
         noise.send(can.Message(arbitration_id=0x12345, data=b"", is_extended_id=True))
-        samples = run_for(session, 0.2)
+        samples = run_sets(session, 20)
     finally:
         noise.shutdown()
     assert session.stats.error_frames == 1
@@ -407,7 +423,7 @@ def test_error_frames_and_malformed_frames_are_counted_not_fatal(hand, channel, 
     assert session.stats.rejected["wrong_length"] == 1
     assert session.stats.rejected["unknown_id"] == 1
     assert session.stats.rejected["extended_id"] == 1
-    assert len(samples) > 10
+    assert len(samples) == 20
     assert session.state is SessionState.STREAMING
 
 

@@ -59,6 +59,21 @@ def test_a_lost_frame_never_mixes_two_cycles_into_a_set():
     assert len(bus.torque_frames()) == 4 * session.stats.position_sets
 
 
+def test_samples_carry_the_hands_clock_one_per_set_and_period():
+    # The hand is the clock: each sample is stamped with its set's bus time, one period apart, and
+    # each set is answered by exactly one four-frame torque burst (what the real-time test counts).
+    _clock, bus, hand, session = scripted()
+    session.start()
+    samples = cycles(session, 100, command=np.full(16, 0.01))
+    assert len(samples) == 100
+    np.testing.assert_allclose(np.diff([s.stamp for s in samples]), hand.period, atol=1e-6)
+    assert [s.cycle for s in samples] == list(range(1, 101))
+    assert session.stats.position_sets == 100
+    assert session.stats.position_frames == 400
+    assert len(bus.torque_frames()) == 400
+    assert session.stats.incomplete_sets == 0
+
+
 def test_a_frame_delayed_into_the_next_cycle_is_dropped_not_mixed():
     _clock, _bus, hand, session = scripted()
     hand.delayed = {(12, 3): 0.0035, (25, 0): 0.0025}  # after the next cycle's first frame / after its own set
