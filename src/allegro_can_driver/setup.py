@@ -26,6 +26,7 @@ setup(
             "driver = allegro_can_driver.node:main",
             "emulator = allegro_can_driver.emulator:main",
             "bench = allegro_can_driver.bench:main",
+            "loopback_hub = allegro_can_driver.loopback:main",
         ],
     },
 )

@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sim = blindgrasp_sim.node:main",
+            "can_hand = blindgrasp_sim.can_hand:main",
             "bench = blindgrasp_sim.bench:main",
         ],
     },

@@ -208,12 +208,17 @@ class LoopbackBus(can.BusABC):
         self._sock.close()
 
 
-def main(argv: list[str] | None = None) -> None:
-    """``python -m allegro_can_driver.loopback --hub PATH [--log FILE]``: serve a bus until SIGINT/SIGTERM."""
+def main_parser() -> argparse.ArgumentParser:
+    """The hub's command line."""
     parser = argparse.ArgumentParser(description="A CAN bus between processes over a Unix domain socket")
     parser.add_argument("--hub", required=True, help="socket path (the channel of the clients)")
     parser.add_argument("--log", help="write every frame passed on, candump -L format")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``loopback_hub --hub PATH [--log FILE]`` (``python -m allegro_can_driver.loopback``): serve until a signal."""
+    args = main_parser().parse_args(argv)
     hub = LoopbackHub(args.hub, args.log).start()
     done = threading.Event()
 

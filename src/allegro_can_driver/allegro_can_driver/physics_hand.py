@@ -8,7 +8,9 @@ them, divided by the torque scale; zero with the servo off) for one 3 ms ``World
 period, then reports the world's joint angles (rounded to encoder counts by the frames). Until
 :meth:`begin` the world stands still at the formed grasp (as the simulator node waits for the
 controller's grasp); from then on the scenario's start-up hold (``hold_time``) runs on the hand's
-ticks and the object is handed over as in the simulator.
+ticks and the object is handed over as in the simulator. ``on_period`` (if set) is called after
+every position period, from the hand's thread with its lock held (nothing else touches the world
+meanwhile): the ROS side publishes the world's ground truth there.
 
 Pure Python, no rclpy: the ROS side (ground-truth topics) is a separate layer.
 """
@@ -16,6 +18,7 @@ Pure Python, no rclpy: the ROS side (ground-truth topics) is a separate layer.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -39,6 +42,9 @@ class PhysicsHand(EmulatedHand):
         self.q = np.asarray(q, dtype=np.float64)  # the world's angles, not clipped to the emulator's posture
         self.frozen = True
         self.ticks = 0  # world steps taken
+        self.periods = 0  # position periods run (frozen or not)
+        self.on_period: Callable[[], None] | None = None
+        self._reported = 0
 
     def begin(self) -> None:
         """The physics runs from the next position period (the controller took the grasp)."""
@@ -53,7 +59,10 @@ class PhysicsHand(EmulatedHand):
 
     def step(self, dt: float) -> None:
         """Advance the world by dt [s] (whole 3 ms ticks) under the current torques."""
-        if dt <= 0.0 or self.frozen:
+        if dt <= 0.0:
+            return
+        self.periods += 1
+        if self.frozen:
             return
         tau = self.joint_torque()
         for _ in range(max(1, math.floor(dt / TICK + 0.5))):
@@ -61,3 +70,16 @@ class PhysicsHand(EmulatedHand):
             self.ticks += 1
         q, qd, _ = self.world.joint_state()
         self.q, self.dq = np.asarray(q), np.asarray(qd)
+
+    def _emit_due(self, now: float) -> None:
+        super()._emit_due(now)  # steps and sends the position set (under the lock)
+        if self.on_period is None:
+            return
+        with self._lock:
+            if self.periods != self._reported:
+                self._reported = self.periods
+                self.on_period()
+
+    def locked(self) -> Any:
+        """The hand's lock: hold it to touch the world from another thread (a ROS service)."""
+        return self._lock

@@ -28,7 +28,18 @@ class NodeSpec:
 CONTROLLER = NodeSpec("blindgrasp_controller", "controller", "controller", "controller.yaml")
 SIM = NodeSpec("blindgrasp_sim", "sim", "blindgrasp_sim", "sim.yaml")
 DRIVER = NodeSpec("allegro_can_driver", "driver", "allegro_can_driver", "driver.yaml", lifecycle=True)
-NODES: dict[str, NodeSpec] = {spec.name: spec for spec in (CONTROLLER, SIM, DRIVER)}
+# The hardware rehearsal's hand: the CAN firmware emulator driving the simulator's world.
+CAN_HAND = NodeSpec("blindgrasp_sim", "can_hand", "blindgrasp_can_hand", "can_hand.yaml")
+NODES: dict[str, NodeSpec] = {spec.name: spec for spec in (CONTROLLER, SIM, DRIVER, CAN_HAND)}
+
+
+@dataclass(frozen=True)
+class Process:
+    """A program of a launch file that is no ROS node (the loopback CAN hub): package, executable, arguments."""
+
+    package: str
+    executable: str
+    arguments: tuple[Any, ...] = ()  # strings or Args
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,7 @@ class LaunchedNode:
     spec: NodeSpec
     overrides: Mapping[str, Any] = field(default_factory=dict)
     when: tuple[str, bool] | None = None  # started only when this boolean argument has this value
+    delay: Any = None  # an Arg (float seconds): started that long after the launch (None: at once)
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,7 @@ class Launch:
     file: str
     args: tuple[Arg, ...]
     nodes: tuple[LaunchedNode, ...]
+    processes: tuple[Process, ...] = ()  # started before the nodes
 
     def arg(self, name: str) -> Arg:
         for arg in self.args:
@@ -96,6 +109,11 @@ _DITHER = Arg("dither_enabled", "true", "static-friction dither (the paper's har
 _USE_SIM_TIME = Arg("use_sim_time", "false", "true with the simulator", bool)
 _EMULATE = Arg("emulate", "false", "virtual bus + in-process hand emulator (no hardware)", bool)
 _AUTOSTART = Arg("autostart", "false", "configure and activate at start (else: ros2 lifecycle set)", bool)
+_HUB = Arg("hub", "/tmp/blindgrasp-can.sock", "socket path of the loopback CAN hub (the bus of hand and driver)")
+_CAN_LOG = Arg("can_log", "/tmp/blindgrasp-can.log", "every frame on the bus, candump -L format")
+_DRIVER_DELAY = Arg(
+    "driver_delay", "20.0", "s before the driver starts (the emulated hand plans its grasp first)", float
+)
 
 # The paper-demos settings, the best-known configuration: defined here only (this module stays
 # light), imported by blindgrasp_trials.suites (the demos, `trial` and `sweep` defaults), so the
@@ -123,6 +141,23 @@ LAUNCHES: dict[str, Launch] = {
                     {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": _USE_SIM, **DEMO_CONTROLLER},
                 ),
             ),
+        ),
+        Launch(
+            "blindgrasp_bringup",
+            "can_rehearsal_launch.py",
+            (_SCENARIO, _LAW, _GAINS, _HUB, _CAN_LOG, _AUTOSTART, _DRIVER_DELAY, NAMESPACE),
+            (
+                LaunchedNode(CAN_HAND, {"scenario": _SCENARIO, "channel": _HUB, **DEMO_SIM}),
+                LaunchedNode(
+                    DRIVER,
+                    {"interface": "blindgrasp_loopback", "channel": _HUB, "autostart": _AUTOSTART},
+                    delay=_DRIVER_DELAY,
+                ),
+                LaunchedNode(
+                    CONTROLLER, {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": False, **DEMO_CONTROLLER}
+                ),
+            ),
+            (Process("allegro_can_driver", "loopback_hub", ("--hub", _HUB, "--log", _CAN_LOG)),),
         ),
         Launch(
             "blindgrasp_sim",
@@ -179,6 +214,12 @@ def resolve(launch: Launch, given: Mapping[str, str] | None = None) -> list[Reso
         namespace = text.get(NAMESPACE.name, "")
         nodes.append(ResolvedNode(item.spec, namespace, parameters))
     return nodes
+
+
+def process_arguments(launch: Launch, process: Process, given: Mapping[str, str] | None = None) -> list[str]:
+    """The command-line arguments a launch file gives one of its processes for these argument values."""
+    text = {arg.name: (given or {}).get(arg.name, arg.default) for arg in launch.args}
+    return [text[a.name] if isinstance(a, Arg) else str(a) for a in process.arguments]
 
 
 def condition_cases(launch: Launch) -> list[dict[str, str]]:

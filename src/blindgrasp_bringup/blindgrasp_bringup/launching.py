@@ -10,11 +10,12 @@ from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, TimerAction
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 from launch_ros.parameter_descriptions import ParameterValue
+from launch_ros.substitutions import ExecutableInPackage
 
 from blindgrasp_bringup.graph import LAUNCHES, NAMESPACE, Arg, Launch, NodeSpec
 
@@ -37,6 +38,10 @@ def description(file: str) -> LaunchDescription:
     entities: list[Any] = [
         DeclareLaunchArgument(arg.name, default_value=arg.default, description=arg.description) for arg in launch.args
     ]
+    for process in launch.processes:
+        command = [ExecutableInPackage(process.executable, process.package)]
+        command += [LaunchConfiguration(a.name) if isinstance(a, Arg) else a for a in process.arguments]
+        entities.append(ExecuteProcess(cmd=command, output="screen"))
     for item in launch.nodes:
         kwargs: dict[str, Any] = {
             "package": item.spec.package,
@@ -49,5 +54,8 @@ def description(file: str) -> LaunchDescription:
         if item.when is not None:
             condition = IfCondition if item.when[1] else UnlessCondition
             kwargs["condition"] = condition(LaunchConfiguration(item.when[0]))
-        entities.append((LifecycleNode if item.spec.lifecycle else Node)(**kwargs))
+        action = (LifecycleNode if item.spec.lifecycle else Node)(**kwargs)
+        if item.delay is not None:
+            action = TimerAction(period=LaunchConfiguration(item.delay.name), actions=[action])
+        entities.append(action)
     return LaunchDescription(entities)

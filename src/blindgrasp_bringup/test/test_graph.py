@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 from blindgrasp_bringup.graph import (
+    CAN_HAND,
     CONTROLLER,
     DEMO_CONTROLLER,
     DEMO_SIM,
@@ -18,8 +19,10 @@ from blindgrasp_bringup.graph import (
     NODES,
     SIM,
     Arg,
+    NodeSpec,
     condition_cases,
     overrides_file,
+    process_arguments,
     resolve,
     ros_arguments,
 )
@@ -28,8 +31,13 @@ SRC = Path(__file__).resolve().parents[2]
 LAUNCH_FILES = sorted(SRC.glob("*/launch/*.py"))
 
 
-def declared_parameters(package: str) -> set[str]:
+def declared_parameters(spec: NodeSpec) -> set[str]:
     """The parameters each node declares, read from its own table."""
+    package = spec.package
+    if spec == CAN_HAND:
+        from blindgrasp_sim.can_hand import CAN_PARAMETERS, SIM_ONLY
+
+        return (declared_parameters(SIM) - set(SIM_ONLY)) | set(CAN_PARAMETERS)
     if package == CONTROLLER.package:
         from blindgrasp_controller.params import PARAMS
 
@@ -46,15 +54,16 @@ def test_every_config_file_is_keyed_by_the_name_of_the_node_that_reads_it():
     for spec in NODES.values():
         config = yaml.safe_load((SRC / spec.package / "config" / spec.config).read_text())
         assert list(config) == [spec.name], f"{spec.config} must be keyed by the node name {spec.name!r}"
-        unknown = set(config[spec.name]["ros__parameters"]) - declared_parameters(spec.package)
+        unknown = set(config[spec.name]["ros__parameters"]) - declared_parameters(spec)
         assert not unknown, f"{spec.config} sets parameters its node does not declare: {sorted(unknown)}"
 
 
 def test_the_nodes_take_their_names_from_the_table():
     from blindgrasp_controller import params
-    from blindgrasp_sim import parameters
+    from blindgrasp_sim import can_hand, parameters
 
     assert (CONTROLLER.name, SIM.name) == (params.NODE_NAME, parameters.NODE_NAME)
+    assert "CAN_HAND.name" in Path(can_hand.__file__).read_text()
     driver_source = (SRC / DRIVER.package / DRIVER.package / "node.py").read_text()
     assert "DRIVER.name" in driver_source
 
@@ -80,12 +89,35 @@ def test_node_names_are_unique_and_overrides_are_declared_parameters(file):
         names = [node.spec.name for node in nodes]
         assert len(names) == len(set(names)), f"{file} {case}: two nodes named alike: {names}"
         for node in nodes:
-            unknown = set(node.parameters) - declared_parameters(node.spec.package) - {"use_sim_time"}
+            unknown = set(node.parameters) - declared_parameters(node.spec) - {"use_sim_time"}
             assert not unknown, f"{file} sets undeclared parameters of {node.spec.name}: {sorted(unknown)}"
     for item in launch.nodes:
         for value in item.overrides.values():
             if isinstance(value, Arg):
                 assert launch.arg(value.name) == value, f"{file}: {value.name} is declared differently"
+
+
+def test_the_can_rehearsal_runs_hub_hand_driver_and_controller_on_one_bus():
+    launch = LAUNCHES["can_rehearsal_launch.py"]
+    nodes = resolve(launch, {"hub": "/tmp/h.sock", "autostart": "true"})
+    assert [n.spec for n in nodes] == [CAN_HAND, DRIVER, CONTROLLER]
+    hand, driver, controller = nodes
+    assert hand.parameters["channel"] == driver.parameters["channel"] == "/tmp/h.sock"
+    assert driver.parameters["interface"] == "blindgrasp_loopback"
+    assert driver.parameters["autostart"] is True
+    assert controller.parameters["use_sim_time"] is False  # the CAN path runs in wall time: no /clock
+    assert launch.arg("driver_delay").value("2.5") == 2.5
+    (hub,) = launch.processes
+    assert (hub.package, hub.executable) == ("allegro_can_driver", "loopback_hub")
+    assert process_arguments(launch, hub, {"hub": "/tmp/h.sock"}) == [
+        "--hub",
+        "/tmp/h.sock",
+        "--log",
+        "/tmp/blindgrasp-can.log",
+    ]
+    from allegro_can_driver.loopback import main_parser
+
+    main_parser().parse_args(process_arguments(launch, hub))  # the hub takes what the launch file gives it
 
 
 def test_bringup_starts_exactly_one_joint_state_source():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -72,6 +73,201 @@ def from_time(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def declare_parameters(node: Node, skip: Collection[str] = ()) -> None:
+    """Declare the simulator's parameters on a node (all but `skip`); ValueError naming every bad value."""
+    names: list[str] = []
+
+    def declare(name: str, default: Any, description: str) -> None:
+        if name in skip:
+            return
+        node.declare_parameter(name, default, ParameterDescriptor(description=description))
+        names.append(name)
+
+    declare(
+        "mode", "lockstep", "lockstep: time advances when the command for the tick arrived; paced: 333 Hz wall time"
+    )
+    declare("scenario", "sphere", f"start-up scenario: {', '.join(SCENARIOS)}")
+    declare("mass", 0.0, "object mass [kg]; <= 0 keeps the scenario's")
+    declare("friction", 0.0, "object lateral friction coefficient; <= 0 keeps the scenario's")
+    declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
+    declare("object_size", [-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's")
+    declare("com_offset", [0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]")
+    declare("object_shape", "", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's")
+    declare("object_mesh", "", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none")
+    declare("reach", [0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's")
+    declare("lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one")
+    declare(
+        "paced_answer_window",
+        0.01,
+        "paced: wall seconds past a tick's wall time it still waits for the controller's answer to the last "
+        "state (a loaded machine then runs slower than wall time instead of on stale commands)",
+    )
+    declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
+    declare("start_paused", False, "start paused (advance with the step service)")
+    declare(
+        "wait_for_grasp",
+        True,
+        "after start-up and each reset the world stands still at the formed grasp (time runs on) until the "
+        "controller reports HOLD or TRACK on controller_state, or the start service is called",
+    )
+    declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
+    declare("physics_step", 0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)")
+    declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
+    declare("viscous_friction", 0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)")
+    declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
+    declare(
+        "joint_armature",
+        [DEFAULT_JOINT_ARMATURE],
+        "reflected motor/gear inertia about each joint axis [kg·m²], 1 or 16 values; an assumption, "
+        "the V4's is not published (start-up only)",
+    )
+    declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
+    declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
+    declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
+    declare("tip_spinning_friction", 0.005, "fingertip torsional friction, lever arm [m] (start-up only)")
+    declare("object_pose_rate", 30.0, "object_pose camera/mocap model: samples per simulated second; 0: off")
+    declare("object_pose_latency", 0.03, "object_pose: seconds from the measurement (the stamp) to publication")
+    declare("object_pose_position_noise", 0.001, "object_pose: position noise std per palm axis [m]")
+    declare("object_pose_orientation_noise", 0.01, "object_pose: orientation noise std per palm axis [rad]")
+    declare("object_pose_dropout", 0.0, "object_pose: fraction of samples lost, in [0, 1)")
+    declare(
+        "object_pose_dropout_burst",
+        0.0,
+        "object_pose: mean number of consecutive lost samples (>= 1); 0: each sample lost independently",
+    )
+    declare("tactile_enabled", True, "publish tactile_contacts (the tactile fingertip model) every tick")
+    declare("tactile_position_noise", 0.0005, "tactile: contact point noise std per fingertip axis [m]")
+    declare("tactile_force_threshold", 0.1, "tactile: a contact is valid only above this measured normal force [N]")
+    declare("tactile_force_noise", 0.05, "tactile: normal force noise std [N]")
+    declare("tactile_measure_force", True, "tactile: report the normal force (false: NaN, a sensor without it)")
+    declare("sensor_seed", 0, "seed of the sensor models' noise and dropouts (the same seed, the same run)")
+    problems = [check_parameter(name, node.get_parameter(name).value) for name in names]
+    problems = [text for text in problems if text]
+    if not problems:
+        try:  # the sensor parameters together (dropout and its bursts)
+            sensor_models({name: node.get_parameter(name).value for name in SENSOR_PARAMETERS if name not in skip})
+        except ValueError as exc:
+            problems.append(str(exc))
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
+def check_parameter(name: str, value: Any) -> str:
+    """What is wrong with one parameter value of the simulator ('' if nothing)."""
+    if name == "mode" and value not in MODES:
+        return f"mode must be one of {MODES}, got {value!r}"
+    if name == "scenario" and value not in SCENARIOS:
+        return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
+    if name == "paced_answer_window" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+        return f"paced_answer_window must be a finite number >= 0, got {value!r}"
+    if name in ("lockstep_timeout", "command_timeout", "diagnostics_period") and not (
+        isinstance(value, float) and math.isfinite(value) and value > 0.0
+    ):
+        return f"{name} must be a finite number > 0, got {value!r}"
+    if name == "physics_step" and not (0.0 < value <= 0.001 and abs(TICK / value - round(TICK / value)) < 1e-6):
+        return f"physics_step must be <= 0.001 s and divide the 3 ms tick, got {value}"
+    if name == "gravity" and (len(value) != 3 or not all(math.isfinite(v) for v in value)):
+        return "gravity needs 3 finite values"
+    if name in ("viscous_friction", "coulomb_friction", "tip_rolling_friction", "tip_spinning_friction") and not (
+        math.isfinite(value) and value >= 0.0
+    ):
+        return f"{name} must be finite and >= 0"
+    if name == "joint_armature" and (
+        len(value) not in (1, 16) or not all(math.isfinite(v) and v >= 0.0 for v in value)
+    ):
+        return f"joint_armature needs 1 or 16 finite values >= 0 [kg·m²], got {list(value)}"
+    if name == "torque_limit" and not (math.isfinite(value) and 0.0 < value <= MAX_MOTOR_TORQUE):
+        return f"torque_limit must be in (0, {MAX_MOTOR_TORQUE}] N·m (the V4's maximum motor torque), got {value}"
+    if name == "tip_friction" and not (math.isfinite(value) and value > 0.0):
+        return f"{name} must be finite and > 0"
+    if name in ("object_size", "com_offset") and not all(math.isfinite(v) for v in value):
+        return f"{name} must be finite"
+    if name == "com_offset" and len(value) != 3:
+        return "com_offset needs 3 values"
+    if name in ("mass", "friction", "hold_time") and not math.isfinite(value):
+        return f"{name} must be finite"
+    if name in SENSOR_PARAMETERS:
+        try:
+            sensor_models({name: value})
+        except ValueError as exc:
+            return str(exc)
+    return ""
+
+
+class WorldTopics:
+    """The world's topics besides joint_states and /clock, on a node: ground truth and sensor models.
+
+    object_state and contact_state (the ground truth a trial is judged by), object_pose (a camera or
+    mocap pipeline's model) and tactile_contacts (tactile fingertips). The simulator node and the
+    emulated CAN hand (can_hand.py) publish the same world through this one class.
+    """
+
+    def __init__(self, node: Node, sensor_values: Mapping[str, Any]) -> None:
+        self.object_pub = node.create_publisher(ObjectState, "object_state", PUBLISHER_QOS)
+        self.contact_pub = node.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
+        self.pose_pub = node.create_publisher(PoseStamped, "object_pose", PUBLISHER_QOS)
+        self.tactile_pub = node.create_publisher(TactileContacts, "tactile_contacts", PUBLISHER_QOS)
+        self.pose_sensor, self.tactile_sensor = sensor_models(sensor_values)
+
+    def publish_sensors(self, world: World, stamp_ns: int) -> None:
+        """object_pose (when a sample is due) and tactile_contacts of the world as it is at stamp_ns."""
+        if self.pose_sensor.enabled:
+            position, quaternion = world.object_pose()
+            for sample in self.pose_sensor.update(stamp_ns, position, quaternion):
+                pose = PoseStamped()
+                pose.header.stamp = to_time(sample.stamp_ns)  # the measurement time, older than the tick
+                pose.header.frame_id = "palm_link"
+                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, sample.position)
+                q = pose.pose.orientation
+                q.x, q.y, q.z, q.w = map(float, sample.quaternion)
+                self.pose_pub.publish(pose)
+        if self.tactile_sensor is not None:
+            readings = self.tactile_sensor.measure(world.contacts(), *world.fingertip_frames())
+            tactile = TactileContacts()
+            tactile.header.stamp = to_time(stamp_ns)
+            for r in readings:
+                contact = TactileContact(finger=r.finger, valid=r.valid, normal_force=float(r.normal_force))
+                contact.point.x, contact.point.y, contact.point.z = map(float, r.point)
+                tactile.contacts.append(contact)
+            self.tactile_pub.publish(tactile)
+
+    def publish_truth(self, world: World, stamp_ns: int, *, waiting: bool, time_offset_ns: int) -> None:
+        """object_state and contact_state at stamp_ns; waiting: the grasp is held still (the object counts as held).
+
+        time_offset_ns: the stack's time at the world's time zero (the world's drop time is on its own clock).
+        """
+        stamp = to_time(stamp_ns)
+        o = world.object_state()
+        obj = ObjectState()
+        obj.header.stamp = stamp
+        obj.header.frame_id = "palm_link"
+        obj.pose.position.x, obj.pose.position.y, obj.pose.position.z = map(float, o.position)
+        (
+            obj.pose.orientation.x,
+            obj.pose.orientation.y,
+            obj.pose.orientation.z,
+            obj.pose.orientation.w,
+        ) = map(float, o.orientation)
+        obj.twist.linear.x, obj.twist.linear.y, obj.twist.linear.z = map(float, o.linear_velocity)
+        obj.twist.angular.x, obj.twist.angular.y, obj.twist.angular.z = map(float, o.angular_velocity)
+        obj.held = o.held or waiting
+        obj.dropped = o.dropped
+        obj.drop_time = o.drop_time + time_offset_ns * 1e-9 if o.dropped else -1.0
+        obj.contacts = o.contacts
+        self.object_pub.publish(obj)
+
+        contacts = ContactState()
+        contacts.header.stamp = stamp
+        contacts.header.frame_id = "palm_link"
+        for c in world.contacts():
+            tip = FingertipContact(finger=c.finger, in_contact=c.in_contact)
+            tip.normal_force = c.normal_force
+            tip.slip_speed = c.slip_speed
+            tip.position.x, tip.position.y, tip.position.z = map(float, c.position)
+            contacts.fingertips.append(tip)
+        self.contact_pub.publish(contacts)
+
+
 class SimNode(Node):
     """pybullet Allegro hand + object; publishes at every control tick, takes effort commands."""
 
@@ -109,15 +305,8 @@ class SimNode(Node):
 
         self.joint_pub = self.create_publisher(JointState, "joint_states", PUBLISHER_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", PUBLISHER_QOS)
-        self.object_pub = self.create_publisher(ObjectState, "object_state", PUBLISHER_QOS)
-        self.contact_pub = self.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
-        # What a camera/mocap pipeline and tactile fingertips would give the controller (sensor models).
-        self.pose_pub = self.create_publisher(PoseStamped, "object_pose", PUBLISHER_QOS)
-        self.tactile_pub = self.create_publisher(TactileContacts, "tactile_contacts", PUBLISHER_QOS)
-        self.pose_sensor, self.tactile_sensor = sensor_models(
-            {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS}
-        )
+        self.topics = WorldTopics(self, {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS})
         # The effort subscription lives on a node of its own with its own executor, so the loop can
         # wait for the tick's command anywhere, also inside the step service's callback. It ignores
         # the process's arguments (a launch file's name:= would rename it too: two nodes, one name)
@@ -163,124 +352,10 @@ class SimNode(Node):
         return shape_overrides({name: self.get_parameter(name).value for name in names})
 
     def _declare_parameters(self) -> None:
-        names: list[str] = []
-
-        def declare(name: str, default: Any, description: str) -> None:
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-            names.append(name)
-
-        declare(
-            "mode", "lockstep", "lockstep: time advances when the command for the tick arrived; paced: 333 Hz wall time"
-        )
-        declare("scenario", "sphere", f"start-up scenario: {', '.join(SCENARIOS)}")
-        declare("mass", 0.0, "object mass [kg]; <= 0 keeps the scenario's")
-        declare("friction", 0.0, "object lateral friction coefficient; <= 0 keeps the scenario's")
-        declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
-        declare("object_size", [-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's")
-        declare("com_offset", [0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]")
-        declare("object_shape", "", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's")
-        declare("object_mesh", "", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none")
-        declare(
-            "reach", [0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's"
-        )
-        declare(
-            "lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one"
-        )
-        declare(
-            "paced_answer_window",
-            0.01,
-            "paced: wall seconds past a tick's wall time it still waits for the controller's answer to the last "
-            "state (a loaded machine then runs slower than wall time instead of on stale commands)",
-        )
-        declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
-        declare("start_paused", False, "start paused (advance with the step service)")
-        declare(
-            "wait_for_grasp",
-            True,
-            "after start-up and each reset the world stands still at the formed grasp (time runs on) until the "
-            "controller reports HOLD or TRACK on controller_state, or the start service is called",
-        )
-        declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
-        declare("physics_step", 0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)")
-        declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
-        declare("viscous_friction", 0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)")
-        declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
-        declare(
-            "joint_armature",
-            [DEFAULT_JOINT_ARMATURE],
-            "reflected motor/gear inertia about each joint axis [kg·m²], 1 or 16 values; an assumption, "
-            "the V4's is not published (start-up only)",
-        )
-        declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
-        declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
-        declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
-        declare("tip_spinning_friction", 0.005, "fingertip torsional friction, lever arm [m] (start-up only)")
-        declare("object_pose_rate", 30.0, "object_pose camera/mocap model: samples per simulated second; 0: off")
-        declare("object_pose_latency", 0.03, "object_pose: seconds from the measurement (the stamp) to publication")
-        declare("object_pose_position_noise", 0.001, "object_pose: position noise std per palm axis [m]")
-        declare("object_pose_orientation_noise", 0.01, "object_pose: orientation noise std per palm axis [rad]")
-        declare("object_pose_dropout", 0.0, "object_pose: fraction of samples lost, in [0, 1)")
-        declare(
-            "object_pose_dropout_burst",
-            0.0,
-            "object_pose: mean number of consecutive lost samples (>= 1); 0: each sample lost independently",
-        )
-        declare("tactile_enabled", True, "publish tactile_contacts (the tactile fingertip model) every tick")
-        declare("tactile_position_noise", 0.0005, "tactile: contact point noise std per fingertip axis [m]")
-        declare("tactile_force_threshold", 0.1, "tactile: a contact is valid only above this measured normal force [N]")
-        declare("tactile_force_noise", 0.05, "tactile: normal force noise std [N]")
-        declare("tactile_measure_force", True, "tactile: report the normal force (false: NaN, a sensor without it)")
-        declare("sensor_seed", 0, "seed of the sensor models' noise and dropouts (the same seed, the same run)")
-        problems = [self._check(self.get_parameter(name)) for name in names]
-        problems = [text for text in problems if text]
-        if not problems:
-            try:  # the sensor parameters together (dropout and its bursts)
-                sensor_models({name: self.get_parameter(name).value for name in SENSOR_PARAMETERS})
-            except ValueError as exc:
-                problems.append(str(exc))
-        if problems:
-            raise ValueError("; ".join(problems))
+        declare_parameters(self)
 
     def _check(self, param: Parameter) -> str:
-        name, value = param.name, param.value
-        if name == "mode" and value not in MODES:
-            return f"mode must be one of {MODES}, got {value!r}"
-        if name == "scenario" and value not in SCENARIOS:
-            return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
-        if name == "paced_answer_window" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
-            return f"paced_answer_window must be a finite number >= 0, got {value!r}"
-        if name in ("lockstep_timeout", "command_timeout", "diagnostics_period") and not (
-            isinstance(value, float) and math.isfinite(value) and value > 0.0
-        ):
-            return f"{name} must be a finite number > 0, got {value!r}"
-        if name == "physics_step" and not (0.0 < value <= 0.001 and abs(TICK / value - round(TICK / value)) < 1e-6):
-            return f"physics_step must be <= 0.001 s and divide the 3 ms tick, got {value}"
-        if name == "gravity" and (len(value) != 3 or not all(math.isfinite(v) for v in value)):
-            return "gravity needs 3 finite values"
-        if name in ("viscous_friction", "coulomb_friction", "tip_rolling_friction", "tip_spinning_friction") and not (
-            math.isfinite(value) and value >= 0.0
-        ):
-            return f"{name} must be finite and >= 0"
-        if name == "joint_armature" and (
-            len(value) not in (1, 16) or not all(math.isfinite(v) and v >= 0.0 for v in value)
-        ):
-            return f"joint_armature needs 1 or 16 finite values >= 0 [kg·m²], got {list(value)}"
-        if name == "torque_limit" and not (math.isfinite(value) and 0.0 < value <= MAX_MOTOR_TORQUE):
-            return f"torque_limit must be in (0, {MAX_MOTOR_TORQUE}] N·m (the V4's maximum motor torque), got {value}"
-        if name == "tip_friction" and not (math.isfinite(value) and value > 0.0):
-            return f"{name} must be finite and > 0"
-        if name in ("object_size", "com_offset") and not all(math.isfinite(v) for v in value):
-            return f"{name} must be finite"
-        if name == "com_offset" and len(value) != 3:
-            return "com_offset needs 3 values"
-        if name in ("mass", "friction", "hold_time") and not math.isfinite(value):
-            return f"{name} must be finite"
-        if name in SENSOR_PARAMETERS:
-            try:
-                sensor_models({name: value})
-            except ValueError as exc:
-                return str(exc)
-        return ""
+        return check_parameter(param.name, param.value)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
@@ -294,7 +369,7 @@ class SimNode(Node):
             values = {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS}
             values.update({param.name: param.value for param in params if param.name in SENSOR_PARAMETERS})
             try:
-                self.pose_sensor, self.tactile_sensor = sensor_models(values)
+                self.topics.pose_sensor, self.topics.tactile_sensor = sensor_models(values)
             except ValueError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         for param in params:
@@ -339,60 +414,14 @@ class SimNode(Node):
         self.joint_pub.publish(js)
         self.clock_pub.publish(Clock(clock=stamp))
 
-        o = self.world.object_state()
-        obj = ObjectState()
-        obj.header.stamp = stamp
-        obj.header.frame_id = "palm_link"
-        obj.pose.position.x, obj.pose.position.y, obj.pose.position.z = map(float, o.position)
-        (
-            obj.pose.orientation.x,
-            obj.pose.orientation.y,
-            obj.pose.orientation.z,
-            obj.pose.orientation.w,
-        ) = map(float, o.orientation)
-        obj.twist.linear.x, obj.twist.linear.y, obj.twist.linear.z = map(float, o.linear_velocity)
-        obj.twist.angular.x, obj.twist.angular.y, obj.twist.angular.z = map(float, o.angular_velocity)
-        obj.held = o.held or self.waiting
-        obj.dropped = o.dropped
-        obj.drop_time = o.drop_time + self._time_offset_ns * 1e-9 if o.dropped else -1.0
-        obj.contacts = o.contacts
-        self.object_pub.publish(obj)
-
-        contacts = ContactState()
-        contacts.header.stamp = stamp
-        contacts.header.frame_id = "palm_link"
-        for c in self.world.contacts():
-            tip = FingertipContact(finger=c.finger, in_contact=c.in_contact)
-            tip.normal_force = c.normal_force
-            tip.slip_speed = c.slip_speed
-            tip.position.x, tip.position.y, tip.position.z = map(float, c.position)
-            contacts.fingertips.append(tip)
-        self.contact_pub.publish(contacts)
+        self.topics.publish_truth(self.world, self.stamp_ns, waiting=self.waiting, time_offset_ns=self._time_offset_ns)
 
     def publish_sensors(self) -> None:
         """The sensor models on the world as it is (frozen while waiting for the grasp).
 
         Published before the tick's joint_states, so a controller has them when it computes the tick.
         """
-        if self.pose_sensor.enabled:
-            position, quaternion = self.world.object_pose()
-            for sample in self.pose_sensor.update(self.stamp_ns, position, quaternion):
-                pose = PoseStamped()
-                pose.header.stamp = to_time(sample.stamp_ns)  # the measurement time, older than the tick
-                pose.header.frame_id = "palm_link"
-                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, sample.position)
-                q = pose.pose.orientation
-                q.x, q.y, q.z, q.w = map(float, sample.quaternion)
-                self.pose_pub.publish(pose)
-        if self.tactile_sensor is not None:
-            readings = self.tactile_sensor.measure(self.world.contacts(), *self.world.fingertip_frames())
-            tactile = TactileContacts()
-            tactile.header.stamp = to_time(self.stamp_ns)
-            for r in readings:
-                contact = TactileContact(finger=r.finger, valid=r.valid, normal_force=float(r.normal_force))
-                contact.point.x, contact.point.y, contact.point.z = map(float, r.point)
-                tactile.contacts.append(contact)
-            self.tactile_pub.publish(tactile)
+        self.topics.publish_sensors(self.world, self.stamp_ns)
 
     def advance(self) -> None:
         """Apply the command in force for one tick (or, waiting for the grasp, only let time pass), then publish."""
@@ -466,7 +495,7 @@ class SimNode(Node):
         self._time_offset_ns = next_ns
         self._reset_ns = next_ns
         self.commands.clear()
-        self.pose_sensor.clear()  # samples in flight showed the old object
+        self.topics.pose_sensor.clear()  # samples in flight showed the old object
         self.waiting = self.wait_for_grasp
         # A controller still in HOLD or TRACK holds the old grasp's x(0): it must pass through OFF.
         self._grasp_armed = self._controller_mode in (None, ControllerState.MODE_OFF)
@@ -543,8 +572,8 @@ class SimNode(Node):
             "object_held": str(o.held or self.waiting),
             "object_dropped": str(o.dropped),
             "contacts": str(o.contacts),
-            "object_pose_published": str(self.pose_sensor.delivered),
-            "object_pose_dropped": str(self.pose_sensor.dropped),
+            "object_pose_published": str(self.topics.pose_sensor.delivered),
+            "object_pose_dropped": str(self.topics.pose_sensor.dropped),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
