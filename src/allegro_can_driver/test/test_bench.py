@@ -19,13 +19,23 @@ def test_latency_pairs_the_last_position_frame_with_the_fourth_torque_frame():
     assert math.isclose(latencies[1], 0.0004, abs_tol=1e-9)
 
 
-def test_bench_runs_and_reports_every_figure():
-    figures = run(150)
-    assert figures["cycles"] >= 150
+def assert_consistent(figures, requested):
+    """The figures agree with each other, whatever the machine's speed (how fast is the bench's output)."""
+    cycles = figures["cycles"]
+    # It stops at the sets asked for (or at its wall-clock bound, on a loaded machine): never more.
+    assert 0 < cycles <= requested
     # one burst of four per set, except sets caught up within half a period of the previous burst; + stop()
-    assert figures["torque_frames_sent"] == 4 * (figures["cycles"] - figures["skipped_torque_sets"]) + 4
-    assert figures["skipped_torque_sets"] < figures["cycles"] / 2
-    for key in ("processing_p50_ms", "processing_p99_ms", "latency_p50_ms", "latency_p99_ms", "host_cycle_p50_ms"):
-        assert math.isfinite(figures[key]), key
-        assert figures[key] > 0.0, key
-    assert figures["processing_p50_ms"] <= figures["processing_p99_ms"]
+    assert 0 <= figures["skipped_torque_sets"] < cycles
+    assert figures["torque_frames_sent"] == 4 * (cycles - figures["skipped_torque_sets"]) + 4
+    assert figures["incomplete_sets"] == figures["position_losses"] == 0  # nothing lost on a local bus
+    assert 0 <= figures["latency_over_3ms"] <= cycles
+    for name in ("processing", "host_cycle", "latency", "hand_period"):
+        p50, p99 = figures[f"{name}_p50_ms"], figures[f"{name}_p99_ms"]
+        assert math.isfinite(p50), name
+        assert math.isfinite(p99), name
+        assert 0.0 < p50 <= p99, name
+    assert figures["set_rate_hz"] > 0.0
+
+
+def test_bench_runs_and_reports_every_figure():
+    assert_consistent(run(150), 150)

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import uuid
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,17 +10,8 @@ import pytest
 from allegro_can_driver.protocol.conversions import PWM_CLAMPS
 from allegro_description import JOINT_NAMES
 
+# No skip for an unbuilt controller: ros_process fails with "build the workspace" (as the root conftest does).
 pytestmark = pytest.mark.integration
-ROOT = Path(__file__).resolve().parents[3]
-CONTROLLER = ROOT / "install" / "blindgrasp_controller" / "lib" / "blindgrasp_controller" / "controller"
-
-
-def _controller_missing() -> str | None:
-    if not CONTROLLER.exists():
-        return f"the controller is not installed ({CONTROLLER} missing): build blindgrasp_controller first"
-    if importlib.util.find_spec("blindgrasp_controller.node") is None:
-        return "blindgrasp_controller.node is not importable yet (the controller package is incomplete)"
-    return None
 
 
 def _applied(effort: np.ndarray) -> np.ndarray:
@@ -31,7 +20,6 @@ def _applied(effort: np.ndarray) -> np.ndarray:
     return pwm / 1200.0
 
 
-@pytest.mark.skipif(_controller_missing() is not None, reason=str(_controller_missing()))
 def test_controller_closes_the_loop_through_the_driver(ros_process, rclpy_node, spin):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy

@@ -67,3 +67,20 @@ def cangen(candump_interface: str) -> str:
     need(None if path else "cangen is not installed (Debian package can-utils)")
     assert path is not None
     return path
+
+
+@pytest.fixture(scope="session")
+def link_admin(vcan_interface: str) -> str:
+    """Path of ip(8), where this process may also take the interface down (root; the guest is root).
+
+    Not a missing interface: a lab PC user may run the suite without sudo, and then this one case
+    skips with the reason, unless BLINDGRASP_VCAN_REQUIRED=1 (the guest, a vcan host's main run),
+    where it fails: there it must run.
+    """
+    ip = shutil.which("ip")
+    if ip is None:
+        need("ip(8) is not installed (Debian package iproute2)")
+    if os.geteuid() != 0:
+        need("taking the interface down needs root: sudo -E ./blindgrasp test-vcan")
+    assert ip is not None
+    return ip

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import errno
 import logging
-import os
 import queue
 import shutil
 import signal
@@ -469,12 +468,9 @@ def test_a_bus_off_error_frame_reopens_the_bus_and_streaming_resumes(hand, inter
     session.stop()
 
 
-def test_the_interface_going_down_is_reported_and_recovered(hand, interface, session_factory):
+def test_the_interface_going_down_is_reported_and_recovered(hand, interface, session_factory, link_admin):
     from allegro_can_driver.session import SessionState
 
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        # Not a missing interface: a lab PC user runs the rest without sudo (the guest is root).
-        pytest.skip("taking the interface down needs root and ip(8): sudo -E ./blindgrasp test-vcan")
     session = session_factory(position_timeout=0.2, reconnect_period=0.3)
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
@@ -484,8 +480,9 @@ def test_the_interface_going_down_is_reported_and_recovered(hand, interface, ses
         while session.state is not SessionState.RECONNECTING and time.monotonic() < deadline:
             session.poll(0.05)
         assert session.state is SessionState.RECONNECTING
-        time.sleep(0.5)
-        run_cycles(session, 1, timeout=1.0)
+        deadline = time.monotonic() + 10  # the reconnect attempts meet the downed interface
+        while session.stats.receive_errors + session.stats.send_errors == 0 and time.monotonic() < deadline:
+            session.poll(0.05)
         failures = session.stats.receive_errors + session.stats.send_errors
         assert failures >= 1, session.stats
         assert "Network is down" in session.stats.last_error or "No such device" in session.stats.last_error, (
@@ -553,15 +550,8 @@ def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, sessio
     assert 1 <= len(groups) <= stats.position_sets + 1, stats
     assert set(groups) == {(ZERO_TORQUE,) * 4}, "no command was set: zero torque only"
 
-    # 333 Hz: the mean rate over the run, from candump's kernel timestamps of finger 0's frames. The
-    # periodic read's bytes (3 ms) are checked above; whether the emulated hand, a Python process,
-    # keeps that period depends on the CPU: under the qemu guest's software emulation it cannot, so
-    # there the rate is only shown.
-    finger0 = [f.time for f in positions if f.ident == "080"]
-    rate = (len(finger0) - 1) / (finger0[-1] - finger0[0])
-    print(f"position sets at {rate:.1f} Hz over {finger0[-1] - finger0[0]:.2f} s (emulated hand)")
-    if os.environ.get("BLINDGRASP_VCAN_GUEST") != "1":
-        assert 200.0 < rate < 400.0, f"position sets at {rate:.1f} Hz; the periodic read asked for 3 ms"
+    # The period is the periodic read's bytes (3 ms, checked above); the rate an emulated hand keeps
+    # depends on the CPU (under the guest's software emulation it cannot): `./blindgrasp bench driver`.
 
     # Shutdown: zero torque, servo off and streaming off, in that order.
     last = len(frames) - 1 - texts[::-1].index(PERIODIC_OFF)

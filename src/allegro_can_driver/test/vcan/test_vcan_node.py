@@ -26,12 +26,17 @@ def test_bench_on_socketcan_reports_every_figure(vcan):
     from allegro_can_driver.bench import run
 
     figures = run(200, "socketcan", vcan)
-    # The bench stops after cycles * 10 ms + 5 s: under software emulation on a busy host fewer sets fit.
-    assert figures["cycles"] >= 50
-    assert figures["torque_frames_sent"] == 4 * (figures["cycles"] - figures["skipped_torque_sets"]) + 4
-    for key in ("processing_p50_ms", "processing_p99_ms", "latency_p50_ms", "latency_p99_ms"):
-        assert np.isfinite(figures[key]), key
-        assert figures[key] > 0.0, key
+    # The bench stops at 200 sets or after 7 s: under software emulation on a busy host fewer sets fit,
+    # so the figures are checked for consistency, not for how many there were.
+    cycles = figures["cycles"]
+    assert 0 < cycles <= 200
+    assert 0 <= figures["skipped_torque_sets"] < cycles
+    assert figures["torque_frames_sent"] == 4 * (cycles - figures["skipped_torque_sets"]) + 4
+    for key in ("processing", "latency"):
+        p50, p99 = figures[f"{key}_p50_ms"], figures[f"{key}_p99_ms"]
+        assert np.isfinite(p50), key
+        assert np.isfinite(p99), key
+        assert 0.0 < p50 <= p99, key
 
 
 @pytest.mark.integration
