@@ -62,10 +62,6 @@ class MetricsConfig:
             raise ValueError("steady_window must be positive")
 
 
-def _none_or_float(value: float | np.floating | None) -> float | None:
-    return None if value is None or not np.isfinite(value) else float(value)
-
-
 def axis_metrics(t: ArrayLike, e: ArrayLike, tolerance: float, delta: float, window: float = 1.0) -> dict[str, Any]:
     """Metrics of one error component e(t) = x − goal against a tolerance band ±tolerance.
 

@@ -114,7 +114,3 @@ class BagRecorder(Node):
     def caught_up(self, sim_time: float) -> bool:
         """Whether /clock and object_state of the tick at sim_time [s] have arrived."""
         return self.sim_time is not None and self.sim_time >= sim_time - 1e-9 and self.object_stamp >= sim_time - 1e-9
-
-    def publisher_count(self, topic: str) -> int:
-        """Publishers currently matched on a recorded topic (for start-up checks)."""
-        return self.count_publishers(topic)

@@ -90,11 +90,6 @@ class GraspPlan:
         """How many of the reach motions keep at least `needed` [rad] inside the joint limits."""
         return sum(m >= needed for m in self.motion_margins)
 
-    @property
-    def ring_parked(self) -> np.ndarray:
-        """The parked ring finger posture [rad]."""
-        return self.q_contact[list(FINGER_JOINTS["ring"])]
-
 
 def grasp_frame(tilt: float) -> np.ndarray:
     """3x3 [u v w] for a pinch tilt φ [rad]."""
