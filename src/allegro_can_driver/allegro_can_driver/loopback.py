@@ -13,6 +13,13 @@ socket path. Sending to a full hub raises ENOBUFS as SocketCAN does.
 
 An optional log writes every frame the hub passed on, in ``candump -L`` format with the hub's
 timestamps, so what went over the bus can be judged afterwards by an independent reader.
+
+Faults (:mod:`allegro_can_driver.faults`, ``--fault NAME[:k=v,...]``) are injected here: frames
+dropped (a rate, bursts), delayed or reordered, a bus-off (error frames to every client, nothing
+passes), a stalled position stream, a second sender's torque frames (logged on channel ``fault``),
+ENOBUFS (the driver's frames are not taken: its socket buffer fills, its sends fail; what it had
+queued is dropped when the fault ends). Their times count from :meth:`LoopbackHub.arm` (SIGUSR1 to
+the hub process, or ``--arm`` at start).
 """
 
 from __future__ import annotations
@@ -20,6 +27,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import heapq
+import itertools
+import json
 import os
 import selectors
 import signal
@@ -32,6 +42,8 @@ from types import FrameType
 from typing import Any, TextIO
 
 import can
+
+from allegro_can_driver.faults import Fault, FaultInjector, from_hand, parse_faults
 
 _FRAME = struct.Struct("<dIBB8s")  # timestamp, arbitration id, flags, dlc, data
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
@@ -71,7 +83,7 @@ def candump_line(msg: can.Message, channel: str = "loop") -> str:
 class LoopbackHub:
     """The bus: a thread that passes every client's frames to every other client."""
 
-    def __init__(self, path: str | Path, log: str | Path | None = None) -> None:
+    def __init__(self, path: str | Path, log: str | Path | None = None, faults: list[Fault] | None = None) -> None:
         self.path = str(path)
         with contextlib.suppress(FileNotFoundError):
             os.unlink(self.path)
@@ -86,11 +98,32 @@ class LoopbackHub:
         self._log: TextIO | None = open(log, "w", buffering=1 << 16) if log else None  # noqa: SIM115
         self.frames = 0
         self.dropped = 0  # frames a full receiver could not take
+        self.injector = FaultInjector(faults or [])
+        self.refused = 0  # frames of the driver's side dropped after an ENOBUFS fault
+        self._hosts: set[socket.socket] = set()  # clients that sent frames a hand does not send
+        self._muted: set[socket.socket] = set()  # hosts not read during an ENOBUFS fault
+        self._delayed: list[tuple[float, int, bytes, socket.socket | None]] = []
+        self._seq = itertools.count()
         self._thread = threading.Thread(target=self._run, name="loopback-hub", daemon=True)
 
     def start(self) -> LoopbackHub:
         self._thread.start()
         return self
+
+    def arm(self) -> None:
+        """The faults' times count from now."""
+        self.injector.arm(time.time())
+
+    def events(self) -> dict[str, object]:
+        """The faults and when they started and ended (time.time(), the log's clock)."""
+        injector = self.injector
+        return {
+            "armed_at": injector.armed_at,
+            "faults": [f.to_dict() for f in injector.faults],
+            "events": list(injector.events),
+            "frames_dropped_by_faults": injector.dropped,
+            "frames_refused_enobufs": self.refused,
+        }
 
     def stop(self) -> None:
         self._stop.set()
@@ -104,9 +137,30 @@ class LoopbackHub:
             self._log.close()
             self._log = None
 
+    def _faults(self) -> None:
+        now = time.time()
+        for msg in self.injector.update(now):
+            self.forward(pack(msg), None, channel="fault")
+        while self._delayed and self._delayed[0][0] <= now:
+            _, _, raw, sender = heapq.heappop(self._delayed)
+            self.forward(raw, sender, judged=True)
+        refusing = self.injector.refuses(now)
+        for sock in list(self._hosts - self._muted) if refusing else []:
+            self._muted.add(sock)
+            self._selector.unregister(sock)
+        if not refusing and self._muted:
+            for sock in self._muted:  # the full queue is dropped: its frames are stale now
+                with contextlib.suppress(OSError):
+                    while sock.recv(64):
+                        self.refused += 1
+                self._selector.register(sock, selectors.EVENT_READ)
+            self._muted.clear()
+
     def _run(self) -> None:
         while not self._stop.is_set():
-            for key, _ in self._selector.select(timeout=0.05):
+            timeout = 0.0005 if self.injector.faults and self.injector.armed_at is not None else 0.05
+            self._faults()
+            for key, _ in self._selector.select(timeout=timeout):
                 sock: socket.socket = key.fileobj  # type: ignore[assignment]
                 if sock is self._server:
                     with contextlib.suppress(BlockingIOError):
@@ -129,16 +183,30 @@ class LoopbackHub:
             if not raw:  # the client went away
                 self._selector.unregister(sock)
                 self._clients.remove(sock)
+                self._hosts.discard(sock)
                 sock.close()
                 return
             self.forward(raw, sock)
 
-    def forward(self, raw: bytes, sender: socket.socket | None = None) -> None:
-        """Stamp (unless stamped) and pass one frame to every client but its sender."""
+    def forward(
+        self, raw: bytes, sender: socket.socket | None = None, *, channel: str = "loop", judged: bool = False
+    ) -> None:
+        """Stamp (unless stamped) and pass one frame to every client but its sender (the faults permitting)."""
         if len(raw) != _FRAME.size:
             return
         if _FRAME.unpack_from(raw)[0] == 0.0:
             raw = struct.pack("<d", time.time()) + raw[8:]
+        if sender is not None and not judged:
+            msg = unpack(raw)
+            if not from_hand(msg):
+                self._hosts.add(sender)
+            if self.injector.faults:
+                verdict = self.injector.verdict(msg, time.time())
+                if verdict.drop:
+                    return
+                if verdict.delay > 0.0:
+                    heapq.heappush(self._delayed, (time.time() + verdict.delay, next(self._seq), raw, sender))
+                    return
         self.frames += 1
         for client in self._clients:
             if client is sender:
@@ -148,7 +216,7 @@ class LoopbackHub:
             except (BlockingIOError, OSError):
                 self.dropped += 1
         if self._log is not None:
-            self._log.write(candump_line(unpack(raw)) + "\n")
+            self._log.write(candump_line(unpack(raw), channel) + "\n")
 
 
 class LoopbackBus(can.BusABC):
@@ -192,7 +260,9 @@ class LoopbackBus(can.BusABC):
             raise can.CanOperationError(f"loopback receive: {exc}", exc.errno) from exc
         if not raw:
             raise can.CanOperationError("the loopback CAN hub went away", errno.ENOTCONN)
-        return unpack(raw), False
+        msg = unpack(raw)
+        # Error frames are not subject to the id filters (SocketCAN delivers them by their own mask).
+        return msg, msg.is_error_frame
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         try:
@@ -213,13 +283,25 @@ def main_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description="A CAN bus between processes over a Unix domain socket")
     parser.add_argument("--hub", required=True, help="socket path (the channel of the clients)")
     parser.add_argument("--log", help="write every frame passed on, candump -L format")
+    parser.add_argument("--events", help="write the injected faults' events here (JSON) when stopped")
+    parser.add_argument(
+        "--fault", action="append", default=[], metavar="NAME[:K=V,...]", help="inject a fault (repeatable)"
+    )
+    parser.add_argument("--arm", action="store_true", help="fault times count from the start (else from SIGUSR1)")
     return parser
 
 
 def main(argv: list[str] | None = None) -> None:
     """``loopback_hub --hub PATH [--log FILE]`` (``python -m allegro_can_driver.loopback``): serve until a signal."""
-    args = main_parser().parse_args(argv)
-    hub = LoopbackHub(args.hub, args.log).start()
+    parser = main_parser()
+    args = parser.parse_args(argv)
+    try:
+        faults = parse_faults(args.fault)
+    except ValueError as exc:
+        parser.error(str(exc))
+    hub = LoopbackHub(args.hub, args.log, faults).start()
+    if args.arm:
+        hub.arm()
     done = threading.Event()
 
     def on_signal(_signum: int, _frame: FrameType | None) -> None:
@@ -227,10 +309,13 @@ def main(argv: list[str] | None = None) -> None:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGUSR1, lambda _s, _f: hub.arm())
     print(f"loopback CAN hub on {args.hub}", flush=True)
     while not done.wait(0.2):
         pass
     hub.stop()
+    if args.events:
+        Path(args.events).write_text(json.dumps(hub.events(), indent=2) + "\n")
     print(f"loopback hub stopped: {hub.frames} frames, {hub.dropped} dropped at receivers", flush=True)
 
 

@@ -51,6 +51,7 @@ CAN_PARAMETERS: dict[str, tuple[Any, str]] = {
     "device_id": (0, "the hand's device id 0..3"),
     "torque_scale": (1200.0, "PWM counts per N·m the firmware applies (the driver's torque_scale)"),
     "serial": ("EMU00001", "serial number the hand reports"),
+    "truth_every": (1, "publish the world's topics every this many position periods (1: at 333 Hz)"),
 }
 
 
@@ -66,11 +67,12 @@ class CanHandNode(Node):
         scale = float(value("torque_scale").value)
         if not (math.isfinite(scale) and scale > 0.0):
             raise ValueError(f"torque_scale must be a finite number > 0, got {scale}")
+        self.truth_every = int(value("truth_every").value)
+        if self.truth_every < 1:
+            raise ValueError(f"truth_every must be >= 1, got {self.truth_every}")
         self.world = World(physics_settings({name: value(name).value for name in WORLD_PARAMETERS}))
         scenario = start_scenario({name: value(name).value for name in SCENARIO_PARAMETERS})
         plan = self.world.reset(scenario)  # formed before the hand answers on the bus
-        self.topics = WorldTopics(self, {name: value(name).value for name in SENSOR_PARAMETERS})
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
         self.bus = open_bus(value("interface").value, value("channel").value)
         self.hand = PhysicsHand(
             self.bus,
@@ -82,12 +84,15 @@ class CanHandNode(Node):
         self.waits_for_grasp = bool(value("wait_for_grasp").value)
         if not self.waits_for_grasp:
             self.hand.begin()
-        self.hand.on_period = self._publish
+        self.hand.start()
+        # The topics appear once the hand answers on the bus: a driver started after them finds it.
+        self.topics = WorldTopics(self, {name: value(name).value for name in SENSOR_PARAMETERS})
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
+        self.hand.on_period = self._publish  # (called only once the driver has asked for streaming)
         self.create_subscription(ControllerState, "controller_state", self._on_controller_state, PUBLISHER_QOS)
         self.create_service(Trigger, "start", self._on_start)
         self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
         self.create_timer(float(value("diagnostics_period").value), self._publish_diagnostics)
-        self.hand.start()
         self.get_logger().info(
             f"emulated V4 on {value('interface').value}:{value('channel').value}: scenario {scenario.name}, "
             f"{scenario.object.shape} {scenario.object.mass:.3f} kg, pinch tilt {plan.tilt:+.2f} rad"
@@ -100,6 +105,8 @@ class CanHandNode(Node):
 
     def _publish(self) -> None:
         """One position period done (the hand's thread, its lock held): the world's topics, wall-stamped."""
+        if self.hand.periods % self.truth_every:
+            return
         stamp_ns = time.time_ns()
         offset = stamp_ns - self.world.time_ns
         self.topics.publish_sensors(self.world, stamp_ns)

@@ -148,6 +148,21 @@ def trial_parser() -> argparse.ArgumentParser:
         "mass=0.2 | cylinder:r=0.025,h=0.08,mass=0.1 (also com=DX/DY/DZ, mesh=FILE.obj); the grasp is planned for it",
     )
     p.add_argument("--object-file", type=Path, help="your own object as YAML (shape, size or its keys, mass, mu, ...)")
+    p.add_argument(
+        "--hand",
+        choices=("sim", "can"),
+        default="sim",
+        help="sim: the simulator node (lockstep, the default); can: the hardware rehearsal, the real driver over "
+        "the loopback CAN hub to an emulated V4 whose joints are the simulator's world (real time)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME[:K=V,...]",
+        help="with --hand can: inject a fault, at=S seconds after TRACK (default 1), e.g. drop:rate=0.1, "
+        "stall:duration=0.5, controller_dies; repeatable; the list: allegro_can_driver README, Fault injection",
+    )
     return p
 
 
@@ -250,10 +265,26 @@ def trial_main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"trial: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.fault and args.hand != "can":
+        print("trial: --fault needs --hand can (faults are injected on the CAN path)", file=sys.stderr)
+        return EXIT_USAGE
+    from allegro_can_driver.faults import FaultError, parse_faults  # noqa: PLC0415
+
+    try:
+        faults = parse_faults(args.fault)
+    except FaultError as exc:
+        print(f"trial: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     out = args.out or default_root() / f"{_stamp()}-{spec.name}"
     try:
         outcome = run_trial(
-            spec, out, progress=not args.no_progress, domain=args.domain, stop_after_drop=not args.keep_after_drop
+            spec,
+            out,
+            progress=not args.no_progress,
+            domain=args.domain,
+            stop_after_drop=not args.keep_after_drop,
+            hand=args.hand,
+            faults=faults,
         )
     except TrialError as exc:
         print(f"trial {spec.name} failed: {exc}\n  logs: {out}", file=sys.stderr)

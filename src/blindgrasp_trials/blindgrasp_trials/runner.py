@@ -9,25 +9,34 @@ stop both processes by PID and judge the bag.
 Each trial runs on its own ROS_DOMAIN_ID (claimed with a lock file so parallel trials of this
 machine never share one, and checked to be empty of other participants) with
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless the user set a range.
+
+``hand="can"`` is the hardware rehearsal: instead of the simulator node the runner starts the
+loopback CAN hub (``allegro_can_driver loopback_hub``, every frame logged to ``can.log``, faults
+injected there), the emulated V4 whose joints are the simulator's world (``blindgrasp_sim
+can_hand``), the real CAN driver (configured and activated at start) and the controller on wall
+time. That path runs in real time (the hand streams at 333 Hz), not in lockstep: the protocol's
+steps wait for the hand's periods instead of stepping a paused simulator.
 """
 
 from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import random
 import shutil
 import signal
 import socket
 import subprocess
+import tempfile
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, ClassVar, TextIO
 
 import yaml
 
@@ -121,6 +130,28 @@ def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
     params["reach"] = [float(v) for motion in spec.reach_motions for v in motion]
     params.update(spec.sim_params)
     return params
+
+
+HANDS = ("sim", "can")
+# The simulator's clocking, which the emulated CAN hand (clocked by its own stream) does not have.
+_SIM_CLOCKING = ("mode", "start_paused", "lockstep_timeout")
+CAN_INTERFACE = "blindgrasp_loopback"
+
+
+def can_hand_parameters(spec: TrialSpec, channel: str) -> dict[str, Any]:
+    """ROS parameters of the emulated CAN hand: the simulator's world of this trial, on the hub at channel."""
+    params = {k: v for k, v in sim_parameters(spec).items() if k not in _SIM_CLOCKING}
+    # Real time on a shared machine: the ground truth at 111 Hz, tactile fingertips only for a
+    # controller that uses them (the driver's joint_states stay at the hand's 333 Hz).
+    params.update(interface=CAN_INTERFACE, channel=channel, truth_every=3)
+    if spec.controller_params.get("task_frame") != "contacts":
+        params.setdefault("tactile_enabled", False)
+    return params
+
+
+def driver_parameters(channel: str) -> dict[str, Any]:
+    """ROS parameters of the CAN driver on the hub at channel: configured and activated at start."""
+    return {"interface": CAN_INTERFACE, "channel": channel, "autostart": True}
 
 
 def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
@@ -477,6 +508,90 @@ class RosHand:
             self.bar.set_postfix_str(f"object dropped at {now - t0:.2f} s")
 
 
+class CanRosHand(RosHand):
+    """The protocol's TrialHand over the CAN path: real time, the emulated hand's periods are the ticks.
+
+    Nothing pauses: the world stands still until the controller takes the grasp (HOLD), then runs at
+    333 Hz. "Stepping" waits for the hand's next object_state; the time is that message's stamp
+    (wall time, the clock of the driver's joint_states too).
+    """
+
+    PROCESSES: ClassVar[dict[str, str]] = {"controller_dies": "controller", "hand_dies": "can_hand"}
+    AFTER_KILL = 1.0  # s recorded after a fault killed a process (zero torque is due within 0.06 s)
+
+    def __init__(
+        self,
+        session: _Session,
+        check: Callable[[], None],
+        *,
+        hub: RosProcess,
+        kill: Callable[[str], None],
+        faults: Sequence[Any] = (),
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(session, check, **kwargs)
+        self.hub, self.kill, self.faults = hub, kill, list(faults)
+        self.armed_at: float | None = None
+        self.end_at = math.inf  # wall time the run ends at (a killed process)
+
+    def track(self) -> None:
+        super().track()
+        self.armed_at = time.time()  # the hub's fault times count from TRACK, as the process faults'
+        with suppress(ProcessLookupError):
+            os.kill(self.hub.proc.pid, signal.SIGUSR1)
+
+    def _process_faults(self) -> None:
+        if self.armed_at is None:
+            return
+        now = time.time()
+        for fault in list(self.faults):
+            if now >= self.armed_at + fault.at:
+                self.faults.remove(fault)
+                self.kill(self.PROCESSES[fault.name])
+                self.end_at = min(self.end_at, now + self.AFTER_KILL)
+
+    def _stalled(self) -> None:
+        self.check()
+        self._process_faults()
+        if time.time() >= self.end_at:
+            return
+        if self.recorder.object_stamp != self._last_change[1]:
+            self._last_change[:] = [time.monotonic(), self.recorder.object_stamp]
+        elif time.monotonic() - self._last_change[0] > self.stall_timeout:
+            raise TrialError(f"the emulated hand's object_state stood still for {self.stall_timeout:.0f} s")
+
+    def pause(self) -> None:
+        pass  # the CAN path cannot stop time; the world stands still until HOLD on its own
+
+    def wait_for_controller(self) -> None:
+        # The driver streams, the controller answers its joint states (in OFF: zero effort).
+        if not self.S.spin_until(
+            lambda: self.recorder.controller_stamp > 0.0 and self.recorder.object_stamp > 0.0, 30.0, self.check
+        ):
+            raise TrialError("no controller_state and object_state within 30 s (driver not streaming?)")
+
+    def step(self) -> bool:
+        before = self.recorder.object_stamp
+        if not self.S.spin_until(lambda: self.recorder.object_stamp > before, 5.0, self.check):
+            raise TrialError("the emulated hand published no object_state for 5 s")
+        return self.recorder.object_held is not False
+
+    def sim_time(self) -> float:
+        return float(max(self.recorder.object_stamp, 0.0))
+
+    def run(self, until: float, stop: Callable[[float], bool], exact: bool) -> None:
+        t0 = self.t0 if self.t0 is not None else self.sim_time()
+
+        def finished() -> bool:
+            now = self.sim_time()
+            self._update_bar(t0)
+            return stop(now) or now >= until or time.time() >= self.end_at
+
+        started = time.monotonic()
+        self.S.spin_until(finished, float("inf"), self._stalled)
+        self.track_wall += time.monotonic() - started
+
+
 def run_trial(
     spec: TrialSpec,
     out_dir: Path,
@@ -486,13 +601,23 @@ def run_trial(
     startup_timeout: float = 90.0,
     stall_timeout: float = 60.0,
     stop_after_drop: bool = True,
+    hand: str = "sim",
+    faults: Sequence[Any] = (),
 ) -> TrialOutcome:
     """Run one trial into out_dir (bag/, metrics.json, figures, logs); raises TrialError on failure.
+
+    hand: "sim" (the simulator node, lockstep) or "can" (the hardware rehearsal over the loopback CAN
+    hub, real time). faults (``allegro_can_driver.faults.Fault``, hand "can" only): injected from
+    TRACK on; each is judged against the frames on the wire into faults.json.
 
     A run refused or failed before the manipulation started leaves no bag/ behind (so the same
     out_dir can be used again); a crash of a node while it ran ends the recording, which is judged
     with metrics["outcome"] == "cut_short".
     """
+    if hand not in HANDS:
+        raise TrialError(f"hand must be one of {HANDS}, got {hand!r}")
+    if faults and hand != "can":
+        raise TrialError("faults are injected on the CAN path only (hand='can')")
     bag_dir = out_dir / "bag"
     if bag_dir.exists():
         raise TrialError(f"{bag_dir} exists already: choose a new --out directory")
@@ -511,6 +636,8 @@ def run_trial(
                 startup_timeout=startup_timeout,
                 stall_timeout=stall_timeout,
                 stop_after_drop=stop_after_drop,
+                hand=hand,
+                faults=list(faults),
             )
     except BaseException:
         if made_out_dir and not any(out_dir.iterdir()):
@@ -533,12 +660,21 @@ def _record(
     startup_timeout: float,
     stall_timeout: float,
     stop_after_drop: bool,
+    hand: str = "sim",
+    faults: list[Any] | None = None,
 ) -> dict[str, Any]:
     env = trial_environment(domain)
-    sim_params = sim_parameters(spec)
+    can = hand == "can"
+    # The hub's socket: a short path of its own (a Unix socket path has at most 107 bytes).
+    hub_dir = Path(tempfile.mkdtemp(prefix="blindgrasp-can-")) if can else None
+    channel = str(hub_dir / "hub.sock") if hub_dir else ""
+    sim_params = can_hand_parameters(spec, channel) if can else sim_parameters(spec)
     ctrl_params = controller_parameters(spec)
+    if can:
+        ctrl_params["use_sim_time"] = False  # the CAN path runs in wall time: no /clock
     metadata: dict[str, Any] = {
         "spec": spec.to_dict(),
+        "hand": hand,
         "sim_parameters": sim_params,
         "controller_parameters": ctrl_params,
         "domain_id": domain,
@@ -560,10 +696,34 @@ def _record(
     procs: list[RosProcess] = []
     wall_start = time.monotonic()
     started = False  # the manipulation is running: from here on a crash cuts the trial short
+
+    faults = list(faults or [])
+    killed: dict[str, float] = {}  # processes a fault killed: name -> time.time()
+
+    def check() -> None:
+        for p in procs:
+            if not p.alive() and p.name not in killed:
+                raise ProcessCrashError(p)
+
+    def kill(name: str) -> None:
+        for p in procs:
+            if p.name == name and p.alive():
+                killed[name] = time.time()
+                with suppress(ProcessLookupError):
+                    os.kill(p.proc.pid, signal.SIGKILL)
+
     try:
-        procs.append(
-            _start("sim", "blindgrasp_sim", "sim", params=sim_params, out_dir=out_dir, env=env, config="sim.yaml")
-        )
+        if can:
+            assert hub_dir is not None
+            metadata["driver_parameters"] = driver_parameters(channel)
+            metadata["injected_faults"] = [f.to_dict() for f in faults]
+            hub_arguments = [f"--fault={f.text()}" for f in faults if f.kind.where == "hub"]
+            _start_can_path(procs, session, out_dir, env, channel, sim_params, hub_arguments, startup_timeout,
+                            check)  # fmt: skip
+        else:
+            procs.append(
+                _start("sim", "blindgrasp_sim", "sim", params=sim_params, out_dir=out_dir, env=env, config="sim.yaml")
+            )
         procs.append(
             _start(
                 "controller",
@@ -576,37 +736,40 @@ def _record(
             )
         )
 
-        def check() -> None:
-            for p in procs:
-                if not p.alive():
-                    raise ProcessCrashError(p)
-
         recorder = session.node
         S = session
         ready = S.spin_until(
             lambda: (
-                S.pause.service_is_ready()
+                (can or (S.pause.service_is_ready() and S.step.service_is_ready()))
                 and S.set_mode.service_is_ready()
                 and S.set_reference.service_is_ready()
-                and S.step.service_is_ready()
                 and all(recorder.count_publishers(t) > 0 for t in ("joint_states", "controller_state", "object_state"))
             ),
             startup_timeout,
             check,
         )
         if not ready:
-            raise TrialError(f"simulator/controller not up within {startup_timeout:.0f} s")
+            raise TrialError(
+                f"{'hand/driver' if can else 'simulator'}/controller not up within {startup_timeout:.0f} s"
+            )
         bar = _progress(spec, progress)
-        hand = RosHand(session, check, stall_timeout=stall_timeout, bar=bar, duration=spec.duration)
+        if can:
+            hub = next(p for p in procs if p.name == "hub")
+            trial_hand: RosHand = CanRosHand(
+                session, check, stall_timeout=stall_timeout, bar=bar, duration=spec.duration, hub=hub, kill=kill,
+                faults=[f for f in faults if f.kind.where == "process"],
+            )  # fmt: skip
+        else:
+            trial_hand = RosHand(session, check, stall_timeout=stall_timeout, bar=bar, duration=spec.duration)
         state = ProtocolState()
         track_start = time.monotonic()
         try:
-            run_protocol(hand, spec, stop_after_drop=stop_after_drop, state=state)
+            run_protocol(trial_hand, spec, stop_after_drop=stop_after_drop, state=state)
             S.spin_until(lambda: False, 0.2, check)
         except ProcessCrashError as crash:  # the recording so far is the trial, judged as cut short
             if not state.tracking:
                 raise
-            metadata["crashed"] = crash.record(recorder.sim_time, state.reference_time)
+            metadata["crashed"] = crash.record(trial_hand.sim_time(), state.reference_time)
             bar.set_postfix_str(f"{crash.process} {crash.description}")
         finally:
             started = state.tracking  # TRACK was commanded: the recording is a trial from here on
@@ -618,20 +781,24 @@ def _record(
                     tolerance_in_force=state.tolerance_in_force,
                     wrenches_applied=state.wrenches_applied,
                 )
-        track_wall = hand.track_wall or time.monotonic() - track_start
+        track_wall = trial_hand.track_wall or time.monotonic() - track_start
         t0 = state.reference_time or 0.0
         drop_seen: list[float | None] = [state.drop_seen]
         bar.close()
         metadata.update(
-            end_time=recorder.sim_time,
+            end_time=trial_hand.sim_time() if can else recorder.sim_time,
             stopped_after_drop=drop_seen[0] is not None and stop_after_drop,
             wall_seconds=time.monotonic() - wall_start,
             manipulation_wall_seconds=track_wall,
-            real_time_factor=((recorder.sim_time or t0) - t0) / track_wall if track_wall > 0 else None,
+            real_time_factor=((trial_hand.sim_time() or t0) - t0) / track_wall if track_wall > 0 else None,
         )
     finally:
         codes = {p.name: p.stop() for p in reversed(procs)}
         metadata["exit_codes"] = codes
+        if can:
+            metadata["killed_by_faults"] = dict(killed)
+            with suppress(OSError, ValueError):
+                metadata["faults"] = judge_faults(out_dir, faults, killed, getattr(trial_hand, "armed_at", None))
         metadata["recorded_counts"] = dict(writer.counts)
         writer.set_metadata(metadata)
         try:
@@ -641,8 +808,76 @@ def _record(
             if not started:
                 # Failed before the manipulation: no partial bag to block a rerun (this run made it).
                 shutil.rmtree(bag_dir, ignore_errors=True)
+            if hub_dir is not None:
+                shutil.rmtree(hub_dir, ignore_errors=True)
         (out_dir / "trial.json").write_text(json.dumps(metadata, indent=2, default=str) + "\n")
     return metadata
+
+
+def judge_faults(
+    out_dir: Path, faults: Sequence[Any], killed: dict[str, float], armed_at: float | None
+) -> list[dict[str, Any]]:
+    """Each injected fault against the frames on the wire (can.log): written to faults.json, returned."""
+    from allegro_can_driver.faults import judge, read_log  # noqa: PLC0415
+
+    log = out_dir / "can.log"
+    events_path = out_dir / "can_faults.json"
+    events = json.loads(events_path.read_text()).get("events", []) if events_path.exists() else []
+    frames = read_log(log.read_text().splitlines()) if log.exists() else []
+    results = []
+    for fault in faults:
+        if fault.kind.where == "process":
+            start = killed.get(CanRosHand.PROCESSES[fault.name])
+            end = None
+        else:
+            starts = [e["time"] for e in events if e["fault"] == fault.text() and e["event"] == "start"]
+            ends = [e["time"] for e in events if e["fault"] == fault.text() and e["event"] == "end"]
+            start = starts[0] if starts else None
+            end = ends[0] if ends else None
+        if start is None:
+            results.append({"fault": fault.text(), "injected": False, "kept_promise": False})
+            continue
+        result = judge(frames, fault, start, end)
+        result.update(injected=True, start_after_track_s=None if armed_at is None else start - armed_at)
+        results.append(result)
+    (out_dir / "faults.json").write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+def _start_can_path(  # noqa: PLR0917 - one call site, the trial's own state
+    procs: list[RosProcess],
+    session: _Session,
+    out_dir: Path,
+    env: dict[str, str],
+    channel: str,
+    hand_params: dict[str, Any],
+    hub_arguments: list[str],
+    startup_timeout: float,
+    check: Callable[[], None],
+) -> None:
+    """The hub, then the emulated hand (once the hub listens), then the driver (once the hand answers)."""
+    hub_cmd = [
+        str(executable("allegro_can_driver", "loopback_hub")),
+        "--hub",
+        channel,
+        "--log",
+        str(out_dir / "can.log"),
+    ]
+    hub_cmd += ["--events", str(out_dir / "can_faults.json"), *hub_arguments]
+    procs.append(RosProcess("hub", hub_cmd, env, out_dir / "hub.log"))
+    if not session.spin_until(lambda: Path(channel).exists(), 10.0, check):
+        raise TrialError(f"the loopback CAN hub did not listen on {channel} within 10 s")
+    procs.append(
+        _start("can_hand", "blindgrasp_sim", "can_hand", params=hand_params, out_dir=out_dir, env=env,
+               config="can_hand.yaml")
+    )  # fmt: skip
+    # Its topics appear once it answers on the bus (after the grasp is formed): the driver may configure.
+    if not session.spin_until(lambda: session.node.count_publishers("object_state") > 0, startup_timeout, check):
+        raise TrialError(f"the emulated CAN hand was not up within {startup_timeout:.0f} s")
+    procs.append(
+        _start("driver", "allegro_can_driver", "driver", params=driver_parameters(channel), out_dir=out_dir, env=env,
+               config="driver.yaml")
+    )  # fmt: skip
 
 
 class _NoBar:
