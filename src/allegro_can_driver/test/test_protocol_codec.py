@@ -141,7 +141,7 @@ def test_there_is_no_encoder_for_the_config_message():
     ],
 )
 def test_malformed_frames_are_rejected_with_a_reason(msg, reason):
-    with pytest.raises(DecodeError) as info:
+    with pytest.raises(DecodeError, match=rf"^{reason}: .") as info:
         decode(msg)
     assert info.value.reason == reason
     assert reason in codec.DECODE_REASONS

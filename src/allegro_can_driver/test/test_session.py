@@ -388,7 +388,7 @@ def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_se
         assert session.stats.torque_frames_sent == sent
         assert session.stats.second_sender_frames > 0
         assert "another sender" in session.fault
-        with pytest.raises(SecondSenderError):
+        with pytest.raises(SecondSenderError, match="another sender"):
             session.start_streaming()
         servo_off, periodic = hand.stats.servo_off_received, hand.stats.periodic_read_received
         session.stop()  # must not disturb the other program: no servo off, no streaming off

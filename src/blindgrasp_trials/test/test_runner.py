@@ -157,7 +157,7 @@ def test_a_ros2_daemon_in_the_domain_does_not_refuse_the_trial(ros_domain: int, 
     context, node = _node_in_domain(ros_domain, f"_ros2cli_daemon_{ros_domain}_0123456789abcdef0123456789abcdef")
     try:
         # Past the domain check, to the start of the simulator (which this test replaces).
-        with pytest.raises(_NodesNotStarted):
+        with pytest.raises(_NodesNotStarted, match="starts no node processes"):
             runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
     finally:
         _close(context, node)
@@ -188,7 +188,7 @@ def test_a_busy_domain_is_refused_naming_the_nodes_and_leaves_nothing_behind(
         _close(context, node)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
     # A rerun into the same directory is not blocked by the refused ones.
-    with pytest.raises(_NodesNotStarted):
+    with pytest.raises(_NodesNotStarted, match="starts no node processes"):
         runner.run_trial(trial_without_nodes, out, progress=False, domain=ros_domain)
     assert not (out / "bag").exists()
     assert (out / "notes.txt").read_text() == "mine"
