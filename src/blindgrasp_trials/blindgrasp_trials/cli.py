@@ -415,10 +415,100 @@ def demo_main(argv: Sequence[str] | None = None) -> int:
     return exit_code(outcome.metrics)
 
 
+# The rehearsal's fault table: each fault alone, 1 s after TRACK, on a short sphere trial.
+REHEARSAL_FAULTS = (
+    "drop:at=1,rate=0.05,duration=1",
+    "drop:at=1,rate=0.05,burst=4,duration=1",
+    "delay:at=1,ms=2,jitter_ms=1,duration=1",
+    "reorder:at=1,p=0.05,duration=1",
+    "stall:at=1,duration=0.5",
+    "bus_off:at=1,duration=0.3",
+    "second_sender:at=1,duration=0.1",
+    "enobufs:at=1,duration=0.2",
+    "controller_dies:at=1",
+    "hand_dies:at=1",
+)
+
+
+def _row(name: str, metrics: dict[str, Any], trial: dict[str, Any]) -> str:
+    obj = metrics.get("object") or {}
+    final = obj.get("final_error") or [math.nan] * 6
+    settled = obj.get("settling_time")
+    loss = metrics.get("recording_loss") or {}
+    skipped, cycles = loss.get("controller_skipped_cycles"), loss.get("controller_cycles")
+    return (
+        f"| {name} | {'yes' if metrics.get('success') else 'no'} | "
+        f"{'—' if settled is None else f'{settled:.2f}'} | {1e3 * final[0]:+.1f} / {1e3 * final[1]:+.1f} / "
+        f"{1e3 * final[2]:+.1f} | {final[5]:+.3f} | {'yes' if metrics.get('dropped') else 'no'} | "
+        f"{trial.get('real_time_factor') or math.nan:.2f} | {skipped} of {cycles} |"
+    )
+
+
+def rehearsal_main(argv: Sequence[str] | None = None) -> int:
+    """``rehearsal --out DIR``: sphere on the simulator node and over CAN side by side, then the fault table."""
+    from allegro_can_driver.faults import parse_fault  # noqa: PLC0415
+    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415
+
+    p = argparse.ArgumentParser(prog="rehearsal", description=rehearsal_main.__doc__)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated s of the two sphere trials")
+    p.add_argument("--fault-duration", type=_floats(1), default=3.0, help="s of each fault trial")
+    p.add_argument("--no-faults", action="store_true")
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    base = spec_from_args(trial_parser().parse_args(["sphere", "--duration", str(args.duration)]))
+    lines = ["| trial | kept the tolerance | settled [s] | object final x / y / z [mm] | yaw [rad] | dropped | "
+             "real-time factor | controller skipped cycles |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    # One at a time: the CAN path runs in wall time and must not share the cores with another trial.
+    for hand in ("sim", "can"):
+        name = f"sphere-{hand}"
+        try:
+            outcome = run_trial(base.with_changes(name=name), args.out / name, progress=False, hand=hand)
+        except TrialError as exc:
+            lines.append(f"| {name} | failed to run: {exc} | | | | | | |")
+            continue
+        trial = json.loads((args.out / name / "trial.json").read_text())
+        lines.append(_row(name, outcome.metrics, trial))
+        print(f"  {name}: {'kept' if outcome.metrics['success'] else 'not kept'}", flush=True)
+    table = ["| fault | what the driver does | zero torque promised within [s] | measured [s] (counted from) | "
+             "non-zero torque frames after | recovered after [s] | PWM out of range | kept |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for text in () if args.no_faults else REHEARSAL_FAULTS:
+        fault = parse_fault(text)
+        name = "fault-" + text.split(":")[0] + ("-burst" if "burst" in text else "")
+        spec = base.with_changes(name=name, duration=args.fault_duration)
+        try:
+            run_trial(spec, args.out / name, progress=False, hand="can", faults=[fault], stop_after_drop=False)
+        except TrialError as exc:
+            table.append(f"| `{text}` | failed to run: {exc} | | | | | | |")
+            continue
+        for v in json.loads((args.out / name / "faults.json").read_text()):
+            if not v.get("injected"):
+                table.append(f"| `{v['fault']}` | not injected | | | | | | no |")
+                continue
+            promised, measured = v["zero_torque_within_s"], v["time_to_zero_torque_s"]
+            recovered = v.get("recovered_after_s", "—")
+            measured_text = "—" if measured is None else f"{measured:.3f} ({v['counted_from']})"
+            table.append(
+                f"| `{v['fault']}` | {v['promise']} | {'—' if promised is None else f'{promised:.3f}'} | "
+                f"{measured_text} | "
+                f"{v['torque_frames_after_promise']} | "
+                f"{recovered if not isinstance(recovered, float) else f'{recovered:.3f}'} | "
+                f"{v['pwm_out_of_range_frames']} | {'yes' if v['kept_promise'] else 'NO'} |"
+            )
+        print(f"  {name}: done", flush=True)
+    text = "\n".join(["## sphere: the simulator node and the CAN path", "", *lines, "", "## faults on the CAN path",
+                       "", *table, ""])  # fmt: skip
+    (args.out / "rehearsal.md").write_text(text)
+    print(text)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m blindgrasp_trials.cli trial|suite|report|demo ...``."""
+    """``python -m blindgrasp_trials.cli trial|suite|report|demo|rehearsal ...``."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    tools = {"trial": trial_main, "suite": suite_main, "report": report_main, "demo": demo_main}
+    tools = {"trial": trial_main, "suite": suite_main, "report": report_main, "demo": demo_main,
+             "rehearsal": rehearsal_main}  # fmt: skip
     if not argv or argv[0] not in tools:
         print(f"usage: python -m blindgrasp_trials.cli {{{','.join(tools)}}} ...", file=sys.stderr)
         return 2
