@@ -43,3 +43,17 @@ def test_comparison_figures(tmp_path: Path) -> None:
     grid = plot_comparison(runs, tmp_path / "grid.png", rows=("0.05 kg", "0.20 kg"), title="grid")
     single = plot_comparison(runs, tmp_path / "e6.png", components=(5,), title="e6")
     assert imread(grid).shape[0] > imread(single).shape[0]
+
+
+def test_the_figures_show_the_data(tmp_path: Path) -> None:
+    # The same trial plotted twice gives the same pixels; a trial that converges slower, others.
+    same, other = tmp_path / "a", tmp_path / "b"
+    again = tmp_path / "c"
+    for out, rate in ((same, 2.0), (again, 2.0), (other, 0.5)):
+        data = _trial(rate)
+        plot_trial(data, compute_metrics(data), out, "synthetic")
+    errors = [imread(d / "errors.png") for d in (same, again, other)]
+    np.testing.assert_array_equal(errors[0], errors[1])
+    assert errors[0].shape != errors[2].shape or np.abs(errors[0] - errors[2]).max() > 0.1
+    # The commands are the same in both trials: so is their figure.
+    np.testing.assert_array_equal(imread(same / "torques.png"), imread(other / "torques.png"))

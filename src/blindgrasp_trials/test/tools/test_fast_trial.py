@@ -32,7 +32,12 @@ def test_a_short_trial_takes_the_reference_through_the_law_and_holds(fast_trial)
     assert summary.min_contacts >= 2
     # The error is taken against x(0) + Δr: at the first tick it is −Δr, so the peak is at least that.
     assert summary.peak_abs_error[2] >= 0.004 - 1e-4
-    assert abs(summary.final_error[2]) < 0.004  # it moved toward the goal
     assert np.all(np.isfinite(summary.final_error))
+    # The outcome: it moved toward the goal on the commanded axis (2 s is too short to close the
+    # paper law's gravity offset there) and every axis not commanded ends inside its band.
+    assert summary.tolerance == list(spec.tolerance)
+    assert abs(summary.final_error[2]) < 0.004, summary.line()
+    others = [0, 1, 3, 4, 5]
+    assert np.all(np.abs(np.asarray(summary.final_error)[others]) <= np.asarray(spec.tolerance)[others]), summary.line()
     assert 0.0 <= summary.saturated_fraction <= 1.0
     assert "held" in summary.line()
