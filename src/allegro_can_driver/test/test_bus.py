@@ -4,11 +4,16 @@ from allegro_can_driver.bus import FORBIDDEN_INTERFACES, MULTICAST_EXAMPLE, open
 
 
 def test_network_multicast_interfaces_are_never_opened():
-    assert FORBIDDEN_INTERFACES, "python-can's multicast interface should be in the refused set"
+    # python-can's multicast interface by its literal name (the refused set is derived from
+    # python-can's list in the module: the expectation must not be).
+    with pytest.raises(ValueError, match="not allowed"):
+        open_bus("udp_multicast", "239.0.0.1")
+    assert MULTICAST_EXAMPLE == "udp_multicast"
+    assert "udp_multicast" in FORBIDDEN_INTERFACES
     for name in FORBIDDEN_INTERFACES:
         with pytest.raises(ValueError, match="not allowed"):
             open_bus(name, "239.0.0.1")
-    assert MULTICAST_EXAMPLE in FORBIDDEN_INTERFACES
+    assert {"virtual", "socketcan"}.isdisjoint(FORBIDDEN_INTERFACES)
 
 
 def test_an_empty_channel_is_refused():

@@ -17,7 +17,6 @@ from blindgrasp_controller.law import (
     compute_frame,
     make_controller,
 )
-from blindgrasp_controller.law.controller import PAPER_DITHER_AMPLITUDE, PAPER_DITHER_OFFSET
 from blindgrasp_controller.law.frame import p_matrix, rotation_xyz, wrap_angle
 
 USED = [0, 1, 3]
@@ -295,15 +294,7 @@ def test_a_zero_tolerance_means_no_band_on_that_axis_and_the_others_still_gate()
     assert info.dither_active
 
 
-def test_dither_is_the_papers_table_on_the_used_joints():
-    controller = started(ProposedController, bare(dither_enabled=True))
-    times = np.arange(1, 40) * DT
-    for t in times:
-        tau, info = controller.step(t, SPHERE_GRASP, np.zeros(16))
-        expected = PAPER_DITHER_AMPLITUDE * np.sin(2 * np.pi * 150.0 * t) + PAPER_DITHER_OFFSET
-        np.testing.assert_allclose(tau[USED_JOINTS], expected[USED_JOINTS], atol=1e-12)
-        np.testing.assert_allclose(tau[RING], 0.0)
-        assert info.dither_active
+# The dither against the paper's literal table: test_dither_paper_table.py (not this module's constants).
 
 
 def test_bad_measurements_raise_and_change_nothing():

@@ -20,7 +20,11 @@ def test_sphere_cylinder_inertia_and_com_offset():
     cyl = ObjectSpec("cylinder", (0.03, 0.1), mass=0.1)
     assert cyl.inertia()[2, 2] == pytest.approx(0.5 * 0.1 * 0.03**2)
     offset = ObjectSpec("sphere", (0.0375,), mass=0.2, com_offset=(0.01, 0.0, 0.0))
-    assert np.all(np.linalg.eigvalsh(offset.inertia()) > 0)
+    # Parallel-axis rule by hand: I_c = 0.4 m r² = 1.125e-4; m·(|d|² I − d dᵀ) = diag(0, 2e-5, 2e-5).
+    np.testing.assert_allclose(offset.inertia(), np.diag([1.125e-4, 9.25e-5, 9.25e-5]), rtol=1e-12, atol=1e-15)
+    # A 3 cm offset would give 1.125e-4 − 1.8e-4 < 0 about y and z: held at half the centroid value.
+    far = ObjectSpec("sphere", (0.0375,), mass=0.2, com_offset=(0.03, 0.0, 0.0))
+    np.testing.assert_allclose(far.inertia(), np.diag([1.125e-4, 5.625e-5, 5.625e-5]), rtol=1e-12, atol=1e-15)
     assert 'origin xyz="0.01 0 0"' in offset.urdf()
 
 
