@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Show that the tests catch a broken trial verdict and a broken dither table (issue 18's "done when").
+"""Show that the tests catch broken safety and outcome code (issue 18's "done when").
 
 Like tools/vcan/broken_encoding.py: clones the committed repository into a scratch directory,
 applies one deliberate break there, runs the tests that exist to catch it with
@@ -7,10 +7,16 @@ applies one deliberate break there, runs the tests that exist to catch it with
 touched; the clone is removed.
 
 Breaks (run all, or name some):
-  verdict  metrics judge every trial a success (``success = True or ...``): the metrics tests on
-           synthetic trials that did not keep the tolerance, drop or crash must fail.
-  dither   one entry of the paper's dither table changed (index joint 1, a_j 0.0990 -> 0.0909):
-           the test pinned to the paper's literal numbers must fail.
+  verdict   metrics judge every trial a success (``success = True or ...``): the metrics tests on
+            synthetic trials that did not keep the tolerance, drop or crash must fail.
+  dither    one entry of the paper's dither table changed (index joint 1, a_j 0.0990 -> 0.0909):
+            the test pinned to the paper's literal numbers must fail.
+  shutdown  the driver's way out (``finish``, what Ctrl-C and every exit run) leaves the hand as it
+            was: the in-process safety tests, which read the emulated hand's state, must fail.
+  stop      the session's stop sends servo off and streaming off but no zero-torque frames first:
+            the session test that reads the frames on the bus must fail.
+  sets      a partial position set is counted but kept, so the next cycle's frames complete it
+            (two cycles mixed into one sample): the scripted-bus accounting tests must fail.
 
     python3 tools/broken_outcomes.py             # exit 0: every break made its tests fail
     python3 tools/broken_outcomes.py dither -x   # one break, extra pytest arguments after it
@@ -55,6 +61,25 @@ BREAKS: dict[str, Break] = {
         '"index": (0.0990, 0.0873, 0.0936, 0.0828),',
         '"index": (0.0909, 0.0873, 0.0936, 0.0828),',
         ("src/blindgrasp_controller/test/test_dither_paper_table.py",),
+    ),
+    "shutdown": Break(
+        "src/allegro_can_driver/allegro_can_driver/node.py",
+        "            node.shutdown_hardware()  # zero torque and servo off whatever state we were in\n",
+        "            pass  # broken: the hand is left as it was\n",
+        ("src/allegro_can_driver/test/test_node_safety.py",),
+    ),
+    "stop": Break(
+        "src/allegro_can_driver/allegro_can_driver/session.py",
+        "        for frame in self._zero_frames:\n            self._send(frame)\n"
+        "        self._send(codec.encode_servo_off",
+        "        self._send(codec.encode_servo_off",
+        ("src/allegro_can_driver/test/test_session.py::test_stop_sends_zero_torque_servo_off_and_streaming_off",),
+    ),
+    "sets": Break(
+        "src/allegro_can_driver/allegro_can_driver/session.py",
+        "            self.stats.incomplete_sets += 1\n            self._mask = 0\n",
+        "            self.stats.incomplete_sets += 1\n",
+        ("src/allegro_can_driver/test/test_session_scripted.py",),
     ),
 }
 
