@@ -31,8 +31,9 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from allegro_description.joints import FINGERS, JOINT_NAMES, NUM_JOINTS
+from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
+from blindgrasp_controller.law.task_frame import contact_arrays
 from blindgrasp_controller.params import (
     MODEL_PARAMS,
     NODE_NAME,
@@ -224,18 +225,9 @@ class ControllerNode(Node):
     def _on_contacts(self, msg: TactileContacts) -> None:
         if self._controller.config.task_frame != "contacts":
             return  # not the task frame's source: no work at 333 Hz
-        points, valid = np.zeros((len(FINGERS), 3)), np.zeros(len(FINGERS), dtype=bool)
-        reason = ""
-        for contact in msg.contacts:
-            if contact.finger not in FINGERS:
-                reason = f"unknown finger {contact.finger!r}"
-                break
-            i = FINGERS.index(contact.finger)
-            if valid[i]:
-                reason = f"finger {contact.finger!r} listed twice"
-                break
-            points[i] = (contact.point.x, contact.point.y, contact.point.z)
-            valid[i] = contact.valid
+        points, valid, reason = contact_arrays(
+            (c.finger, c.valid, (c.point.x, c.point.y, c.point.z)) for c in msg.contacts
+        )
         if reason:
             self._controller.refuse_contacts(reason)
         else:

@@ -114,6 +114,11 @@ PARAMS: dict[str, Param] = {
     "pose_correction_time": Param(
         0.3, "time constant of blending each object_pose sample into x [s]: averages the camera noise"
     ),
+    "pose_learn_rolling": Param(
+        True,
+        "object_pose: learn from the samples how much farther the object turns than the fingertips (rolling) "
+        "and propagate x between samples with it; false: rigidly with the fingertips",
+    ),
     "contact_timeout": Param(
         0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
     ),
@@ -281,6 +286,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         task_frame=str(values["task_frame"]),
         object_pose_timeout=float(values["object_pose_timeout"]),
         pose_correction_time=float(values["pose_correction_time"]),
+        pose_learn_rolling=bool(values["pose_learn_rolling"]),
         contact_timeout=float(values["contact_timeout"]),
         max_grasp_condition=float(values["max_grasp_condition"]),
         check_reach=bool(values["check_reach"]),

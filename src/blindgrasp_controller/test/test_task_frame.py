@@ -11,6 +11,7 @@ from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import ControllerConfig, ConventionalController, Mode, PidGains, ProposedController
 from blindgrasp_controller.law.task_frame import (
     ObjectPoseEstimator,
+    contact_arrays,
     quaternion_matrix,
     rotation_exp,
     rotation_log,
@@ -67,9 +68,20 @@ class Trajectory:
         return p_o + r_o @ point, r_o @ frame
 
 
-def run(traj: Trajectory, latency: float, period: float, correction_time: float, end: float = 1.0):
+def run(
+    traj: Trajectory,
+    latency: float,
+    period: float,
+    correction_time: float,
+    end: float = 1.0,
+    *,
+    learn_rolling: bool = True,
+    noise: float = 0.0,
+    est: ObjectPoseEstimator | None = None,
+):
     """Feed the estimator as the controller does; returns (t, estimate, truth) per control cycle."""
-    est = ObjectPoseEstimator(timeout=0.2, correction_time=correction_time)
+    est = est or ObjectPoseEstimator(timeout=0.2, correction_time=correction_time, learn_rolling=learn_rolling)
+    rng = np.random.default_rng(7)
     out = []
     next_sample, queue = 0.0, []
     for k in range(int(end / DT)):
@@ -79,6 +91,7 @@ def run(traj: Trajectory, latency: float, period: float, correction_time: float,
             next_sample += period
         for stamp in [s for s in queue if s + latency <= t + 1e-12]:
             p, r = traj.object(stamp)
+            r = rotation_exp(rng.normal(size=3) * noise) @ r
             assert est.offer(stamp, p, quaternion(r)) == ""
             queue.remove(stamp)
         p_a, r_a = traj.hand(t)
@@ -111,6 +124,32 @@ def test_a_rolling_object_is_followed_within_what_one_period_and_the_latency_exp
     blended = run(traj, latency=0.03, period=1 / 30, correction_time=0.1)
     final_error = np.linalg.norm(rotation_log(blended[-1][1].rotation.T @ blended[-1][2][1]))
     assert final_error < 0.06
+
+
+def test_the_rolling_is_learned_so_a_slow_blend_does_not_lag():
+    """The object turns twice as fast as the tips: b -> 1, and the blended estimate keeps up with it."""
+    traj = Trajectory(hand_rate=0.3, object_rate=0.6)
+    learned = ObjectPoseEstimator(timeout=0.2, correction_time=0.3)
+    results = run(traj, latency=0.03, period=1 / 30, correction_time=0.3, end=2.0, est=learned)
+    assert abs(learned.rolling - 1.0) < 0.05
+    assert results[-1][1].rolling == learned.rolling
+    final = np.linalg.norm(rotation_log(results[-1][1].rotation.T @ results[-1][2][1]))
+    rigid = run(traj, latency=0.03, period=1 / 30, correction_time=0.3, end=2.0, learn_rolling=False)
+    final_rigid = np.linalg.norm(rotation_log(rigid[-1][1].rotation.T @ rigid[-1][2][1]))
+    # Rigid propagation lags by about the relative rate x the blend's time constant (0.3 x 0.3 rad).
+    assert final_rigid > 0.06
+    assert final < 0.005
+
+
+def test_the_rolling_learned_from_noisy_samples_stays_near_the_truth_and_a_still_hand_teaches_nothing():
+    noisy = ObjectPoseEstimator(timeout=0.2, correction_time=0.3)
+    run(Trajectory(hand_rate=0.3, object_rate=0.45), latency=0.03, period=1 / 30, correction_time=0.3,
+        end=3.0, noise=0.01, est=noisy)  # fmt: skip
+    assert abs(noisy.rolling - 0.5) < 0.15
+    still = ObjectPoseEstimator(timeout=0.2, correction_time=0.3)
+    run(Trajectory(hand_rate=0.0, object_rate=0.0), latency=0.03, period=1 / 30, correction_time=0.3,
+        end=2.0, noise=0.01, est=still)  # fmt: skip
+    assert still.rolling == 0.0  # no turn of the tips, no regressor: noise alone never moves b
 
 
 def test_a_stale_stream_falls_back_to_the_fingertips_without_a_jump_and_comes_back():
@@ -157,6 +196,16 @@ def test_bad_poses_are_refused_counted_and_change_nothing(stamp, position, quat,
     assert est.update(0.303, np.zeros(3), np.eye(3), DT) is None  # nothing was taken
     assert est.offer(0.2, np.zeros(3), np.array([0, 0, 0, 1.0])) == ""
     assert "older than the previous" in est.offer(0.1, np.zeros(3), np.array([0, 0, 0, 1.0]))
+
+
+def test_contact_readings_become_finger_ordered_arrays_or_a_reason():
+    points, valid, reason = contact_arrays([("thumb", True, (0.0, 0.0, 0.01)), ("index", False, (0.001, 0.0, 0.0))])
+    assert reason == ""
+    np.testing.assert_array_equal(valid, [False, False, False, True])
+    np.testing.assert_allclose(points[3], [0.0, 0.0, 0.01])
+    np.testing.assert_allclose(points[0], [0.001, 0.0, 0.0])
+    assert "unknown finger 'pinky'" in contact_arrays([("pinky", True, (0.0, 0.0, 0.0))])[2]
+    assert "listed twice" in contact_arrays([("index", False, (0, 0, 0)), ("index", True, (0, 0, 0))])[2]
 
 
 # ------------------------------------------------------------------------------------ the law

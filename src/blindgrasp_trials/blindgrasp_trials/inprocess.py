@@ -4,6 +4,10 @@ The same TrialSpec, the same parameter mapping (runner.sim_parameters / runner.c
 over the nodes' defaults: blindgrasp_sim.parameters, blindgrasp_controller.params), the same
 protocol (protocol.run_protocol) and the same metrics (metrics.compute_metrics on a TrialData) as
 a recorded ROS trial; no bag, no processes. `sweep` runs its trials this way.
+
+The simulator node's sensor models (blindgrasp_sim.physics.sensors, the same parameters and seed)
+feed the law as the controller node's callbacks do: each tick, before the joint state, the pose
+samples due then and the tactile reading, offered only to the task frame that uses them.
 """
 
 from __future__ import annotations
@@ -19,6 +23,46 @@ from blindgrasp_trials.protocol import ProtocolState, run_protocol
 from blindgrasp_trials.runner import controller_parameters, sim_parameters
 from blindgrasp_trials.suites import TrialSpec, WrenchPulse
 from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+
+
+class SensorFeed:
+    """The simulator node's object-pose and tactile models on a World, offered to a law like the controller node.
+
+    Both models run every tick whatever the task frame (their noise streams then match the
+    simulator node's); a law gets the pose samples under ``object_pose`` and the contacts under
+    ``contacts`` only, as the node's callbacks do.
+    """
+
+    def __init__(self, sim_params: dict[str, Any], law: Any) -> None:
+        from blindgrasp_sim.physics.sensors import sensor_models  # noqa: PLC0415 - pybullet side only when used
+
+        self.pose_sensor, self.tactile_sensor = sensor_models(sim_params)
+        self.law = law
+        self.pose_refused = 0
+        self.contacts_refused = 0
+
+    def feed(self, world: Any) -> None:
+        """The sensors on the world's current tick (call before the law's step of that tick)."""
+        from blindgrasp_controller.law.task_frame import contact_arrays  # noqa: PLC0415
+
+        source = self.law.config.task_frame
+        if self.pose_sensor.enabled:
+            position, quaternion = world.object_pose()
+            for sample in self.pose_sensor.update(world.time_ns, position, quaternion):
+                if source == "object_pose" and self.law.offer_object_pose(
+                    sample.stamp_ns * 1e-9, sample.position, sample.quaternion
+                ):
+                    self.pose_refused += 1
+        if self.tactile_sensor is not None:
+            readings = self.tactile_sensor.measure(world.contacts(), *world.fingertip_frames())
+            if source != "contacts":
+                return
+            points, valid, reason = contact_arrays((r.finger, r.valid, r.point) for r in readings)
+            if reason:
+                self.law.refuse_contacts(reason)
+            else:
+                reason = self.law.offer_contacts(world.time, points, valid)
+            self.contacts_refused += bool(reason)
 
 
 class InProcessHand:
@@ -40,6 +84,8 @@ class InProcessHand:
         self.world = World(physics_settings(self.sim_params))
         self.scenario = start_scenario(self.sim_params)
         self.plan = self.world.reset(self.scenario)
+        self.sensors = SensorFeed(self.sim_params, self.law)
+        self.task_frame_ticks: dict[str, int] = {}  # cycles per source of x actually used (after fallbacks)
         self._rows: dict[str, list[Any]] = {k: [] for k in ROW_KEYS}
         self._effort = np.zeros(16)
         self._answer()
@@ -49,9 +95,11 @@ class InProcessHand:
     def _answer(self) -> None:
         """The controller's answer to the current tick's joint state, recorded with the world's state."""
         t = self.world.time
+        self.sensors.feed(self.world)
         q, qd, applied = self.world.joint_state()
         effort, info = self.law.step(t, q, qd)
         self._effort = effort
+        self.task_frame_ticks[info.task_frame] = self.task_frame_ticks.get(info.task_frame, 0) + 1
         o = self.world.object_state()
         contacts = self.world.contacts()
         r = self._rows
@@ -162,6 +210,19 @@ class InProcessHand:
             metadata=metadata,
         )
 
+    def sensing_counts(self) -> dict[str, Any]:
+        """What the sensor models gave the law and what it used (the controller node's diagnostics' counts)."""
+        pose = self.law.pose_estimator
+        return {
+            "task_frame_ticks": dict(self.task_frame_ticks),
+            "object_pose_delivered": self.sensors.pose_sensor.delivered,
+            "object_pose_dropped": self.sensors.pose_sensor.dropped,
+            "object_pose_accepted": pose.accepted,
+            "object_pose_refused": pose.refused,
+            "object_rolling": float(pose.rolling),
+            "contacts_refused": int(self.law.contacts_refused),
+        }
+
     def close(self) -> None:
         self.world.close()
 
@@ -200,6 +261,7 @@ def run_inprocess(spec: TrialSpec, *, stop_after_drop: bool = True) -> dict[str,
             "motion_margins": [float(v) for v in hand.plan.motion_margins],
             "limit_margin": float(hand.plan.limit_margin),
         }
+        metrics["sensing"] = hand.sensing_counts()
         metrics["wall_seconds"] = time.monotonic() - started
         return metrics
     finally:

@@ -25,6 +25,7 @@ from blindgrasp_controller.law import make_controller
 from blindgrasp_controller.params import config_from, defaults
 from blindgrasp_sim.parameters import physics_settings, start_scenario
 from blindgrasp_sim.physics import Scenario, World
+from blindgrasp_trials.inprocess import SensorFeed
 from blindgrasp_trials.runner import controller_parameters, sim_parameters
 from blindgrasp_trials.suites import TrialSpec, get_suite
 
@@ -82,15 +83,19 @@ def run(spec: TrialSpec) -> Summary:
     used = np.r_[0:8, 12:16]
     with world:
         world.reset(scenario)
+        sensors = SensorFeed(sim_parameters(spec), law)  # object_pose / tactile as the simulator gives them
+        sensors.feed(world)
         q, qd, _ = world.joint_state()
         law.step(world.time, q, qd)
         world.step(np.zeros(16))
+        sensors.feed(world)
         q, qd, _ = world.joint_state()
         law.step(world.time, q, qd)
         ok, message = law.set_mode(1, reset_integrator=True)
         if not ok:
             raise RuntimeError(message)
         while world.held:
+            sensors.feed(world)
             q, qd, _ = world.joint_state()
             effort, _ = law.step(world.time, q, qd)
             world.step(effort)
@@ -104,6 +109,7 @@ def run(spec: TrialSpec) -> Summary:
         errors, times, saturated, margins, contacts = [], [], 0, [], []
         dropped_at = None
         for _ in range(ticks):
+            sensors.feed(world)
             q, qd, _ = world.joint_state()
             effort, info = law.step(world.time, q, qd)
             e = info.x - goal

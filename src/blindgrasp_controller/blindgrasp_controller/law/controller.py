@@ -138,6 +138,9 @@ class ControllerConfig:
     task_frame: str = TaskFrameSource.FINGERTIPS.value
     object_pose_timeout: float = 0.2  # s without a pose sample: propagate on the fingertips alone
     pose_correction_time: float = 0.3  # s, time constant of blending each pose sample in
+    # Learn how much farther the object turns than the fingertip frame (rolling) from the pose
+    # samples, and propagate x and ẋ with it between samples; False: rigidly with the fingertips.
+    pose_learn_rolling: bool = True
     contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
@@ -277,7 +280,9 @@ class VirtualFrameController:
         self._last_saturated = False
         self._bound_for: ControllerConfig | None = None
         self._bound = np.full(6, np.inf)
-        self._pose = ObjectPoseEstimator(self.config.object_pose_timeout, self.config.pose_correction_time)
+        self._pose = ObjectPoseEstimator(
+            self.config.object_pose_timeout, self.config.pose_correction_time, self.config.pose_learn_rolling
+        )
         self._contacts = ContactTracker()
         self.contacts_refused = 0
         self.last_contact_refusal = ""
@@ -525,6 +530,7 @@ class VirtualFrameController:
         if requested == TaskFrameSource.OBJECT_POSE.value:
             self._pose.timeout = self.config.object_pose_timeout
             self._pose.correction_time = self.config.pose_correction_time
+            self._pose.learn_rolling = self.config.pose_learn_rolling
             estimate = self._pose.update(t, frame.centroid, frame.rotation, dt)
         if estimate is not None:
             x, origin = estimate.x, estimate.position
@@ -536,10 +542,10 @@ class VirtualFrameController:
             tip_velocities = (J_t @ qdot_used).reshape(n, 3)
             if estimate is None:
                 x_dot = frame.velocity(tip_velocities)
-            else:  # the tracked frame moves rigidly with the fingertip frame between samples
+            else:  # the tracked frame moves with the fingertip frame, turning (1 + b) times as fast
                 omega = frame.angular_velocity(tip_velocities)
                 linear = tip_velocities.mean(axis=0) + cross(omega, origin - frame.centroid)
-                x_dot = np.concatenate([linear, s_solve(x[3:], omega)])
+                x_dot = np.concatenate([linear, s_solve(x[3:], (1.0 + estimate.rolling) * omega)])
         # The object frame starts on the fingertip frame and falls back onto it continuously: only a
         # change of the requested source or of the points used makes x jump.
         key = (requested, "contacts" if contact_points is not None else "tips")

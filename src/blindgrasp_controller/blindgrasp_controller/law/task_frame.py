@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 
+from allegro_description.joints import FINGERS
 from allegro_description.transforms import euler_xyz_angles
 
 HISTORY_SECONDS = 0.5  # fingertip-frame history for latency compensation [s]
@@ -32,6 +34,15 @@ FUTURE_TOLERANCE = 0.02
 # Fastest correction of the object frame relative to the fingertips: a stream that returns after an
 # outage pulls x back at these rates, not in one tick.
 MAX_CORRECTION_RATE = (0.05, 1.0)  # m/s, rad/s
+# Rolling: the object turns (1 + b) times as far as the fingertip frame (b ≈ r_tip / r_object for a
+# sphere rolled between the tips; 0 for a cube's flat faces). b is learned by least squares from
+# pairs of pose samples ROLL_BASELINE apart (the fingertip frame's turn between their stamps from
+# the joints, the object's relative turn from the two samples), with a memory of ROLL_MEMORY
+# seconds and a prior b = 0 worth ROLL_PRIOR rad² of the frame's turn.
+ROLL_BASELINE = (0.15, 0.4)  # s, shortest and longest pair
+ROLL_MEMORY = 3.0  # s
+ROLL_PRIOR = 0.05**2  # rad²
+ROLL_BOUNDS = (-0.5, 3.0)
 
 
 class TaskFrameSource(StrEnum):
@@ -88,22 +99,30 @@ class PoseEstimate:
     rotation: np.ndarray  # object frame orientation
     age: float  # s since the newest measurement's stamp
     fresh: bool  # age <= timeout; else propagated on the fingertips alone since the last sample
+    rolling: float = 0.0  # b in use: the object turns (1 + b) times as fast as the fingertip frame
 
 
 class ObjectPoseEstimator:
     """The tracked object frame from delayed, noisy pose samples and the joint-measured fingertip frame."""
 
-    def __init__(self, timeout: float = 0.2, correction_time: float = 0.1) -> None:
+    def __init__(self, timeout: float = 0.2, correction_time: float = 0.1, learn_rolling: bool = True) -> None:
         if not (math.isfinite(timeout) and timeout > 0.0):
             raise ValueError(f"object pose timeout must be finite and > 0, got {timeout}")
         if not (math.isfinite(correction_time) and correction_time >= 0.0):
             raise ValueError(f"correction_time must be finite and >= 0, got {correction_time}")
         self.timeout = timeout
         self.correction_time = correction_time
+        self.learn_rolling = learn_rolling
         self.refused = 0
         self.last_refusal = ""
         self.accepted = 0
-        self._history: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        # (t, p_a, R_pa, θ): θ the frame's turn summed in its own axes since the start (rolling's regressor)
+        self._history: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self._theta = np.zeros(3)
+        self._samples: deque[tuple[float, np.ndarray, np.ndarray]] = deque()  # (stamp, R_rel, θ) of samples
+        self._roll_sums = (0.0, 0.0)  # Σ|Φ|², ΣΦ·Δ with forgetting
+        self._roll_stamp: float | None = None
+        self.rolling = 0.0  # b
         self._pending: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._anchor: tuple[np.ndarray, np.ndarray] | None = None  # body-fixed point and frame in object coords
         self._target: tuple[np.ndarray, np.ndarray] | None = None  # object frame relative to the fingertip frame
@@ -113,8 +132,16 @@ class ObjectPoseEstimator:
         self._now: float | None = None
 
     def reset(self) -> None:
-        """Forget the anchor and every sample (a new grasp)."""
-        self.__init__(self.timeout, self.correction_time)  # type: ignore[misc]
+        """Forget the anchor, the samples in use and the rolling learned (a new grasp).
+
+        The counts, the hand's history and the stamp order are kept: a sample in flight at the
+        reset is paired with the hand as usual (and ties the new grasp's object frame).
+        """
+        kept = (self.refused, self.last_refusal, self.accepted, self._history, self._theta, self._pending)
+        stamps = (self._newest_offered, self._now)
+        self.__init__(self.timeout, self.correction_time, self.learn_rolling)  # type: ignore[misc]
+        self.refused, self.last_refusal, self.accepted, self._history, self._theta, self._pending = kept
+        self._newest_offered, self._now = stamps
 
     @property
     def anchored(self) -> bool:
@@ -157,13 +184,23 @@ class ObjectPoseEstimator:
     def update(self, t: float, centroid: np.ndarray, rotation: np.ndarray, dt: float) -> PoseEstimate | None:
         """The object frame at cycle time t from the fingertip frame (p_a, R_pa); None before the first sample.
 
+        Between samples the object frame turns (1 + b) times as far as the fingertip frame (the
+        rolling learned, b = 0 until learned); each sample, paired with the fingertip frame at its
+        stamp and carried to now with the same model, is blended in over ``correction_time``.
         Stale (no sample for `timeout`): the last relative pose is kept, so x follows the fingertip
-        frame alone from where it was (no jump), and ``fresh`` is False.
+        frame alone from where it was (no jump, b = 0), and ``fresh`` is False.
         """
         self._now = t
-        self._history.append((t, centroid.copy(), rotation.copy()))
+        turn = rotation_log(self._history[-1][2].T @ rotation) if self._history else np.zeros(3)
+        self._theta = self._theta + turn
+        self._history.append((t, centroid.copy(), rotation.copy(), self._theta.copy()))
         while self._history and self._history[0][0] < t - HISTORY_SECONDS:
             self._history.popleft()
+        was_fresh = self._newest_stamp is not None and t - self._newest_stamp <= self.timeout
+        if was_fresh and self.rolling != 0.0 and self._used is not None and self._target is not None:
+            roll = rotation_exp(self.rolling * turn)  # the object's turn relative to the tips this cycle
+            self._used = (self._used[0], roll @ self._used[1])
+            self._target = (self._target[0], roll @ self._target[1])
         for stamp, p_m, r_m in self._pending:
             self._take(stamp, p_m, r_m)
         self._pending.clear()
@@ -188,39 +225,61 @@ class ObjectPoseEstimator:
         position = centroid + rotation @ r_used
         frame_rotation = rotation @ rot_used
         x = np.concatenate([position, euler_xyz_angles(frame_rotation)])
-        return PoseEstimate(x, position, frame_rotation, age, fresh)
+        return PoseEstimate(x, position, frame_rotation, age, fresh, self.rolling if fresh else 0.0)
 
-    def _hand_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The fingertip frame at a past stamp, interpolated between the two cycles around it."""
+    def _hand_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The fingertip frame (p_a, R_pa, θ) at a past stamp, interpolated between the two cycles around it."""
         if not self._history or stamp < self._history[0][0] - 1e-9:
             return None
         before = self._history[0]
         for entry in self._history:
             if entry[0] >= stamp:
                 if entry[0] - before[0] <= 1e-12:
-                    return entry[1], entry[2]
+                    return entry[1], entry[2], entry[3]
                 s = (stamp - before[0]) / (entry[0] - before[0])
                 p = before[1] + s * (entry[1] - before[1])
                 r = before[2] @ rotation_exp(s * rotation_log(before[2].T @ entry[2]))
-                return p, r
+                return p, r, before[3] + s * (entry[3] - before[3])
             before = entry
-        return before[1], before[2]  # newer than the newest cycle: the newest fingertip frame
+        return before[1], before[2], before[3]  # newer than the newest cycle: the newest fingertip frame
 
     def _take(self, stamp: float, p_m: np.ndarray, r_m: np.ndarray) -> None:
         hand = self._hand_at(stamp)
         if hand is None:
             self.refuse(f"stamp {stamp:.3f} s is older than the {HISTORY_SECONDS} s history")
             return
-        p_a, r_a = hand
+        p_a, r_a, theta = hand
         if self._anchor is None:
             # The body-fixed frame that coincides with the fingertip frame now, in object coordinates.
             self._anchor = (r_m.T @ (p_a - p_m), r_m.T @ r_a)
         point, frame = self._anchor
         tracked, tracked_rotation = p_m + r_m @ point, r_m @ frame
-        self._target = (r_a.T @ (tracked - p_a), r_a.T @ tracked_rotation)
+        relative = r_a.T @ tracked_rotation
+        if self.learn_rolling:
+            self._learn_rolling(stamp, relative, theta)
+        # Carried from its stamp to now by the rolling model (the latency's share of the turn).
+        carried = rotation_exp(self.rolling * (self._theta - theta)) @ relative
+        self._target = (r_a.T @ (tracked - p_a), carried)
         if self._used is None:
             self._used = self._target
         self._newest_stamp = stamp
+
+    def _learn_rolling(self, stamp: float, relative: np.ndarray, theta: np.ndarray) -> None:
+        """Least-squares b of Δ ≈ b Φ over sample pairs: Δ the relative turn, Φ the frame's own turn."""
+        self._samples.append((stamp, relative, theta))
+        while self._samples and self._samples[0][0] < stamp - ROLL_BASELINE[1]:
+            self._samples.popleft()
+        base_stamp, base_relative, base_theta = self._samples[0]
+        if stamp - base_stamp < ROLL_BASELINE[0]:
+            return
+        phi = theta - base_theta
+        delta = rotation_log(relative @ base_relative.T)
+        keep = 1.0 if self._roll_stamp is None else math.exp(-(stamp - self._roll_stamp) / ROLL_MEMORY)
+        self._roll_stamp = stamp
+        sxx, sxy = self._roll_sums
+        sxx, sxy = keep * sxx + float(phi @ phi), keep * sxy + float(phi @ delta)
+        self._roll_sums = (sxx, sxy)
+        self.rolling = min(ROLL_BOUNDS[1], max(ROLL_BOUNDS[0], sxy / (sxx + ROLL_PRIOR)))
 
 
 class ContactTracker:
@@ -253,6 +312,26 @@ class ContactTracker:
         if np.any(t - seen > timeout) or np.any(seen > t + FUTURE_TOLERANCE):
             return None
         return self._points[fingers].copy()
+
+
+def contact_arrays(readings: Iterable[tuple[str, bool, Sequence[float]]]) -> tuple[np.ndarray, np.ndarray, str]:
+    """Per-finger readings (finger name, valid, point in its fingertip frame) as FINGERS-ordered arrays.
+
+    Returns (points (4, 3), valid (4,), reason): reason is "" or why the readings cannot be used (an
+    unknown finger, one listed twice). A finger not listed has no contact.
+    """
+    points, valid = np.zeros((len(FINGERS), 3)), np.zeros(len(FINGERS), dtype=bool)
+    listed: set[str] = set()
+    for finger, is_valid, point in readings:
+        if finger not in FINGERS:
+            return points, valid, f"unknown finger {finger!r}"
+        if finger in listed:
+            return points, valid, f"finger {finger!r} listed twice"
+        listed.add(finger)
+        i = FINGERS.index(finger)
+        points[i] = tuple(point)
+        valid[i] = bool(is_valid)
+    return points, valid, ""
 
 
 def check_contacts(stamp: float, points: np.ndarray, valid: np.ndarray, max_offset: float = 0.05) -> str:
