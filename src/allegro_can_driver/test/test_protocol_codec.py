@@ -161,7 +161,7 @@ def test_frame_decoder_counts_and_never_raises():
     assert decoded[1:] == [None] * 4
     assert decoder.decoded == 1
     assert decoder.rejected == {"wrong_length": 1, "unknown_id": 2, "error_frame": 1}
-    assert "0x3FC" in decoder.last_error or "error" in decoder.last_error
+    assert decoder.last_error == "error_frame: CAN error frame"  # the last frame's reason and detail
 
 
 @pytest.mark.parametrize(

@@ -307,8 +307,7 @@ def test_tiny_sweep_runs_resumes_and_summarises(tmp_path: Path, monkeypatch: pyt
     assert "| conventional | 2 |" in summary
     assert "### mass" in summary
     assert first["rates"].keys() == second["rates"].keys()
-    assert (out / "heatmap-mass-mass.png").exists() is False  # pairs of different axes only
-    assert list(out.glob("heatmap-*.png")) == [] or all(p.stat().st_size > 0 for p in out.glob("heatmap-*.png"))
+    assert list(out.glob("heatmap-*.png")) == []  # one axis varies (mass): no pair of axes to map
 
 
 def test_cli_is_argparse_compatible() -> None:
