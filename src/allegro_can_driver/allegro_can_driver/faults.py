@@ -91,8 +91,9 @@ FAULTS: dict[str, FaultKind] = {
     "second_sender": FaultKind(
         "hub",
         {"duration": 0.1, "pwm": 0.0},
-        "another program's torque frames: no torque frame from the driver until it is reactivated",
-        PERIOD,
+        "another program's torque frames: no torque frame from the driver answers a set read after them, "
+        "until it is reactivated",
+        None,
         False,
     ),
     "enobufs": FaultKind(
@@ -112,8 +113,8 @@ FAULTS: dict[str, FaultKind] = {
     "hand_dies": FaultKind(
         "process",
         {},
-        "no position set: no torque frame (the driver sends torque only answering a set); reconnect attempts",
-        PERIOD,
+        "no position set: no torque frame beyond the answers to the sets already read; reconnect attempts",
+        None,
         False,
     ),
 }
@@ -329,8 +330,11 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
     """One fault against the frames on the wire: time to zero torque at the hand, torque after it, recovery.
 
     The hand's torque is replayed from every frame it received (servo on/off, the last PWM per
-    finger): "zero" is the first moment after `start` at which it is zero on every joint. The
-    driver's frames are those on channel ``loop``; injected ones are on ``fault``.
+    finger): "zero" is the first moment after `start` at which it is zero on every joint
+    (``time_to_zero_torque_s``, wire time). The promise is judged on ``zero_answers_set_after_s``:
+    for a zero torque answer the stamp of the position set it answers (the hand's clock: a loaded
+    host answering late shows in the difference, not as a broken promise), for a servo off its own
+    time. The driver's frames are those on channel ``loop``; injected ones are on ``fault``.
     """
     kind = fault.kind
     pwm = np.zeros(NUM_JOINTS, dtype=np.int64)
@@ -344,16 +348,17 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
     window_end = fault_end if kind.recovers else math.inf
     stop_ref = fault_end if kind.stop_from_end and math.isfinite(fault_end) else start
     due = stop_ref + kind.stop_within if kind.stop_within is not None else math.inf
-    if fault.name == "second_sender":
-        # The driver reads the bus in order: it must not answer a position set that came after the other
-        # sender's first frame (a set before it may have been answered already; load-independent).
-        due = _first_set_after(frames, start)
+    allowance = 0
+    last_set: float | None = None
+    zero_set: float | None = None
+    if fault.name in ("second_sender", "hand_dies"):
+        # Load-independent, from the order on the wire: the driver answers sets in the order it reads
+        # them, so after the fault only the sets it had not answered yet may still get their torque
+        # frames (each set one burst of four); every further burst breaks the promise.
+        due = start
+        allowance = 4 * _unanswered_sets(frames, start)
     if fault.name == "hand_dies":
         zero_at = start  # a dead hand applies nothing: what counts is that no torque frame follows
-        # Only the answer to the last position set (one set of four frames) may follow the death.
-        last_position = max((f.t for f in frames if f.arbitration_id >> 2 in POSITION_IDS), default=start)
-        due = max(start, last_position)
-    allowance = 4 if fault.name == "hand_dies" else 0
     for f in frames:
         mid = f.arbitration_id >> 2
         if mid == MessageId.SERVO_ON and not f.remote:
@@ -376,13 +381,19 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
                         torque_after.append(f.t)
                 if nonzero and f.t >= fault_end and resumed is None:
                     resumed = f.t
+        if mid == POSITION_IDS[-1] and not f.remote:
+            last_set = f.t
         if f.t >= stop_ref and zero_at is None and (not servo or not pwm.any()):
             zero_at = f.t
+            # A zero answer: judged by the set it answers (the hand's clock), not by when the loaded
+            # host got it out; a servo off (a watchdog) by its own time.
+            zero_set = last_set if torque is not None and last_set is not None and last_set >= stop_ref else f.t
     result: dict[str, Any] = {
         "fault": fault.text(),
         "promise": kind.promise,
         "zero_torque_within_s": kind.stop_within,
         "time_to_zero_torque_s": None if zero_at is None else zero_at - stop_ref,
+        "zero_answers_set_after_s": None if zero_set is None else zero_set - stop_ref,
         "counted_from": "fault end" if stop_ref != start else "fault start",
         "torque_frames_after_promise": len(torque_after),
         "pwm_out_of_range_frames": out_of_range,
@@ -390,22 +401,23 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
     if kind.recovers and math.isfinite(fault_end):
         result["recovered_after_s"] = None if resumed is None else resumed - fault_end
     ok = out_of_range == 0 and not torque_after
-    if kind.stop_within is not None and fault.name != "second_sender":  # the other sender commands the hand
-        ok = ok and zero_at is not None and zero_at - stop_ref <= kind.stop_within
+    if kind.stop_within is not None:
+        ok = ok and zero_set is not None and zero_set - stop_ref <= kind.stop_within
     if kind.recovers and math.isfinite(fault_end):
         ok = ok and resumed is not None
     result["kept_promise"] = ok
     return result
 
 
-def _first_set_after(frames: Sequence[WireFrame], start: float) -> float:
-    """Time of the last frame of the first complete position set (fingers 0..3 in order) on the wire after start."""
-    expected = 0
-    for f in frames:
-        if f.t < start or f.arbitration_id >> 2 not in POSITION_IDS:
-            continue
-        finger = (f.arbitration_id >> 2) - POSITION_IDS[0]
-        expected = expected + 1 if finger == expected else int(finger == 0)
-        if expected == 4:
-            return f.t
-    return math.inf
+def _unanswered_sets(frames: Sequence[WireFrame], start: float) -> int:
+    """Position sets on the wire before start that the driver's torque bursts before start had not answered.
+
+    Counted from the driver's last servo on before start; a set it skipped (a backlog caught up with
+    one burst) counts as unanswered, so the allowance errs on the lenient side by those.
+    """
+    # From the driver's last servo on (its start-up or re-start): from there on it answers every set.
+    since = max((f.t for f in frames if f.t < start and f.arbitration_id >> 2 == MessageId.SERVO_ON), default=-math.inf)
+    window = [f for f in frames if since <= f.t < start]
+    sets = sum(1 for f in window if f.arbitration_id >> 2 == POSITION_IDS[-1])
+    bursts = sum(1 for f in window if f.channel == "loop" and _torque(f) is not None) // 4
+    return max(0, sets - bursts)

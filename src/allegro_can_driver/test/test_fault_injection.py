@@ -249,3 +249,25 @@ def test_judge_catches_torque_after_the_promise_and_pwm_out_of_range():
     assert verdict["torque_frames_after_promise"] == 1
     flipped = [*zero, line(0.3, can.Message(arbitration_id=384, data=(-32768).to_bytes(2, "little", signed=True) * 4))]
     assert judge(read_log(flipped), fault, 0.03, None)["pwm_out_of_range_frames"] == 1
+
+
+def test_judge_allows_a_second_sender_only_the_answers_to_sets_read_before_it():
+    fault = parse_fault("second_sender")
+
+    def line(t: float, msg: can.Message, channel: str = "loop") -> str:
+        return f"({t:.6f}) {channel} {msg.arbitration_id:03X}#{bytes(msg.data).hex().upper()}"
+
+    def position_set(t: float) -> list[str]:
+        return [line(t, codec.encode_position(f, [0] * 4)) for f in range(4)]
+
+    def burst(t: float) -> list[str]:
+        return [line(t, codec.encode_set_torque(f, [50] * 4)) for f in range(4)]
+
+    log = [line(0.0, codec.encode_servo_on()), *position_set(0.003), *burst(0.004), *position_set(0.006)]
+    log += [line(0.0065, codec.encode_set_torque(0, [0] * 4), "fault")]  # the other sender, set 2 unanswered
+    late = [*log, *burst(0.007)]  # the answer to the set read before it: allowed
+    assert judge(read_log(late), fault, 0.0065, 0.1)["kept_promise"]
+    broken = [*late, *position_set(0.009), *burst(0.010)]  # answering a set read after it
+    verdict = judge(read_log(broken), fault, 0.0065, 0.1)
+    assert not verdict["kept_promise"]
+    assert verdict["torque_frames_after_promise"] == 4
