@@ -440,7 +440,7 @@ def _row(name: str, metrics: dict[str, Any], trial: dict[str, Any]) -> str:
         f"| {name} | {'yes' if metrics.get('success') else 'no'} | "
         f"{'—' if settled is None else f'{settled:.2f}'} | {1e3 * final[0]:+.1f} / {1e3 * final[1]:+.1f} / "
         f"{1e3 * final[2]:+.1f} | {final[5]:+.3f} | {'yes' if metrics.get('dropped') else 'no'} | "
-        f"{trial.get('real_time_factor') or math.nan:.2f} | {skipped} of {cycles} |"
+        f"{trial.get('real_time_factor') or math.nan:.2f} | {skipped} skipped, {cycles} answered |"
     )
 
 
@@ -454,6 +454,7 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated s of the two sphere trials")
     p.add_argument("--fault-duration", type=_floats(1), default=3.0, help="s of each fault trial")
     p.add_argument("--no-faults", action="store_true")
+    p.add_argument("--rejudge", action="store_true", help="judge the trials already in --out again, run nothing")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     base = spec_from_args(trial_parser().parse_args(["sphere", "--duration", str(args.duration)]))
@@ -463,14 +464,16 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
     for hand in ("sim", "can"):
         name = f"sphere-{hand}"
         try:
-            outcome = run_trial(base.with_changes(name=name), args.out / name, progress=False, hand=hand)
+            if not args.rejudge:
+                run_trial(base.with_changes(name=name), args.out / name, progress=False, hand=hand)
         except TrialError as exc:
             lines.append(f"| {name} | failed to run: {exc} | | | | | | |")
             continue
+        metrics = json.loads((args.out / name / "metrics.json").read_text())
         trial = json.loads((args.out / name / "trial.json").read_text())
-        lines.append(_row(name, outcome.metrics, trial))
-        print(f"  {name}: {'kept' if outcome.metrics['success'] else 'not kept'}", flush=True)
-    table = ["| fault | what the driver does | zero torque promised within [s] | measured [s] (counted from) | "
+        lines.append(_row(name, metrics, trial))
+        print(f"  {name}: {'kept' if metrics['success'] else 'not kept'}", flush=True)
+    table = ["| fault | what the driver does | zero torque promised within [s] | measured: set answered [s] (wire) | "
              "non-zero torque frames after | recovered after [s] | PWM out of range | kept |",
              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for text in () if args.no_faults else REHEARSAL_FAULTS:
@@ -478,7 +481,13 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
         name = "fault-" + text.split(":")[0] + ("-burst" if "burst" in text else "")
         spec = base.with_changes(name=name, duration=args.fault_duration)
         try:
-            run_trial(spec, args.out / name, progress=False, hand="can", faults=[fault], stop_after_drop=False)
+            if args.rejudge:
+                from blindgrasp_trials.runner import judge_faults  # noqa: PLC0415
+
+                killed = json.loads((args.out / name / "trial.json").read_text()).get("killed_by_faults", {})
+                judge_faults(args.out / name, [fault], killed, None)
+            else:
+                run_trial(spec, args.out / name, progress=False, hand="can", faults=[fault], stop_after_drop=False)
         except TrialError as exc:
             table.append(f"| `{text}` | failed to run: {exc} | | | | | | |")
             continue
@@ -486,9 +495,10 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
             if not v.get("injected"):
                 table.append(f"| `{v['fault']}` | not injected | | | | | | no |")
                 continue
-            promised, measured = v["zero_torque_within_s"], v["time_to_zero_torque_s"]
+            promised, measured = v["zero_torque_within_s"], v["zero_answers_set_after_s"]
             recovered = v.get("recovered_after_s", "—")
-            measured_text = "—" if measured is None else f"{measured:.3f} ({v['counted_from']})"
+            wire = v["time_to_zero_torque_s"]
+            measured_text = "—" if measured is None else f"{measured:.3f} (wire {wire:.3f}; from {v['counted_from']})"
             table.append(
                 f"| `{v['fault']}` | {v['promise']} | {'—' if promised is None else f'{promised:.3f}'} | "
                 f"{measured_text} | "
