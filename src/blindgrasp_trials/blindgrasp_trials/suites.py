@@ -383,8 +383,28 @@ def _paper_demos() -> Suite:
 TASK_FRAMES = ("fingertips", "contacts", "object_pose")
 
 
+# Other objects' turns (ours), with the demos' settings: each under the blind law and the camera.
+SENSING_OTHER_OBJECTS: tuple[tuple[str, str, float, float], ...] = (
+    # (name, scenario, mass [kg], yaw [rad])
+    ("cylinder-0.10kg-rotate0.4", "cylinder", 0.10, 0.4),
+    ("cube-0.20kg-rotate-0.4", "cube", 0.20, -0.4),
+    ("prism-0.10kg-rotate0.3", "paper-prism", 0.10, 0.3),
+)
+OTHER_OBJECT_FRAMES = ("fingertips", "object_pose")
+
+
+def _with_frame(spec: TrialSpec, frame: str) -> TrialSpec:
+    return replace(
+        spec,
+        name=f"{spec.name}-{frame}",
+        label=f"{spec.name} {frame}",
+        paper="",
+        controller_params={**spec.controller_params, "task_frame": frame},
+    )
+
+
 def sensing_trials() -> tuple[TrialSpec, ...]:
-    """The four demos and a 0.3 kg sphere turn of 0.4 rad, each under every task frame."""
+    """The four demos and a 0.3 kg sphere turn of 0.4 rad under every task frame; other objects' turns."""
     demos = demo_trials()
     heavy = replace(
         demos[0],
@@ -394,16 +414,12 @@ def sensing_trials() -> tuple[TrialSpec, ...]:
         label="",
         paper="",
     )
-    return tuple(
-        replace(
-            spec,
-            name=f"{spec.name}-{frame}",
-            label=f"{spec.name} {frame}",
-            paper="",
-            controller_params={**spec.controller_params, "task_frame": frame},
-        )
-        for spec in (*demos, heavy)
-        for frame in TASK_FRAMES
+    others = tuple(
+        replace(demos[0], name=name, scenario=scenario, mass=mass, reference=(0.0,) * 5 + (yaw,), label="", paper="")
+        for name, scenario, mass, yaw in SENSING_OTHER_OBJECTS
+    )
+    return tuple(_with_frame(spec, frame) for spec in (*demos, heavy) for frame in TASK_FRAMES) + tuple(
+        _with_frame(spec, frame) for spec in others for frame in OTHER_OBJECT_FRAMES
     )
 
 
@@ -412,7 +428,8 @@ def _sensing() -> Suite:
     return Suite(
         "sensing",
         "The paper's four demos and a 0.3 kg sphere turn of 0.4 rad under each task frame: fingertips (blind), "
-        "tactile contacts, a camera's object pose (30 Hz, 30 ms late, 1 mm / 0.01 rad noise).",
+        "tactile contacts, a camera's object pose (30 Hz, 30 ms late, 1 mm / 0.01 rad noise); other objects' "
+        "turns (cylinder, cube, prism) under fingertips and object_pose.",
         trials,
         figure_rows=tuple(dict.fromkeys(spec.label.rsplit(" ", 1)[0] for spec in trials)),
     )

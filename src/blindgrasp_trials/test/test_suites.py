@@ -77,12 +77,22 @@ def test_bad_specs_are_refused() -> None:
 
 
 def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_frame():
-    from blindgrasp_trials.suites import TASK_FRAMES, demo_trials, get_suite
+    from blindgrasp_trials.suites import (
+        OTHER_OBJECT_FRAMES,
+        SENSING_OTHER_OBJECTS,
+        TASK_FRAMES,
+        demo_trials,
+        get_suite,
+    )
 
     suite = get_suite("sensing")
     frames = [spec.controller_params["task_frame"] for spec in suite.trials]
     assert sorted(set(frames)) == sorted(TASK_FRAMES)
-    assert len(suite.trials) == (len(demo_trials()) + 1) * len(TASK_FRAMES)
+    assert len(suite.trials) == (len(demo_trials()) + 1) * len(TASK_FRAMES) + len(SENSING_OTHER_OBJECTS) * len(
+        OTHER_OBJECT_FRAMES
+    )
+    others = {spec.scenario for spec in suite.trials if spec.controller_params["task_frame"] == "object_pose"}
+    assert {"cylinder", "cube", "paper-prism", "sphere"} <= others
     assert len({spec.name for spec in suite.trials}) == len(suite.trials)
     heavy = [spec for spec in suite.trials if spec.name.startswith("sphere-0.30kg")]
     assert {(spec.mass, spec.reference[5]) for spec in heavy} == {(0.30, 0.4)}
