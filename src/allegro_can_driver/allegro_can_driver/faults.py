@@ -25,12 +25,18 @@ from allegro_can_driver.protocol import codec
 from allegro_can_driver.protocol.bus_errors import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED
 from allegro_can_driver.protocol.conversions import NUM_JOINTS, PWM_CLAMPS
 from allegro_can_driver.protocol.ids import POSITION_IDS, TORQUE_IDS, MessageId
+from allegro_can_driver.session import SessionConfig
 
+_DEFAULTS = SessionConfig()
 PERIOD = 0.003  # s, the hand's position period
-COMMAND_TIMEOUT = 0.05  # s, the driver's default command_timeout
-POSITION_TIMEOUT = 0.1  # s, the driver's default position_timeout
-RECONNECT_PERIOD = 0.5  # s, the driver's default reconnect_period
+COMMAND_TIMEOUT = _DEFAULTS.command_timeout
+POSITION_TIMEOUT = _DEFAULTS.position_timeout
+RECONNECT_PERIOD = _DEFAULTS.reconnect_period
 POLL_SLICE = 0.02  # s, the node's session.poll timeout: an idle bus has its watchdogs run this often
+# A command the controller published just before it died may reach the driver after the death (a
+# middleware queue): the command timeout runs from its arrival, seen on the wire as the last change of
+# the torque frames. Changes later than this after the death are not in transit: they are judged.
+IN_TRANSIT = 0.02  # s
 
 
 class FaultError(ValueError):
@@ -106,7 +112,7 @@ FAULTS: dict[str, FaultKind] = {
     "controller_dies": FaultKind(
         "process",
         {},
-        "no fresh command: zero torque frames after command_timeout, every cycle",
+        "no fresh command: zero torque frames after command_timeout (from the last command received), every cycle",
         COMMAND_TIMEOUT + PERIOD,
         False,
     ),
@@ -347,6 +353,9 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
     # Torque frames must stay off to the fault's end if the driver recovers, for good if it must not.
     window_end = fault_end if kind.recovers else math.inf
     stop_ref = fault_end if kind.stop_from_end and math.isfinite(fault_end) else start
+    if fault.name == "controller_dies":
+        # From the last command the driver received: the death, or a command still in transit then.
+        stop_ref = max(start, min(_last_command_change(frames, start + IN_TRANSIT), start + IN_TRANSIT))
     due = stop_ref + kind.stop_within if kind.stop_within is not None else math.inf
     allowance = 0
     last_set: float | None = None
@@ -407,6 +416,26 @@ def judge(frames: Sequence[WireFrame], fault: Fault, start: float, end: float | 
         ok = ok and resumed is not None
     result["kept_promise"] = ok
     return result
+
+
+def _last_command_change(frames: Sequence[WireFrame], until: float) -> float:
+    """The wire time, up to `until`, of the driver's last torque frame that differs from its predecessor.
+
+    The driver repeats a held command's frames unchanged every set; a new command changes them.
+    """
+    last: dict[int, list[int]] = {}
+    changed = -math.inf
+    for f in frames:
+        if f.t > until or f.channel != "loop":
+            continue
+        torque = _torque(f)
+        if torque is None:
+            continue
+        finger, values = torque
+        if last.get(finger) != values and any(values):
+            changed = f.t
+        last[finger] = values
+    return changed
 
 
 def _unanswered_sets(frames: Sequence[WireFrame], start: float) -> int:

@@ -271,3 +271,29 @@ def test_judge_allows_a_second_sender_only_the_answers_to_sets_read_before_it():
     verdict = judge(read_log(broken), fault, 0.0065, 0.1)
     assert not verdict["kept_promise"]
     assert verdict["torque_frames_after_promise"] == 4
+
+
+def test_judge_counts_a_dead_controllers_timeout_from_a_command_still_in_transit_not_from_invented_ones():
+    fault = parse_fault("controller_dies")
+    timeout = FAULTS["controller_dies"].stop_within
+    assert timeout is not None
+
+    def burst(t: float, pwm: int) -> list[str]:
+        return [
+            f"({t:.6f}) loop {m.arbitration_id:03X}#{bytes(m.data).hex().upper()}"
+            for m in (codec.encode_set_torque(f, [pwm] * 4) for f in range(4))
+        ]
+
+    held = [f"(0.000000) loop {codec.encode_servo_on().arbitration_id:03X}#"]
+    for k in range(10):  # a new command every 3 ms up to the death at t = 0.03
+        held += burst(0.003 * (k + 1), 40 + k)
+    # The last command arrives 10 ms after the death (in transit), is held, then zero torque.
+    in_transit = [*held, *burst(0.040, 80), *burst(0.043, 80), *burst(0.040 + timeout, 0)]
+    verdict = judge(read_log(in_transit), fault, 0.03, None)
+    assert verdict["kept_promise"], verdict
+    assert verdict["time_to_zero_torque_s"] == pytest.approx(timeout, abs=1e-6)  # from the arrival
+    # A "command" 40 ms after the death is not in transit: its frames break the promise.
+    invented = [*held, *burst(0.070, 90), *burst(0.070 + timeout, 0)]
+    verdict = judge(read_log(invented), fault, 0.03, None)
+    assert not verdict["kept_promise"], verdict
+    assert verdict["time_to_zero_torque_s"] == pytest.approx(0.070 + timeout - 0.03, abs=1e-6)  # from the death
