@@ -300,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("suite", "run a named suite of trials in parallel"),
         ("report", "recompute metrics and plots from recorded bags"),
         ("sweep", "robustness sweep: in-process trials on Dask, a fraction re-run as ROS processes"),
+        ("rehearsal", "the CAN rehearsal: sphere on the simulator node and over CAN, one CAN trial per fault"),
     ):
         p = sub.add_parser(name, help=text, add_help=False)
         p.add_argument("args", nargs=argparse.REMAINDER)

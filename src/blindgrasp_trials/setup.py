@@ -24,6 +24,7 @@ setup(
             f"report = {PACKAGE}.cli:report_main",
             f"demo = {PACKAGE}.cli:demo_main",
             f"sweep = {PACKAGE}.sweep:main",
+            f"rehearsal = {PACKAGE}.cli:rehearsal_main",
         ],
     },
 )

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -19,6 +20,7 @@ import yaml
 
 from blindgrasp_trials.suites import (
     CONTROLLERS,
+    DEMO_DURATION,
     DEMO_MASS_ESTIMATE,
     GAIN_PROFILES,
     SUITES,
@@ -90,7 +92,12 @@ def trial_parser() -> argparse.ArgumentParser:
         default=[0.0, 0.0, 0.0, 0.0, 0.0, 0.6],
         help="Δr from x(0): m, m, m, rad, rad, rad (default: rotate 0.6 rad about z)",
     )
-    p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated seconds after the command")
+    p.add_argument(
+        "--duration",
+        type=_floats(1),
+        default=DEMO_DURATION,
+        help="simulated seconds after the command (default 15, the demos': the sphere turns settle in about 10 s)",
+    )
     p.add_argument("--epsilon", type=_floats(1), help="gains from the ε rule (paper_simulation M̄, K1, K2)")
     p.add_argument("--gains", choices=GAIN_PROFILES, default="paper_hardware", help="controller gain profile")
     p.add_argument(
@@ -430,17 +437,36 @@ REHEARSAL_FAULTS = (
 )
 
 
+def _errors(block: dict[str, Any]) -> str:
+    e = block.get("final_error") or [math.nan] * 6
+    return f"{1e3 * e[0]:+.1f}, {1e3 * e[1]:+.1f}, {1e3 * e[2]:+.1f}; {e[3]:+.3f}, {e[4]:+.3f}, {e[5]:+.3f}"
+
+
+def _seconds(value: float | None) -> str:
+    return "—" if value is None else f"{value:.2f}"
+
+
+REHEARSAL_HEADER = (
+    "| trial | judged | kept the tolerance | first in tol. [s] | settled [s] | judged final e [mm; rad] "
+    "| object final e [mm; rad] | dropped | efforts finite | real-time factor | controller cycles |",
+    "|---|---|---|---|---|---|---|---|---|---|---|",
+)
+
+
 def _row(name: str, metrics: dict[str, Any], trial: dict[str, Any]) -> str:
-    obj = metrics.get("object") or {}
-    final = obj.get("final_error") or [math.nan] * 6
-    settled = obj.get("settling_time")
+    """One sphere trial of the rehearsal: the judged block (frame or object), the object beside it."""
+    judged = metrics.get("judged") or "virtual_frame"
+    block = metrics.get(judged) or {}
+    torque = metrics.get("torque") or {}
+    finite = all(math.isfinite(float(torque.get(k, math.nan))) for k in ("peak", "rms"))
     loss = metrics.get("recording_loss") or {}
     skipped, cycles = loss.get("controller_skipped_cycles"), loss.get("controller_cycles")
     return (
-        f"| {name} | {'yes' if metrics.get('success') else 'no'} | "
-        f"{'—' if settled is None else f'{settled:.2f}'} | {1e3 * final[0]:+.1f} / {1e3 * final[1]:+.1f} / "
-        f"{1e3 * final[2]:+.1f} | {final[5]:+.3f} | {'yes' if metrics.get('dropped') else 'no'} | "
-        f"{trial.get('real_time_factor') or math.nan:.2f} | {skipped} skipped, {cycles} answered |"
+        f"| {name} | {judged.replace('_', ' ')} | {'yes' if metrics.get('success') else 'no'} | "
+        f"{_seconds(block.get('first_in_tolerance'))} | {_seconds(block.get('settling_time'))} | {_errors(block)} | "
+        f"{_errors(metrics.get('object') or {})} | {'yes' if metrics.get('dropped') else 'no'} | "
+        f"{'yes' if finite else 'NO'} | {trial.get('real_time_factor') or math.nan:.2f} | "
+        f"{cycles} answered, {skipped} skipped |"
     )
 
 
@@ -451,15 +477,14 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="rehearsal", description=rehearsal_main.__doc__)
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--duration", type=_floats(1), default=8.0, help="simulated s of the two sphere trials")
+    p.add_argument("--duration", type=_floats(1), default=DEMO_DURATION, help="simulated s of the two sphere trials")
     p.add_argument("--fault-duration", type=_floats(1), default=3.0, help="s of each fault trial")
     p.add_argument("--no-faults", action="store_true")
     p.add_argument("--rejudge", action="store_true", help="judge the trials already in --out again, run nothing")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     base = spec_from_args(trial_parser().parse_args(["sphere", "--duration", str(args.duration)]))
-    lines = ["| trial | kept the tolerance | settled [s] | object final x / y / z [mm] | yaw [rad] | dropped | "
-             "real-time factor | controller skipped cycles |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = list(REHEARSAL_HEADER)
     # One at a time: the CAN path runs in wall time and must not share the cores with another trial.
     for hand in ("sim", "can"):
         name = f"sphere-{hand}"
@@ -467,7 +492,7 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
             if not args.rejudge:
                 run_trial(base.with_changes(name=name), args.out / name, progress=False, hand=hand)
         except TrialError as exc:
-            lines.append(f"| {name} | failed to run: {exc} | | | | | | |")
+            lines.append(f"| {name} | failed to run: {exc} |" + " |" * 10)
             continue
         metrics = json.loads((args.out / name / "metrics.json").read_text())
         trial = json.loads((args.out / name / "trial.json").read_text())
@@ -507,8 +532,11 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
                 f"{v['pwm_out_of_range_frames']} | {'yes' if v['kept_promise'] else 'NO'} |"
             )
         print(f"  {name}: done", flush=True)
-    text = "\n".join(["## sphere: the simulator node and the CAN path", "", *lines, "", "## faults on the CAN path",
-                       "", *table, ""])  # fmt: skip
+    from blindgrasp_trials.provenance import generated_by  # noqa: PLC0415
+
+    command = shlex.join(["./blindgrasp", "rehearsal", *(argv if argv is not None else sys.argv[1:])])
+    text = "\n".join([generated_by(command), "## sphere: the simulator node and the CAN path", "", *lines, "",
+                       "## faults on the CAN path", "", *table, ""])  # fmt: skip
     (args.out / "rehearsal.md").write_text(text)
     print(text)
     return 0

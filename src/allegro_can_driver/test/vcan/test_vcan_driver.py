@@ -364,7 +364,9 @@ def test_torque_frames_carry_the_clamped_pwm(hand, wire, session_factory):
 
 
 def test_watchdog_zeroes_torque_when_commands_stop(hand, wire, session_factory):
-    session = session_factory(command_timeout=0.05)
+    # 0.2 s: under the guest's software emulation on a loaded host a set can take tens of ms, and the
+    # command must outlive at least two of them; at 333 Hz it is 67 sets, under the bound below.
+    session = session_factory(command_timeout=0.2)
     session.start()
     run_cycles(session, 10, timeout=20)
     command = [0.1] * 16  # 120 PWM on every joint, inside every clamp
@@ -381,7 +383,7 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, wire, session_factory):
     after = groups[sent[-1] + 1 :]
     assert len(after) >= 10
     assert set(after) == {(ZERO_TORQUE,) * 4}
-    assert len(sent) < 100, f"{len(sent)} groups of torque from a command not refreshed (timeout 0.05 s)"
+    assert len(sent) < 100, f"{len(sent)} groups of torque from a command not refreshed (timeout 0.2 s)"
     assert session.stats.zero_torque_cycles >= 10
     assert samples[-1].effort.max() == 0.0
 
@@ -455,10 +457,15 @@ def test_a_bus_off_error_frame_reopens_the_bus_and_streaming_resumes(hand, inter
     session.start()
     assert len(run_cycles(session, 20, timeout=20)) == 20
     old_bus = session.bus
-    # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it.
-    with can.Bus(interface="socketcan", channel=interface) as injector:
-        injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
-    assert len(run_cycles(session, 20, timeout=20)) == 20
+    # A bus-off error frame (CAN_ERR_BUSOFF, class 0x040) as a controller reports it. A socket's
+    # receive queue overflows when the guest's emulation stalls the session (incomplete_sets counts
+    # the position frames lost so): then the error frame is lost with them and is sent again.
+    for _ in range(5):
+        with can.Bus(interface="socketcan", channel=interface) as injector:
+            injector.send(can.Message(arbitration_id=0x040, is_error_frame=True, is_extended_id=False, data=bytes(8)))
+        assert len(run_cycles(session, 20, timeout=20)) == 20
+        if session.stats.error_frames:
+            break
     assert session.stats.error_frames == 1
     assert session.stats.bus_offs == 1
     assert session.stats.reconnects == 1  # the bus was re-opened and the start-up re-run ...
