@@ -26,9 +26,10 @@ from allegro_can_driver.protocol.bus_errors import CAN_ERR_BUSOFF, CAN_ERR_RESTA
 from allegro_can_driver.protocol.conversions import NUM_JOINTS, PWM_CLAMPS
 from allegro_can_driver.protocol.ids import POSITION_IDS, TORQUE_IDS, MessageId
 from allegro_can_driver.session import SessionConfig
+from allegro_description.timing import CONTROL_PERIOD
 
 _DEFAULTS = SessionConfig()
-PERIOD = 0.003  # s, the hand's position period
+PERIOD = CONTROL_PERIOD  # s, the hand's position period
 COMMAND_TIMEOUT = _DEFAULTS.command_timeout
 POSITION_TIMEOUT = _DEFAULTS.position_timeout
 RECONNECT_PERIOD = _DEFAULTS.reconnect_period

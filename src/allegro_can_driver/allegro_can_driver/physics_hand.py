@@ -27,8 +27,9 @@ from numpy.typing import NDArray
 
 from allegro_can_driver.emulator import EmulatedHand, JointModel
 from allegro_can_driver.protocol.conversions import NUM_JOINTS, PWM_CLAMPS
+from allegro_description.timing import CONTROL_PERIOD
 
-TICK = 0.003  # s, one World.step (blindgrasp_sim.physics.CONTROL_PERIOD_NS)
+TICK = CONTROL_PERIOD  # s, one World.step
 
 
 class PhysicsHand(EmulatedHand):

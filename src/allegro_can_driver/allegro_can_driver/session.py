@@ -48,6 +48,7 @@ from allegro_can_driver.protocol.conversions import (
 )
 from allegro_can_driver.protocol.ids import NUM_FINGERS, check_device_id
 from allegro_can_driver.velocity import VelocityEstimator
+from allegro_description.timing import CONTROL_PERIOD_NS
 
 _ALL_FINGERS = (1 << NUM_FINGERS) - 1
 _DRAIN_LIMIT = 100_000
@@ -134,7 +135,7 @@ class SessionConfig:
     reconnect_period: float = 0.5
     startup_timeout: float = 0.5
     second_sender_listen: float = 0.05
-    position_period_ms: int = 3
+    position_period_ms: int = CONTROL_PERIOD_NS // 1_000_000  # the hand streams one set per control tick
     temperature_period_ms: int = 1000
     status_period_ms: int = 0
     periodic_read_length: int = 6

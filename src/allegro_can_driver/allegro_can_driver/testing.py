@@ -22,6 +22,7 @@ import can
 from allegro_can_driver.protocol import codec
 from allegro_can_driver.protocol.conversions import RAD_PER_COUNT
 from allegro_can_driver.protocol.ids import NUM_FINGERS, MessageId, split_id
+from allegro_description.timing import CONTROL_PERIOD
 
 EPOCH = 1.7e9  # the wall clock of a ManualClock = EPOCH + its monotonic time
 
@@ -116,7 +117,7 @@ class ScriptedHand:
 
     bus: ScriptedBus
     device_id: int = 0
-    period: float = 0.003
+    period: float = CONTROL_PERIOD
     frame_gap: float = 0.00013  # s between the four frames of a set (≈ one 8-byte frame at 1 Mbit/s)
     answer_delay: float = 0.0005
     lost: set[tuple[int, int]] = field(default_factory=set)  # (cycle, finger) never sent

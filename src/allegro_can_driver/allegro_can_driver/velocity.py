@@ -13,11 +13,15 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from allegro_description.timing import CONTROL_PERIOD
+
 
 class VelocityEstimator:
     """Filtered finite differences of joint positions [rad] → velocities [rad/s]."""
 
-    def __init__(self, num_joints: int, period: float = 0.003, cutoff_hz: float = 60.0, max_gap: float = 0.1) -> None:
+    def __init__(
+        self, num_joints: int, period: float = CONTROL_PERIOD, cutoff_hz: float = 60.0, max_gap: float = 0.1
+    ) -> None:
         if not math.isfinite(period) or period <= 0.0:
             raise ValueError(f"period must be > 0 s, got {period}")
         if not math.isfinite(cutoff_hz) or cutoff_hz < 0.0:

@@ -22,9 +22,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_sim.physics import World, get_scenario
 
-TICK = 0.003
+TICK = CONTROL_PERIOD
 
 
 def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray, np.ndarray], np.ndarray]]]:

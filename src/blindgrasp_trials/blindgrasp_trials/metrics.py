@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_trials.rotations import (
     euler_xyz_from_matrix,
     matrix_from_euler_xyz,
@@ -359,7 +360,7 @@ def trial_outcome(metrics: dict[str, Any]) -> str:
     return "success" if metrics.get("success") else "tolerance_not_kept"
 
 
-def recording_gaps(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, Any]:
+def recording_gaps(data: TrialData, period: float = CONTROL_PERIOD) -> dict[str, Any]:
     """Per recorded series: samples and intervals longer than 1.5 control periods (lost samples)."""
     out: dict[str, Any] = {}
     series = {
@@ -411,7 +412,7 @@ def _unmatched(t: FloatArray, other: FloatArray, within: float) -> int:
     return int(np.sum(nearest > within))
 
 
-def recording_loss(data: TrialData, period: float = 1.0 / 333.0) -> dict[str, Any]:
+def recording_loss(data: TrialData, period: float = CONTROL_PERIOD) -> dict[str, Any]:
     """Messages missing in the bag (per topic), and separately the ticks the controller skipped.
 
     ``lost``: recording loss, relative to what was published. The simulator (or driver) publishes

@@ -40,6 +40,7 @@ from typing import Any, ClassVar, TextIO
 
 import yaml
 
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_trials.analysis import analyse_bag, summary_text
 from blindgrasp_trials.bagfile import TrialBagWriter
 from blindgrasp_trials.protocol import ProtocolState, run_protocol
@@ -49,7 +50,6 @@ DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgras
 # Fast DDS: domain ids up to ~100 keep the participant ports below the ephemeral range.
 DOMAIN_RANGE = (1, 100)
 DOMAIN_MAX = 232  # the largest id Fast DDS can map to ports
-CONTROL_PERIOD = 1.0 / 333.0
 DOMAIN_SETTLE = 0.5  # s the recorder listens before judging the domain empty
 ROS2_DAEMON_PREFIX = "_ros2cli_daemon"  # `ros2 daemon`'s node: harmless in a trial's domain
 

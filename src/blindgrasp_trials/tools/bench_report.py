@@ -25,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
-RATE = 333.0  # Hz, the control tick
+from allegro_description.timing import CONTROL_RATE
+
+RATE = CONTROL_RATE  # Hz, the control tick
 FINGERS = ("index", "middle", "ring", "thumb")
 
 

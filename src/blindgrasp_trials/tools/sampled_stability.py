@@ -16,11 +16,12 @@ import argparse
 import numpy as np
 import pybullet as p
 
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.law.controller import ControllerConfig, make_controller
 from blindgrasp_controller.law.gains import PROFILES, PidGains
 from blindgrasp_sim.physics import PhysicsSettings, World, get_scenario
 
-T = 0.003  # s, the control period
+T = CONTROL_PERIOD  # s
 USED = [i for i in range(16) if i not in (8, 9, 10, 11)]  # the ring finger is parked
 
 

@@ -21,6 +21,7 @@ import pybullet as p
 
 from allegro_description.geometry import FINGERTIP_RADIUS, TORQUE_LIMIT
 from allegro_description.joints import FINGERS, FINGERTIP_LINKS, JOINT_NAMES, NUM_JOINTS
+from allegro_description.timing import CONTROL_PERIOD_NS
 from blindgrasp_sim.physics import planner
 from blindgrasp_sim.physics.grasp import GRASP_FINGERS, GraspPlan, euler_beta, solve_grasp
 from blindgrasp_sim.physics.kinematics import fingertip_positions
@@ -28,7 +29,6 @@ from blindgrasp_sim.physics.objects import ObjectSpec
 from blindgrasp_sim.physics.scenarios import Scenario
 from blindgrasp_sim.physics.urdf import hand_urdf
 
-CONTROL_PERIOD_NS = 3_000_000  # one 333 Hz control tick
 MAX_IK_RESIDUAL = 5e-4  # m a formed grasp's tip centre may miss its target
 MIN_MOTION_MARGIN = 0.1  # rad a grasp's joints should keep inside their limits along its reach motions
 MIN_LIMIT_MARGIN = 0.02  # rad inside the joint limits that a grasp posture should keep
