@@ -19,6 +19,7 @@ from typing import Any
 
 import rclpy
 from blindgrasp_bringup.graph import DRIVER
+from blindgrasp_bringup.parameters import Param
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -47,34 +48,46 @@ from allegro_description import JOINT_NAMES
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
 
-# name: (default, description). Types follow the defaults.
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "interface": (
+# Types follow the defaults. runtime: applied to a running session at once (its SessionConfig field,
+# SESSION_FIELDS); every other parameter takes effect at the next configure.
+PARAMETERS: dict[str, Param] = {
+    "interface": Param(
         "socketcan",
         "python-can interface: socketcan on a lab PC, virtual for the emulator (never a network-multicast one)",
+        runtime=False,
     ),
-    "channel": ("can0", "CAN channel (can0, vcan0, or any name for the virtual bus)"),
-    "bitrate": (1_000_000, "bit/s; SocketCAN takes it from `ip link`, adapters opened by python-can get it here"),
-    "device_id": (0, "hand device id 0..3 (low two bits of every CAN id)"),
-    "torque_scale": (1200.0, "PWM counts per N·m (uncalibrated; vendor code: 1.0 torque unit = 1200 PWM)"),
-    "max_torque": (0.65, "N·m limit per joint applied before the scale; the per-joint PWM clamps always hold too"),
-    "command_timeout": (0.05, "s a command is held; older commands give zero torque"),
-    "position_timeout": (0.1, "s without a complete position set before the session reconnects"),
-    "reconnect_period": (0.5, "s between re-runs of the start-up sequence while reconnecting"),
-    "startup_timeout": (0.5, "s to wait for the information and serial answers on configure"),
-    "second_sender_listen": (0.05, "s to listen for another sender's torque frames before taking the bus"),
-    "position_period_ms": (3, "position streaming period requested from the hand [ms]"),
-    "temperature_period_ms": (1000, "temperature streaming period [ms], 0 = off"),
-    "status_period_ms": (0, "status streaming period [ms], 0 = off; needs periodic_read_length 8"),
-    "periodic_read_length": (6, "bytes of the set-periodic-read frame: 6 (vendor drivers) or 8 (manual)"),
-    "info_period": (1.0, "s between information requests (status bits, palm temperature), 0 = off"),
-    "velocity_cutoff_hz": (60.0, "low-pass cutoff of the velocity estimate [Hz], 0 = raw differences"),
-    "diagnostics_period": (1.0, "s between /diagnostics messages"),
-    "emulate_hand": (False, "run the CAN-level hand emulator in this process (interface must be virtual)"),
-    "autostart": (False, "configure and activate at start-up (otherwise use the lifecycle services)"),
+    "channel": Param("can0", "CAN channel (can0, vcan0, or any name for the virtual bus)", runtime=False),
+    "bitrate": Param(
+        1_000_000, "bit/s; SocketCAN takes it from `ip link`, adapters opened by python-can get it here", runtime=False
+    ),
+    "device_id": Param(0, "hand device id 0..3 (low two bits of every CAN id)", runtime=False),
+    "torque_scale": Param(1200.0, "PWM counts per N·m (uncalibrated; vendor code: 1.0 torque unit = 1200 PWM)"),
+    "max_torque": Param(0.65, "N·m limit per joint applied before the scale; the per-joint PWM clamps always hold too"),
+    "command_timeout": Param(0.05, "s a command is held; older commands give zero torque"),
+    "position_timeout": Param(0.1, "s without a complete position set before the session reconnects", runtime=False),
+    "reconnect_period": Param(0.5, "s between re-runs of the start-up sequence while reconnecting", runtime=False),
+    "startup_timeout": Param(0.5, "s to wait for the information and serial answers on configure", runtime=False),
+    "second_sender_listen": Param(
+        0.05, "s to listen for another sender's torque frames before taking the bus", runtime=False
+    ),
+    "position_period_ms": Param(3, "position streaming period requested from the hand [ms]", runtime=False),
+    "temperature_period_ms": Param(1000, "temperature streaming period [ms], 0 = off", runtime=False),
+    "status_period_ms": Param(0, "status streaming period [ms], 0 = off; needs periodic_read_length 8", runtime=False),
+    "periodic_read_length": Param(
+        6, "bytes of the set-periodic-read frame: 6 (vendor drivers) or 8 (manual)", runtime=False
+    ),
+    "info_period": Param(1.0, "s between information requests (status bits, palm temperature), 0 = off", runtime=False),
+    "velocity_cutoff_hz": Param(
+        60.0, "low-pass cutoff of the velocity estimate [Hz], 0 = raw differences", runtime=False
+    ),
+    "diagnostics_period": Param(1.0, "s between /diagnostics messages", runtime=False),
+    "emulate_hand": Param(
+        False, "run the CAN-level hand emulator in this process (interface must be virtual)", runtime=False
+    ),
+    "autostart": Param(
+        False, "configure and activate at start-up (otherwise use the lifecycle services)", runtime=False
+    ),
 }
-# Applied to a running session at once; every other parameter takes effect at the next configure.
-LIVE_PARAMETERS = ("torque_scale", "max_torque", "command_timeout")
 # Parameter name: its SessionConfig field, for the parameters bounded there (SESSION_BOUNDS).
 SESSION_FIELDS = {
     "torque_scale": "pwm_per_nm",
@@ -87,6 +100,7 @@ SESSION_FIELDS = {
 }
 # The bounds of the parameters, by parameter name (refusals name the parameter the user set).
 PARAMETER_BOUNDS: dict[str, Bound] = {name: SESSION_BOUNDS[field] for name, field in SESSION_FIELDS.items()}
+LIVE_PARAMETERS = tuple(name for name, param in PARAMETERS.items() if param.runtime)
 RCLError: type[Exception] = rclpy_implementation.RCLError
 
 
@@ -133,10 +147,10 @@ class AllegroDriver(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(DRIVER.name, **kwargs)
-        for name, (default, text) in PARAMETERS.items():
+        for name, param in PARAMETERS.items():
             bound = PARAMETER_BOUNDS.get(name)
-            description = text if bound is None else f"{text}; in {bound}"
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+            description = param.description if bound is None else f"{param.description}; in {bound}"
+            self.declare_parameter(name, param.default, ParameterDescriptor(description=description))
         validate_parameters(self._values())  # bad start-up parameters: fail loudly at construction
         self._guard_change_state()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -172,9 +186,9 @@ class AllegroDriver(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
-            if param.name in PARAMETERS and type(param.value) is not type(PARAMETERS[param.name][0]):
+            if param.name in PARAMETERS and type(param.value) is not type(PARAMETERS[param.name].default):
                 return SetParametersResult(
-                    successful=False, reason=f"{param.name} must be {type(PARAMETERS[param.name][0]).__name__}"
+                    successful=False, reason=f"{param.name} must be {type(PARAMETERS[param.name].default).__name__}"
                 )
         values = self._values(params)
         try:
@@ -183,9 +197,8 @@ class AllegroDriver(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         session = self.session
         if session is not None:
-            session.config.pwm_per_nm = float(values["torque_scale"])
-            session.config.max_torque_nm = float(values["max_torque"])
-            session.config.command_timeout = float(values["command_timeout"])
+            for name in LIVE_PARAMETERS:
+                setattr(session.config, SESSION_FIELDS[name], float(values[name]))
         return SetParametersResult(successful=True)
 
     # ---- lifecycle ----------------------------------------------------------------------------------

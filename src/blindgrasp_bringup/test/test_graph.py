@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import ast
 import importlib.util
-import re
 from pathlib import Path
 
 import pytest
@@ -46,8 +45,9 @@ def declared_parameters(spec: NodeSpec) -> set[str]:
         from allegro_can_driver.node import PARAMETERS
 
         return set(PARAMETERS)
-    source = (SRC / SIM.package / SIM.package / "node.py").read_text()
-    return set(re.findall(r'declare\(\s*"(\w+)"', source))
+    from blindgrasp_sim.parameters import PARAMS as SIM_PARAMS
+
+    return set(SIM_PARAMS)
 
 
 def test_every_config_file_is_keyed_by_the_name_of_the_node_that_reads_it():

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from blindgrasp_bringup.graph import CAN_HAND
+from blindgrasp_bringup.parameters import Param
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -45,13 +46,13 @@ from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS
 
 # The simulator's clocking parameters: the emulated hand is clocked by its own 333 Hz stream.
 SIM_ONLY = ("mode", "lockstep_timeout", "paced_answer_window", "command_timeout", "start_paused")
-CAN_PARAMETERS: dict[str, tuple[Any, str]] = {
-    "interface": ("blindgrasp_loopback", "python-can interface of the hand's bus (never a network-multicast one)"),
-    "channel": ("/tmp/blindgrasp-can.sock", "CAN channel: the loopback hub's socket path, or vcan0"),
-    "device_id": (0, "the hand's device id 0..3"),
-    "torque_scale": (1200.0, "PWM counts per N·m the firmware applies (the driver's torque_scale)"),
-    "serial": ("EMU00001", "serial number the hand reports"),
-    "truth_every": (1, "publish the world's topics every this many position periods (1: at 333 Hz)"),
+CAN_PARAMETERS: dict[str, Param] = {
+    "interface": Param("blindgrasp_loopback", "python-can interface of the hand's bus (never a network-multicast one)"),
+    "channel": Param("/tmp/blindgrasp-can.sock", "CAN channel: the loopback hub's socket path, or vcan0"),
+    "device_id": Param(0, "the hand's device id 0..3"),
+    "torque_scale": Param(1200.0, "PWM counts per N·m the firmware applies (the driver's torque_scale)"),
+    "serial": Param("EMU00001", "serial number the hand reports"),
+    "truth_every": Param(1, "publish the world's topics every this many position periods (1: at 333 Hz)"),
 }
 
 
@@ -61,8 +62,8 @@ class CanHandNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CAN_HAND.name, **kwargs)
         declare_parameters(self, skip=SIM_ONLY)
-        for name, (default, text) in CAN_PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        for name, param in CAN_PARAMETERS.items():
+            self.declare_parameter(name, param.default, ParameterDescriptor(description=param.description))
         value = self.get_parameter
         scale = float(value("torque_scale").value)
         if not (math.isfinite(scale) and scale > 0.0):

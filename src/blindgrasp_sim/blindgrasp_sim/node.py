@@ -40,8 +40,8 @@ from blindgrasp_msgs.msg import (
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.parameters import (
-    DEFAULT_JOINT_ARMATURE,
     NODE_NAME,
+    PARAMS,
     SCENARIO_PARAMETERS,
     WORLD_PARAMETERS,
     non_negative_or_none,
@@ -60,7 +60,7 @@ TICK = CONTROL_PERIOD_NS * 1e-9
 PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
 # Set at start-up only: they define the world.
-STARTUP_ONLY = WORLD_PARAMETERS
+STARTUP_ONLY = tuple(name for name, param in PARAMS.items() if not param.runtime)
 
 
 def to_time(ns: int) -> Time:
@@ -75,72 +75,9 @@ def from_time(stamp: Time) -> int:
 
 def declare_parameters(node: Node, skip: Collection[str] = ()) -> None:
     """Declare the simulator's parameters on a node (all but `skip`); ValueError naming every bad value."""
-    names: list[str] = []
-
-    def declare(name: str, default: Any, description: str) -> None:
-        if name in skip:
-            return
-        node.declare_parameter(name, default, ParameterDescriptor(description=description))
-        names.append(name)
-
-    declare(
-        "mode", "lockstep", "lockstep: time advances when the command for the tick arrived; paced: 333 Hz wall time"
-    )
-    declare("scenario", "sphere", f"start-up scenario: {', '.join(SCENARIOS)}")
-    declare("mass", 0.0, "object mass [kg]; <= 0 keeps the scenario's")
-    declare("friction", 0.0, "object lateral friction coefficient; <= 0 keeps the scenario's")
-    declare("hold_time", -1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's")
-    declare("object_size", [-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's")
-    declare("com_offset", [0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]")
-    declare("object_shape", "", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's")
-    declare("object_mesh", "", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none")
-    declare("reach", [0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's")
-    declare("lockstep_timeout", 0.5, "wall seconds to wait for the tick's command before going on with the held one")
-    declare(
-        "paced_answer_window",
-        0.01,
-        "paced: wall seconds past a tick's wall time it still waits for the controller's answer to the last "
-        "state (a loaded machine then runs slower than wall time instead of on stale commands)",
-    )
-    declare("command_timeout", 0.05, "simulated seconds a good command is held, then zero effort")
-    declare("start_paused", False, "start paused (advance with the step service)")
-    declare(
-        "wait_for_grasp",
-        True,
-        "after start-up and each reset the world stands still at the formed grasp (time runs on) until the "
-        "controller reports HOLD or TRACK on controller_state, or the start service is called",
-    )
-    declare("diagnostics_period", 1.0, "wall seconds between /diagnostics messages")
-    declare("physics_step", 0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)")
-    declare("gravity", [0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)")
-    declare("viscous_friction", 0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)")
-    declare("coulomb_friction", 0.0, "static/Coulomb joint friction [N·m] (start-up only)")
-    declare(
-        "joint_armature",
-        [DEFAULT_JOINT_ARMATURE],
-        "reflected motor/gear inertia about each joint axis [kg·m²], 1 or 16 values; an assumption, "
-        "the V4's is not published (start-up only)",
-    )
-    declare("torque_limit", 0.65, "actuator torque limit [N·m] (start-up only)")
-    declare("tip_friction", 1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)")
-    declare("tip_rolling_friction", 0.002, "fingertip rolling resistance, lever arm [m] (start-up only)")
-    declare("tip_spinning_friction", 0.005, "fingertip torsional friction, lever arm [m] (start-up only)")
-    declare("object_pose_rate", 30.0, "object_pose camera/mocap model: samples per simulated second; 0: off")
-    declare("object_pose_latency", 0.03, "object_pose: seconds from the measurement (the stamp) to publication")
-    declare("object_pose_position_noise", 0.001, "object_pose: position noise std per palm axis [m]")
-    declare("object_pose_orientation_noise", 0.01, "object_pose: orientation noise std per palm axis [rad]")
-    declare("object_pose_dropout", 0.0, "object_pose: fraction of samples lost, in [0, 1)")
-    declare(
-        "object_pose_dropout_burst",
-        0.0,
-        "object_pose: mean number of consecutive lost samples (>= 1); 0: each sample lost independently",
-    )
-    declare("tactile_enabled", True, "publish tactile_contacts (the tactile fingertip model) every tick")
-    declare("tactile_position_noise", 0.0005, "tactile: contact point noise std per fingertip axis [m]")
-    declare("tactile_force_threshold", 0.1, "tactile: a contact is valid only above this measured normal force [N]")
-    declare("tactile_force_noise", 0.05, "tactile: normal force noise std [N]")
-    declare("tactile_measure_force", True, "tactile: report the normal force (false: NaN, a sensor without it)")
-    declare("sensor_seed", 0, "seed of the sensor models' noise and dropouts (the same seed, the same run)")
+    names = [name for name in PARAMS if name not in skip]
+    for name in names:
+        node.declare_parameter(name, PARAMS[name].default, ParameterDescriptor(description=PARAMS[name].description))
     problems = [check_parameter(name, node.get_parameter(name).value) for name in names]
     problems = [text for text in problems if text]
     if not problems:

@@ -12,8 +12,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from blindgrasp_bringup.graph import SIM
+from blindgrasp_bringup.parameters import Param
 
-from blindgrasp_sim.physics import CONTROL_PERIOD_NS, PhysicsSettings, Scenario, get_scenario
+from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, PhysicsSettings, Scenario, get_scenario
 
 # Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
 # for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
@@ -33,6 +34,65 @@ WORLD_PARAMETERS = (
     "tip_spinning_friction",
 )
 _TUPLES = ("gravity", "joint_armature")
+
+# Every parameter the simulator node declares (config/sim.yaml; the emulated CAN hand declares the
+# world's and the object's part of it). runtime=False: set at start-up only (they define the world).
+PARAMS: dict[str, Param] = {
+    "mode": Param("lockstep", "lockstep: time advances when the command for the tick arrived; paced: 333 Hz wall time"),
+    "scenario": Param("sphere", f"start-up scenario: {', '.join(SCENARIOS)}"),
+    "mass": Param(0.0, "object mass [kg]; <= 0 keeps the scenario's"),
+    "friction": Param(0.0, "object lateral friction coefficient; <= 0 keeps the scenario's"),
+    "hold_time": Param(-1.0, "seconds the object is held fixed after a reset; < 0 keeps the scenario's"),
+    "object_size": Param([-1.0], "object size [m] (see README: per shape); [<= 0] keeps the scenario's"),
+    "com_offset": Param([0.0, 0.0, 0.0], "centre-of-mass offset from the object's centre, object frame [m]"),
+    "object_shape": Param("", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's"),
+    "object_mesh": Param("", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none"),
+    "reach": Param([0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's"),
+    "lockstep_timeout": Param(0.5, "wall seconds to wait for the tick's command before going on with the held one"),
+    "paced_answer_window": Param(
+        0.01,
+        "paced: wall seconds past a tick's wall time it still waits for the controller's answer to the last "
+        "state (a loaded machine then runs slower than wall time instead of on stale commands)",
+    ),
+    "command_timeout": Param(0.05, "simulated seconds a good command is held, then zero effort"),
+    "start_paused": Param(False, "start paused (advance with the step service)"),
+    "wait_for_grasp": Param(
+        True,
+        "after start-up and each reset the world stands still at the formed grasp (time runs on) until the "
+        "controller reports HOLD or TRACK on controller_state, or the start service is called",
+    ),
+    "diagnostics_period": Param(1.0, "wall seconds between /diagnostics messages"),
+    "physics_step": Param(0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)", runtime=False),
+    "gravity": Param([0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)", runtime=False),
+    "viscous_friction": Param(0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)", runtime=False),
+    "coulomb_friction": Param(0.0, "static/Coulomb joint friction [N·m] (start-up only)", runtime=False),
+    "joint_armature": Param(
+        [DEFAULT_JOINT_ARMATURE],
+        "reflected motor/gear inertia about each joint axis [kg·m²], 1 or 16 values; an assumption, "
+        "the V4's is not published (start-up only)",
+        runtime=False,
+    ),
+    "torque_limit": Param(0.65, "actuator torque limit [N·m] (start-up only)", runtime=False),
+    "tip_friction": Param(
+        1.0, "fingertip friction; pybullet multiplies it with the object's (start-up only)", runtime=False
+    ),
+    "tip_rolling_friction": Param(0.002, "fingertip rolling resistance, lever arm [m] (start-up only)", runtime=False),
+    "tip_spinning_friction": Param(0.005, "fingertip torsional friction, lever arm [m] (start-up only)", runtime=False),
+    "object_pose_rate": Param(30.0, "object_pose camera/mocap model: samples per simulated second; 0: off"),
+    "object_pose_latency": Param(0.03, "object_pose: seconds from the measurement (the stamp) to publication"),
+    "object_pose_position_noise": Param(0.001, "object_pose: position noise std per palm axis [m]"),
+    "object_pose_orientation_noise": Param(0.01, "object_pose: orientation noise std per palm axis [rad]"),
+    "object_pose_dropout": Param(0.0, "object_pose: fraction of samples lost, in [0, 1)"),
+    "object_pose_dropout_burst": Param(
+        0.0, "object_pose: mean number of consecutive lost samples (>= 1); 0: each sample lost independently"
+    ),
+    "tactile_enabled": Param(True, "publish tactile_contacts (the tactile fingertip model) every tick"),
+    "tactile_position_noise": Param(0.0005, "tactile: contact point noise std per fingertip axis [m]"),
+    "tactile_force_threshold": Param(0.1, "tactile: a contact is valid only above this measured normal force [N]"),
+    "tactile_force_noise": Param(0.05, "tactile: normal force noise std [N]"),
+    "tactile_measure_force": Param(True, "tactile: report the normal force (false: NaN, a sensor without it)"),
+    "sensor_seed": Param(0, "seed of the sensor models' noise and dropouts (the same seed, the same run)"),
+}
 
 
 def physics_settings(values: Mapping[str, Any]) -> PhysicsSettings:

@@ -7,6 +7,9 @@ blindgrasp_sim:
     friction: 0.0             # object lateral friction; <= 0 keeps the scenario's
     object_size: [-1.0]       # m; sphere [r], cube [edge], prism [x, y, z], cylinder [r, length]; [<= 0] keeps the scenario's
     com_offset: [0.0, 0.0, 0.0]  # m, centre of mass from the object's centre (object frame)
+    object_shape: ""          # sphere | cube | box/prism | cylinder (with object_size); "" keeps the scenario's
+    object_mesh: ""           # an .obj/.stl mesh for collision and visuals; "" none
+    reach: [0.0]              # motions (6 values each, Δr) the grasp is planned to keep reachable; [0.0]: the scenario's
     hold_time: -1.0           # s the object is held after a reset; < 0 keeps the scenario's (0.5)
     lockstep_timeout: 0.5     # wall s to wait for the tick's command
     paced_answer_window: 0.01   # paced: wall s past a tick's wall time it still waits for the answer
