@@ -6,11 +6,12 @@ Kept free of rclpy so that the mapping from parameters to a controller is unit-t
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from blindgrasp_bringup.graph import CONTROLLER
+from blindgrasp_bringup.parameters import Param
+from blindgrasp_bringup.parameters import defaults as table_defaults
 
 from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import FINGERS
@@ -43,15 +44,6 @@ EXECUTORS = ("events", "single_threaded")
 MAX_JOINT_STATE_TIMEOUT = 0.5  # s of stale joint states before zero effort
 MAX_WATCHDOG_PERIOD = 0.1  # s
 MAX_CLOCK_WALL_TIMEOUT = 60.0  # wall s a simulated clock may stand still before zero effort
-
-
-@dataclass(frozen=True)
-class Param:
-    """One declared parameter: default (its type is the parameter's type) and description."""
-
-    default: Any
-    description: str
-    runtime: bool = True  # may change while the controller is not OFF
 
 
 _ONES6 = [1.0] * 6
@@ -299,4 +291,4 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
 
 def defaults() -> dict[str, Any]:
     """Parameter name -> default value."""
-    return {name: param.default for name, param in PARAMS.items()}
+    return table_defaults(PARAMS)
