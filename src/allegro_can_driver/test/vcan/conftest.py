@@ -84,3 +84,12 @@ def link_admin(vcan_interface: str) -> str:
         need("taking the interface down needs root: sudo -E ./blindgrasp test-vcan")
     assert ip is not None
     return ip
+
+
+@pytest.fixture(scope="session")
+def traffic_control(link_admin: str) -> str:
+    """Path of tc(8), to give the interface a queue that fills (root, as link_admin)."""
+    tc = shutil.which("tc")
+    need(None if tc else "tc(8) is not installed (Debian package iproute2)")
+    assert tc is not None
+    return tc

@@ -13,9 +13,13 @@ the tests skip, unless BLINDGRASP_VCAN_REQUIRED=1 (the runner sets it), where th
 
 from __future__ import annotations
 
+import bisect
 import errno
+import itertools
 import logging
+import os
 import queue
+import re
 import shutil
 import signal
 import subprocess
@@ -588,3 +592,239 @@ def test_kernel_filters_keep_other_hands_traffic_out_of_python(interface):
     assert first is not None
     assert (first.arbitration_id, first.is_extended_id) == (0x085, False)
     assert second is None
+
+
+# ---- the fault table's SocketCAN cases (README "Hardware rehearsal and fault injection") --------------
+def _unanswered_sets(frames: list[WireFrame], until: float) -> int:
+    """Position sets on the wire up to ``until`` that no torque burst up to then answered.
+
+    Counted from the last servo on before ``until`` (from there the driver answers every set it
+    reads); a set the driver skipped (a backlog caught up with one burst) counts as unanswered, so
+    this errs on the lenient side, as faults.judge does.
+    """
+    since = max((f.time for f in frames if f.time <= until and f.text == SERVO_ON), default=-1.0)
+    window = [f for f in frames if since <= f.time <= until]
+    sets = sum(1 for f in window if f.ident == POSITION_IDS[-1])
+    bursts = sum(1 for f in window if f.ident in TORQUE_IDS) // 4
+    return max(0, sets - bursts)
+
+
+def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wire, session_factory):
+    from allegro_can_driver.faults import POLL_SLICE
+    from allegro_can_driver.session import SessionState
+
+    period = SLOW_PERIOD_MS / 1000.0
+    position_timeout = 0.5  # the longest a guest's stall of the hand alone must not reach before the fault
+    session = session_factory(position_timeout=position_timeout, reconnect_period=0.3, command_timeout=0.5)
+    session.start()
+    command = [0.1] * 16  # 120 PWM on every joint, inside every clamp
+    active = (_int16le((120,) * 4),) * 4
+    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.set_command(command))
+    losses, attempts = session.stats.position_losses, session.stats.reconnect_attempts
+    assert hand.process is not None
+    pid = hand.process.proc.pid
+    # (wall start, wall end) of every poll call in the stall: where the guest did not run this process
+    # for longer than a slice, the watchdog could not run either; that gap is measured, not assumed.
+    calls: list[tuple[float, float]] = []
+    os.kill(pid, signal.SIGSTOP)  # the firmware's loop stops where it is; its socket stays bound
+    try:
+        deadline = time.monotonic() + 20
+        while session.stats.reconnect_attempts < attempts + 3 and time.monotonic() < deadline:
+            begin = time.time()
+            session.poll(POLL_SLICE)  # the node's slice
+            calls.append((begin, time.time()))
+            session.set_command(command)  # a live controller goes on commanding: no set, still no torque
+        assert session.state is SessionState.RECONNECTING, session.stats
+        stalled_sent = session.stats.torque_frames_sent
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    resumed_at = time.time()
+    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.set_command(command))
+    assert session.state is SessionState.STREAMING
+    session.stop()
+    stats = session.stats
+    assert stats.position_losses >= losses + 1, stats
+    assert stats.reconnects >= 1, stats
+    assert stats.torque_frames_sent >= stalled_sent + 80
+    frames = wire.frames()
+
+    # The stall on the wire: the hand's last complete set before SIGCONT, and the driver's servo off.
+    last_set = max(f.time for f in frames if f.ident == POSITION_IDS[-1] and f.time < resumed_at)
+    # (SIGSTOP may stop the hand between two frames of a set: at most three frames of it follow.)
+    stalled = [f.text for f in frames if f.ident in POSITION_IDS and last_set < f.time < resumed_at]
+    assert len(stalled) <= 3, f"the stopped hand streamed: {stalled[:8]}"
+    back = min(f.time for f in frames if f.ident in POSITION_IDS and f.time > resumed_at)
+    off = min((f.time for f in frames if f.text == SERVO_OFF and last_set < f.time < back), default=None)
+    assert off is not None, "no servo off while the stream was stalled"
+    torque = [f for f in frames if f.ident in TORQUE_IDS]
+    # No torque frame later than a period after the last set but the answers to sets read by then,
+    # and none at all from the servo off until the stream is back (a controller commanded throughout).
+    late = [f for f in torque if last_set + period < f.time < back]
+    allowed = 4 * _unanswered_sets(frames, last_set + period)
+    assert len(late) <= allowed, f"{len(late)} torque frames after the stream stopped, {allowed} answers due"
+    assert not [f for f in late if f.time > off], "torque frames after the servo off, with no set"
+    answers = [f for f in torque if f.time < off]
+    assert {f.payload for f in answers[-4:]} == {active[0]}
+    # The promise (README fault table): servo off within position_timeout + a poll slice + a period.
+    # Not before position_timeout has passed since the last set on the wire (the driver read it later).
+    assert off - last_set >= position_timeout, f"servo off {off - last_set:.3f} s after the last set"
+    # The watchdog counts from the set the driver read last, whose answer is the last torque burst
+    # (a set skipped in a backlog is read within half a period of it). Under the guest's emulation this
+    # process can be descheduled past a slice: the watchdog then runs at the next moment it runs, so
+    # the slice in the bound is the largest gap between two watchdog checks (poll calls' starts and
+    # ends) after the timeout ran out, never less than the slice itself.
+    answered = answers[-1].time
+    due = answered + position_timeout
+    checks = sorted(t for call in calls for t in call)
+    gaps = [b - a for a, b in itertools.pairwise(checks) if b >= due and a <= off]
+    slice_ = max([POLL_SLICE, *gaps])
+    bound = position_timeout + slice_ + period
+    assert off - answered <= bound, (
+        f"servo off {off - answered:.3f} s after the last answer; promised {bound:.3f} s "
+        f"(largest gap between watchdog checks {slice_:.3f} s)"
+    )
+    # After SIGCONT: the start-up was re-run (streaming on, servo on; the stopped hand queued them and
+    # reads them before its next set), then the sets come and the command's torque again.
+    rerun = [f.text for f in frames if off <= f.time < back]
+    assert PERIODIC_10MS_TEMP_1S in rerun
+    assert SERVO_ON in rerun[rerun.index(PERIODIC_10MS_TEMP_1S) :]
+    again = _torque_groups([f for f in frames if back <= f.time])
+    assert again.count(active) >= 10, f"{again.count(active)} commanded groups after the stall of {len(again)}"
+    print(
+        f"stall: servo off {off - last_set:.3f} s after the last set, {off - answered:.3f} s after its answer "
+        f"(bound {bound:.3f} s); {len(late)} answer frames after it ({allowed} allowed); "
+        f"{again.count(active)} groups after SIGCONT"
+    )
+
+
+# device 0's four set-torque IDs 0x180/0x184/0x188/0x18C (em_canid: ID/mask), and no other frame
+TORQUE_MATCH = "canid(sff 0x180:0x7F3)"
+TBF = "10:"
+_TBF_STATS = re.compile(r"qdisc tbf 10: .*?Sent \d+ bytes (\d+) pkt \(dropped (\d+),.*?backlog \S+ (\d+)p", re.S)
+
+
+def _tc(tc: str, *args: str) -> str:
+    result = subprocess.run([tc, *args], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, f"tc {' '.join(args)} failed ({result.returncode}): {result.stderr.strip()}"
+    return result.stdout
+
+
+def _tbf_counts(tc: str, interface: str) -> tuple[int, int, int]:
+    """The kernel's counts of the torque queue: (frames sent, frames dropped, frames queued)."""
+    text = _tc(tc, "-s", "qdisc", "show", "dev", interface)
+    match = _TBF_STATS.search(text)
+    assert match is not None, text
+    sent, dropped, queued = (int(g) for g in match.groups())
+    return sent, dropped, queued
+
+
+def test_a_full_transmit_queue_refuses_frames_and_only_fresh_ones_follow(hand, wire, session_factory, traffic_control):
+    from allegro_can_driver.session import SessionState
+
+    tc, interface = traffic_control, wire.interface
+    session = session_factory()  # command_timeout 50 ms
+    session.start()
+    commands: list[tuple[float, int]] = []  # (wall time it was set, PWM on every joint), in order
+    counter = itertools.count()
+
+    def fresh(_sample: object) -> None:
+        # A new command every set, 12..240 PWM: a frame on the wire tells which command it carried.
+        step = next(counter) % 20 + 1
+        session.set_command([0.01 * step] * 16)
+        commands.append((time.time(), 12 * step))
+
+    run_until_sent(session, 10, timeout=30, on_sample=fresh)
+    sent_before = session.stats.torque_frames_sent
+    # A real full queue: the driver's torque frames (and only they: the hand's stream and the driver's
+    # other frames pass a pfifo) go through a token bucket of 10 kbit/s, ≈ 78 frames/s, with room for
+    # 200 bytes (12 frames); the kernel refuses the rest with ENOBUFS, as a can0 whose txqueuelen
+    # is full does. (vcan's own queue is noqueue: txqueuelen alone never fills it.)
+    throttled_at = time.time()
+    try:
+        _tc(tc, "qdisc", "add", "dev", interface, "root", "handle", "1:", "prio", "bands", "2", "priomap", *["1"] * 16)
+        _tc(
+            tc,
+            "qdisc",
+            "add",
+            "dev",
+            interface,
+            "parent",
+            "1:1",
+            "handle",
+            TBF,
+            "tbf",
+            "rate",
+            "10kbit",
+            "burst",
+            "200",
+            "limit",
+            "200",
+        )
+        _tc(tc, "qdisc", "add", "dev", interface, "parent", "1:2", "handle", "20:", "pfifo", "limit", "1000")
+        _tc(
+            tc,
+            "filter",
+            "add",
+            "dev",
+            interface,
+            "parent",
+            "1:",
+            "protocol",
+            "all",
+            "prio",
+            "1",
+            "basic",
+            "match",
+            TORQUE_MATCH,
+            "flowid",
+            "1:1",
+        )
+        samples = run_cycles(session, 150, timeout=60, on_sample=fresh)  # poll never raises
+        assert len(samples) == 150, session.stats
+        assert session.state is SessionState.STREAMING
+        assert "No buffer space" in session.stats.last_error, session.stats.last_error
+        # Not polling now: the queue drains at its rate until the kernel holds nothing of ours.
+        deadline = time.monotonic() + 10
+        while (counts := _tbf_counts(tc, interface))[2] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        kernel_sent, kernel_dropped, queued = counts
+        assert queued == 0, f"the torque queue did not drain: {counts}"
+        drained_at = time.time()
+        throttled_sent = session.stats.torque_frames_sent - sent_before
+    finally:
+        subprocess.run([tc, "qdisc", "del", "dev", interface, "root"], capture_output=True, check=False)
+    deleted_at = time.time()
+    assert "noqueue" in _tc(tc, "qdisc", "show", "dev", interface)
+    run_until_sent(session, 20, timeout=30, on_sample=fresh)
+    assert session.state is SessionState.STREAMING
+    session.stop()
+    stats = session.stats
+    frames = wire.frames()
+
+    # Every frame the kernel refused the session counted, and nothing else failed.
+    assert kernel_dropped >= 50, f"the queue refused only {kernel_dropped} frames: {stats}"
+    assert stats.enobufs == kernel_dropped, stats
+    assert stats.send_errors == stats.enobufs, stats
+    # What the kernel took it sent once, and the wire shows exactly that: a refused frame is never
+    # sent again, by the session or the kernel.
+    assert throttled_sent == kernel_sent, f"the session sent {throttled_sent}, the queue passed {kernel_sent}"
+    torque = [f for f in frames if f.ident in TORQUE_IDS]
+    assert len([f for f in torque if throttled_at < f.time < drained_at]) == kernel_sent
+    assert len(torque) == stats.torque_frames_sent
+    # Once the queue is gone, torque streams in whole groups again, each frame with the command that was
+    # the newest when it went out: no burst of the refused or queued frames comes late.
+    after = [f for f in frames if f.time > deleted_at]
+    set_times = [t for t, _pwm in commands]
+    stale = []
+    for frame in (f for f in after if f.ident in TORQUE_IDS and f.payload != ZERO_TORQUE):
+        newest = commands[bisect.bisect_left(set_times, frame.time) - 1][1]
+        if frame.payload != _int16le((newest,) * 4):
+            stale.append(f"{frame.time:.4f} {frame.text} (newest {newest})")
+    assert not stale, f"{len(stale)} stale torque frames after the queue drained: {stale[:5]}"
+    groups = _torque_groups(after)
+    assert len(groups) >= 20, f"{len(groups)} groups after the queue was removed"
+    assert sum(1 for g in groups if g != (ZERO_TORQUE,) * 4) >= 10
+    print(
+        f"enobufs: {kernel_dropped} frames refused, {kernel_sent} passed the queue; "
+        f"{len(groups)} groups after it was removed"
+    )
