@@ -31,7 +31,6 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from allegro_can_driver.bus import FORBIDDEN_INTERFACES, open_bus
-from allegro_can_driver.command import CommandError, efforts_in_driver_order
 from allegro_can_driver.emulator import EmulatedHand, JointModel
 from allegro_can_driver.protocol.bus_errors import BusState
 from allegro_can_driver.session import (
@@ -43,7 +42,7 @@ from allegro_can_driver.session import (
     SessionConfig,
     SessionState,
 )
-from allegro_description import JOINT_NAMES
+from allegro_description import JOINT_NAMES, NamedValuesError, in_driver_order
 
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
@@ -410,9 +409,9 @@ class AllegroDriver(Node):
         if not self._active or session is None:
             return  # rclpy has no lifecycle subscriptions: the gate is here
         try:
-            effort = efforts_in_driver_order(msg.name, msg.effort)
+            effort = in_driver_order(msg.name, msg.effort, "effort")
             session.set_command(effort)
-        except (CommandError, ValueError) as exc:
+        except (NamedValuesError, ValueError) as exc:
             self.commands_rejected += 1
             self.last_reject = str(exc)
             now = time.monotonic()

@@ -5,8 +5,21 @@ from allegro_description.joints import (
     FINGERS,
     JOINT_NAMES,
     NUM_JOINTS,
+    NamedValuesError,
+    driver_order,
     finger_of_joint,
+    in_driver_order,
     joint_index,
 )
 
-__all__ = ["FINGERS", "FINGER_JOINTS", "JOINT_NAMES", "NUM_JOINTS", "finger_of_joint", "joint_index"]
+__all__ = [
+    "FINGERS",
+    "FINGER_JOINTS",
+    "JOINT_NAMES",
+    "NUM_JOINTS",
+    "NamedValuesError",
+    "driver_order",
+    "finger_of_joint",
+    "in_driver_order",
+    "joint_index",
+]

@@ -1,6 +1,19 @@
+import math
+
+import numpy as np
 import pytest
 
-from allegro_description import FINGER_JOINTS, FINGERS, JOINT_NAMES, NUM_JOINTS, finger_of_joint, joint_index
+from allegro_description import (
+    FINGER_JOINTS,
+    FINGERS,
+    JOINT_NAMES,
+    NUM_JOINTS,
+    NamedValuesError,
+    driver_order,
+    finger_of_joint,
+    in_driver_order,
+    joint_index,
+)
 from allegro_description.geometry import RIGHT_HAND, joint_limits
 from allegro_description.joints import FINGERTIP_LINKS
 
@@ -38,3 +51,30 @@ def test_geometry_limits_are_ordered_and_complete() -> None:
     assert limits[12] == (0.263, 1.396)
     assert tuple(RIGHT_HAND) == FINGERS
     assert RIGHT_HAND["thumb"].joints[0].axis == (-1.0, 0.0, 0.0)
+
+
+def test_named_values_in_any_order_are_put_in_driver_order():
+    order = list(reversed(range(16)))
+    names = [JOINT_NAMES[i] for i in order]
+    values = [float(i) / 10 for i in order]
+    np.testing.assert_allclose(in_driver_order(names, values), np.arange(16) / 10)
+    assert driver_order(list(JOINT_NAMES)) is None  # already in driver order: nothing to reorder
+    np.testing.assert_array_equal(driver_order(names), order)
+
+
+@pytest.mark.parametrize(
+    ("names", "values", "match"),
+    [
+        (list(JOINT_NAMES[:15]), [0.0] * 15, "got 15 names, expected 16 joint names"),
+        (list(JOINT_NAMES), [0.0] * 15, "16 names but 15 efforts"),
+        (list(JOINT_NAMES), [], "16 names but 0 efforts"),
+        ([*JOINT_NAMES[:15], "ah_joint00"], [0.0] * 16, "unknown joint name 'ah_joint00'"),
+        ([*JOINT_NAMES[:15], "joint_0.0"], [0.0] * 16, r"joint name 'joint_0.0' repeated \(named twice\)"),
+        (list(JOINT_NAMES), [0.0] * 15 + [math.nan], "non-finite effort nan for joint_15.0"),
+        (list(JOINT_NAMES), [math.inf] + [0.0] * 15, "non-finite effort inf for joint_0.0"),
+        (list(reversed(JOINT_NAMES)), [math.nan] + [0.0] * 15, "non-finite effort nan for joint_15.0"),
+    ],
+)
+def test_values_that_break_the_contract_are_refused_with_the_reason(names, values, match):
+    with pytest.raises(NamedValuesError, match=match):
+        in_driver_order(names, values, "effort")

@@ -31,7 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
+from allegro_description.joints import JOINT_NAMES, NUM_JOINTS, NamedValuesError, in_driver_order
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.law.task_frame import contact_arrays
 from blindgrasp_controller.params import (
@@ -51,7 +51,6 @@ CONTROL_SUB_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliabili
 SENSOR_SUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 PUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 NOMINAL_PERIOD = 0.003  # [s], the hand's 333 Hz
-_INDEX_OF_NAME = {name: i for i, name in enumerate(JOINT_NAMES)}
 _ZERO_EFFORT = [0.0] * NUM_JOINTS
 
 
@@ -61,28 +60,10 @@ class InputError(ValueError):
 
 def joint_state_arrays(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
     """(q, qdot) in driver order from a JointState; InputError on any defect."""
-    names = msg.name
-    if len(names) != NUM_JOINTS:
-        raise InputError(f"joint state has {len(names)} names, expected {NUM_JOINTS}")
-    if len(msg.position) != NUM_JOINTS or len(msg.velocity) != NUM_JOINTS:
-        raise InputError(
-            f"joint state has {len(msg.position)} positions and {len(msg.velocity)} velocities, expected {NUM_JOINTS}"
-        )
-    q = np.asarray(msg.position, dtype=float)
-    qdot = np.asarray(msg.velocity, dtype=float)
-    if tuple(names) != JOINT_NAMES:
-        try:
-            order = [_INDEX_OF_NAME[name] for name in names]
-        except KeyError as exc:
-            raise InputError(f"unknown joint name {exc.args[0]!r}") from None
-        if len(set(order)) != NUM_JOINTS:
-            raise InputError("repeated joint names")
-        q_sorted, qdot_sorted = np.empty(NUM_JOINTS), np.empty(NUM_JOINTS)
-        q_sorted[order], qdot_sorted[order] = q, qdot
-        q, qdot = q_sorted, qdot_sorted
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
-        raise InputError("joint state contains NaN or inf")
-    return q, qdot
+    try:
+        return in_driver_order(msg.name, msg.position, "position"), in_driver_order(msg.name, msg.velocity, "velocity")
+    except NamedValuesError as exc:
+        raise InputError(f"joint state: {exc}") from None
 
 
 class _Stats:

@@ -12,34 +12,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
-
-_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
+from allegro_description.joints import NUM_JOINTS, NamedValuesError, in_driver_order
 
 
 class CommandError(ValueError):
-    """An effort command that breaks the contract; the message says why."""
-
-
-def parse_effort_command(names: Sequence[str], efforts: Sequence[float]) -> np.ndarray:
-    """Named efforts -> (16,) array in driver order; CommandError on any contract violation."""
-    if len(names) != NUM_JOINTS:
-        raise CommandError(f"expected {NUM_JOINTS} joint names, got {len(names)}")
-    if len(efforts) != len(names):
-        raise CommandError(f"{len(names)} names but {len(efforts)} efforts")
-    out = np.empty(NUM_JOINTS)
-    seen: set[int] = set()
-    for name, value in zip(names, efforts, strict=True):
-        index = _INDEX.get(name)
-        if index is None:
-            raise CommandError(f"unknown joint name {name!r}")
-        if index in seen:
-            raise CommandError(f"joint {name!r} named twice")
-        if not math.isfinite(value):
-            raise CommandError(f"non-finite effort {value} for {name}")
-        seen.add(index)
-        out[index] = value
-    return out
+    """A command that is stale (stamped before a reset); the contract's violations are NamedValuesError."""
 
 
 class CommandHold:
@@ -70,8 +47,8 @@ class CommandHold:
                 raise CommandError(
                     f"stale command stamped {stamp_ns * 1e-9:.3f} s, before {not_before_ns * 1e-9:.3f} s"
                 )
-            effort = parse_effort_command(names, efforts)
-        except CommandError as exc:
+            effort = in_driver_order(names, efforts, "effort")
+        except (CommandError, NamedValuesError) as exc:
             self.rejected += 1
             self.last_error = str(exc)
             return False

@@ -8,14 +8,13 @@ import numpy as np
 import pytest
 
 from allegro_description.joints import JOINT_NAMES
-from blindgrasp_sim.commands import CommandError, CommandHold, parse_effort_command
+from blindgrasp_sim.commands import CommandHold
 
 
 def test_any_order_maps_to_driver_order():
-    names = list(reversed(JOINT_NAMES))
-    efforts = [float(i) for i in range(16)]
-    out = parse_effort_command(names, efforts)
-    np.testing.assert_array_equal(out, np.arange(16)[::-1])
+    hold = CommandHold(timeout=0.05)
+    assert hold.offer(list(reversed(JOINT_NAMES)), [float(i) for i in range(16)], now=0.0)
+    np.testing.assert_array_equal(hold.effort(0.0), np.arange(16)[::-1])
 
 
 @pytest.mark.parametrize(
@@ -29,9 +28,13 @@ def test_any_order_maps_to_driver_order():
         (list(JOINT_NAMES), [math.inf] + [0.0] * 15, "non-finite"),
     ],
 )
-def test_contract_violations(names, efforts, text):
-    with pytest.raises(CommandError, match=text):
-        parse_effort_command(names, efforts)
+def test_contract_violations_are_refused_counted_and_change_nothing(names, efforts, text):
+    hold = CommandHold(timeout=0.05)
+    assert hold.offer(list(JOINT_NAMES), [0.1] * 16, now=0.0)
+    assert not hold.offer(names, efforts, now=0.01)
+    assert hold.rejected == 1
+    assert text in hold.last_error
+    np.testing.assert_array_equal(hold.effort(0.02), np.full(16, 0.1))
 
 
 def test_bad_command_keeps_previous_and_timeout_gives_zero():
