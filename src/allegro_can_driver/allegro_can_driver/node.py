@@ -20,6 +20,7 @@ from typing import Any
 import rclpy
 from blindgrasp_bringup.graph import DRIVER
 from blindgrasp_bringup.parameters import Param
+from blindgrasp_bringup.qos import CONTROL_QOS, STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -27,7 +28,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import Node, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from allegro_can_driver.bus import FORBIDDEN_INTERFACES, open_bus
@@ -43,9 +43,6 @@ from allegro_can_driver.session import (
     SessionState,
 )
 from allegro_description import JOINT_NAMES, NamedValuesError, in_driver_order
-
-STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
-COMMAND_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
 
 # Types follow the defaults. runtime: applied to a running session at once (its SessionConfig field,
 # SESSION_FIELDS); every other parameter takes effect at the next configure.
@@ -166,7 +163,7 @@ class AllegroDriver(Node):
         self._names = list(JOINT_NAMES)
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
-        self.create_subscription(JointState, "effort_commands", self._on_command, COMMAND_QOS)
+        self.create_subscription(JointState, "effort_commands", self._on_command, CONTROL_QOS)
         self._diag_prev: tuple[float, int, int, int] | None = None
         self._diag_timer = self.create_timer(float(self._values()["diagnostics_period"]), self._publish_diagnostics)
         self._reported_state: SessionState | None = None

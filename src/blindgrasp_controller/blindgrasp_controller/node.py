@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from blindgrasp_bringup.qos import CONTROL_QOS, SENSOR_QOS, STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -26,7 +27,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -46,10 +46,7 @@ from blindgrasp_controller.params import (
 from blindgrasp_msgs.msg import ControllerState, TactileContacts
 from blindgrasp_msgs.srv import SetControllerMode, SetReference
 
-CONTROL_SUB_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 # Every sample counts for the pose estimate (they arrive late and out of step with the joint states).
-SENSOR_SUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
-PUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 NOMINAL_PERIOD = 0.003  # [s], the hand's 333 Hz
 _ZERO_EFFORT = [0.0] * NUM_JOINTS
 
@@ -103,13 +100,13 @@ class ControllerNode(Node):
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._effort_pub = self.create_publisher(JointState, "effort_commands", PUB_QOS)
-        self._state_pub = self.create_publisher(ControllerState, "controller_state", PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUB_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, CONTROL_SUB_QOS)
+        self._effort_pub = self.create_publisher(JointState, "effort_commands", STATE_QOS)
+        self._state_pub = self.create_publisher(ControllerState, "controller_state", STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state, CONTROL_QOS)
         # Sensing inputs of the task frame (task_frame parameter): a camera/mocap pose, tactile contacts.
-        self.create_subscription(PoseStamped, "object_pose", self._on_object_pose, SENSOR_SUB_QOS)
-        self.create_subscription(TactileContacts, "tactile_contacts", self._on_contacts, SENSOR_SUB_QOS)
+        self.create_subscription(PoseStamped, "object_pose", self._on_object_pose, SENSOR_QOS)
+        self.create_subscription(TactileContacts, "tactile_contacts", self._on_contacts, SENSOR_QOS)
         self.create_service(SetControllerMode, "set_mode", self._on_set_mode)
         self.create_service(SetReference, "set_reference", self._on_set_reference)
         # Both on the steady clock: a node clock on simulated time stops with the simulator, and so

@@ -28,6 +28,7 @@ import numpy as np
 import rclpy
 from blindgrasp_bringup.graph import CAN_HAND
 from blindgrasp_bringup.parameters import Param
+from blindgrasp_bringup.qos import STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -39,7 +40,7 @@ from allegro_can_driver.emulator import JointModel
 from allegro_can_driver.physics_hand import PhysicsHand
 from blindgrasp_msgs.msg import ControllerState
 from blindgrasp_msgs.srv import ApplyWrench
-from blindgrasp_sim.node import PUBLISHER_QOS, WorldTopics, declare_parameters
+from blindgrasp_sim.node import WorldTopics, declare_parameters
 from blindgrasp_sim.parameters import SCENARIO_PARAMETERS, WORLD_PARAMETERS, physics_settings, start_scenario
 from blindgrasp_sim.physics import World
 from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS
@@ -88,9 +89,9 @@ class CanHandNode(Node):
         self.hand.start()
         # The topics appear once the hand answers on the bus: a driver started after them finds it.
         self.topics = WorldTopics(self, {name: value(name).value for name in SENSOR_PARAMETERS})
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
         self.hand.on_period = self._publish  # (called only once the driver has asked for streaming)
-        self.create_subscription(ControllerState, "controller_state", self._on_controller_state, PUBLISHER_QOS)
+        self.create_subscription(ControllerState, "controller_state", self._on_controller_state, STATE_QOS)
         self.create_service(Trigger, "start", self._on_start)
         self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
         self.create_timer(float(value("diagnostics_period").value), self._publish_diagnostics)

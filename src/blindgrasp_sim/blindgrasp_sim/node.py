@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from blindgrasp_bringup.qos import CONTROL_QOS, STATE_QOS
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
@@ -22,7 +23,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -57,8 +57,6 @@ MODES = ("lockstep", "paced")
 SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
 SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timers
 TICK = CONTROL_PERIOD_NS * 1e-9
-PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
 # Set at start-up only: they define the world.
 STARTUP_ONLY = tuple(name for name, param in PARAMS.items() if not param.runtime)
 
@@ -140,10 +138,10 @@ class WorldTopics:
     """
 
     def __init__(self, node: Node, sensor_values: Mapping[str, Any]) -> None:
-        self.object_pub = node.create_publisher(ObjectState, "object_state", PUBLISHER_QOS)
-        self.contact_pub = node.create_publisher(ContactState, "contact_state", PUBLISHER_QOS)
-        self.pose_pub = node.create_publisher(PoseStamped, "object_pose", PUBLISHER_QOS)
-        self.tactile_pub = node.create_publisher(TactileContacts, "tactile_contacts", PUBLISHER_QOS)
+        self.object_pub = node.create_publisher(ObjectState, "object_state", STATE_QOS)
+        self.contact_pub = node.create_publisher(ContactState, "contact_state", STATE_QOS)
+        self.pose_pub = node.create_publisher(PoseStamped, "object_pose", STATE_QOS)
+        self.tactile_pub = node.create_publisher(TactileContacts, "tactile_contacts", STATE_QOS)
         self.pose_sensor, self.tactile_sensor = sensor_models(sensor_values)
 
     def publish_sensors(self, world: World, stamp_ns: int) -> None:
@@ -240,9 +238,9 @@ class SimNode(Node):
         self._diag_wall = time.monotonic()
         self._rtf = 0.0
 
-        self.joint_pub = self.create_publisher(JointState, "joint_states", PUBLISHER_QOS)
-        self.clock_pub = self.create_publisher(Clock, "/clock", PUBLISHER_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", PUBLISHER_QOS)
+        self.joint_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self.clock_pub = self.create_publisher(Clock, "/clock", STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
         self.topics = WorldTopics(self, {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS})
         # The effort subscription lives on a node of its own with its own executor, so the loop can
         # wait for the tick's command anywhere, also inside the step service's callback. It ignores
@@ -255,9 +253,9 @@ class SimNode(Node):
             start_parameter_services=False,
         )
         self._effort_topic = self.resolve_topic_name("effort_commands")
-        self._cmd_node.create_subscription(JointState, self._effort_topic, self._on_command, COMMAND_QOS)
+        self._cmd_node.create_subscription(JointState, self._effort_topic, self._on_command, CONTROL_QOS)
         self._state_topic = self.resolve_topic_name("controller_state")
-        self._cmd_node.create_subscription(ControllerState, self._state_topic, self._on_controller_state, PUBLISHER_QOS)
+        self._cmd_node.create_subscription(ControllerState, self._state_topic, self._on_controller_state, STATE_QOS)
         self._cmd_executor = EventsExecutor(context=self.context)
         self._cmd_executor.add_node(self._cmd_node)
         self._executor: SingleThreadedExecutor | None = None
