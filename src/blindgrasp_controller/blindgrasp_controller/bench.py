@@ -20,9 +20,10 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from allegro_description.joints import JOINT_NAMES
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.law import Frame, Mode, make_controller
-from blindgrasp_controller.node import ControllerNode, joint_state_arrays
+from blindgrasp_controller.node import joint_state_arrays, state_message
 from blindgrasp_controller.params import config_from, defaults
 
 PERIOD_US = 3000.0
@@ -76,18 +77,13 @@ def bench_law(kind: str, cycles: int, warmup: int, with_messages: bool) -> tuple
     if not result.accepted:
         raise RuntimeError(result.message)
     if not with_messages:
-        return _measure(lambda k: controller.step(0.003 * (k + 1), q[k], qdot[k]), cycles, warmup)
+        return _measure(lambda k: controller.step(CONTROL_PERIOD * (k + 1), q[k], qdot[k]), cycles, warmup)
 
     inputs = []
     for k in range(cycles + warmup):
         msg = JointState(name=list(JOINT_NAMES), position=q[k].tolist(), velocity=qdot[k].tolist())
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(3_000_000 * (k + 1), 1_000_000_000)
         inputs.append(msg)
-    state_message = ControllerNode._state_message
-
-    class _Shim:  # the attributes _state_message reads, without a ROS node
-        _controller = controller
-        _cycle = 0
 
     def cycle(k: int) -> None:
         msg = inputs[k]
@@ -97,7 +93,7 @@ def bench_law(kind: str, cycles: int, warmup: int, with_messages: bool) -> tuple
         command.header.stamp = msg.header.stamp
         command.name = list(JOINT_NAMES)
         command.effort = tau.tolist()
-        state_message(_Shim, msg, info, 0.003, 1e-4)  # type: ignore[arg-type]
+        state_message(controller, k, msg, info, period=CONTROL_PERIOD, compute=1e-4)
 
     return _measure(cycle, cycles, warmup)
 

@@ -32,6 +32,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS, NamedValuesError, in_driver_order
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.law.task_frame import contact_arrays
 from blindgrasp_controller.params import (
@@ -47,7 +48,6 @@ from blindgrasp_msgs.msg import ControllerState, TactileContacts
 from blindgrasp_msgs.srv import SetControllerMode, SetReference
 
 # Every sample counts for the pose estimate (they arrive late and out of step with the joint states).
-NOMINAL_PERIOD = 0.003  # [s], the hand's 333 Hz
 _ZERO_EFFORT = [0.0] * NUM_JOINTS
 
 
@@ -61,6 +61,40 @@ def joint_state_arrays(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
         return in_driver_order(msg.name, msg.position, "position"), in_driver_order(msg.name, msg.velocity, "velocity")
     except NamedValuesError as exc:
         raise InputError(f"joint state: {exc}") from None
+
+
+def state_message(
+    controller: VirtualFrameController, cycle: int, msg: JointState, info: StepInfo, *, period: float, compute: float
+) -> ControllerState:
+    """The ControllerState of one step: what the law reported for the joint state `msg`."""
+    state = ControllerState()
+    state.header.stamp = msg.header.stamp
+    state.header.frame_id = msg.header.frame_id
+    state.controller = controller.name
+    state.task_frame = info.task_frame
+    state.task_frame_requested = controller.config.task_frame
+    state.mode = int(info.mode)
+    state.cycle = cycle
+    state.x = info.x
+    state.x_dot = info.x_dot
+    state.x_initial = info.x_initial
+    state.reference = info.reference
+    state.reference_goal = info.reference_goal
+    state.error = info.error
+    state.error_rate = info.error_rate
+    state.manipulation_wrench = info.manipulation_wrench
+    state.integrator = info.integrator
+    state.tolerance = info.tolerance
+    state.in_tolerance = [bool(v) for v in info.in_tolerance]
+    state.all_in_tolerance = info.all_in_tolerance
+    state.integrator_frozen = info.integrator_frozen
+    state.dither_active = info.dither_active
+    state.saturated = info.saturated
+    state.saturated_joints = info.saturated_joints
+    state.internal_force_gain = float(controller.config.internal_force_gain)
+    state.loop_period = period
+    state.compute_time = compute
+    return state
 
 
 class _Stats:
@@ -181,7 +215,7 @@ class ControllerNode(Node):
         self._stats.compute.append(compute)
         self._stats.saturated.append(info.saturated)
         self._last_info = info
-        self._state_pub.publish(self._state_message(msg, info, period, compute))
+        self._state_pub.publish(state_message(self._controller, self._cycle, msg, info, period=period, compute=compute))
 
     def _on_object_pose(self, msg: PoseStamped) -> None:
         if self._controller.config.task_frame != "object_pose":
@@ -228,36 +262,6 @@ class ControllerNode(Node):
         else:
             self.get_logger().warning(f"task frame: {requested} unavailable (stale or lost input), following {source}")
         self._active_source = source
-
-    def _state_message(self, msg: JointState, info: StepInfo, period: float, compute: float) -> ControllerState:
-        state = ControllerState()
-        state.header.stamp = msg.header.stamp
-        state.header.frame_id = msg.header.frame_id
-        state.controller = self._controller.name
-        state.task_frame = info.task_frame
-        state.task_frame_requested = self._controller.config.task_frame
-        state.mode = int(info.mode)
-        state.cycle = self._cycle
-        state.x = info.x
-        state.x_dot = info.x_dot
-        state.x_initial = info.x_initial
-        state.reference = info.reference
-        state.reference_goal = info.reference_goal
-        state.error = info.error
-        state.error_rate = info.error_rate
-        state.manipulation_wrench = info.manipulation_wrench
-        state.integrator = info.integrator
-        state.tolerance = info.tolerance
-        state.in_tolerance = [bool(v) for v in info.in_tolerance]
-        state.all_in_tolerance = info.all_in_tolerance
-        state.integrator_frozen = info.integrator_frozen
-        state.dither_active = info.dither_active
-        state.saturated = info.saturated
-        state.saturated_joints = info.saturated_joints
-        state.internal_force_gain = float(self._controller.config.internal_force_gain)
-        state.loop_period = period
-        state.compute_time = compute
-        return state
 
     def _on_watchdog(self) -> None:
         timeout = self._values["joint_state_timeout"]
@@ -359,7 +363,7 @@ class ControllerNode(Node):
     def _on_diagnostics(self) -> None:
         p50, p99, pmax = _Stats.percentiles(self._stats.periods)
         c50, c99, cmax = _Stats.percentiles(self._stats.compute)
-        missed = sum(1 for p in self._stats.periods if p > 1.5 * NOMINAL_PERIOD)
+        missed = sum(1 for p in self._stats.periods if p > 1.5 * CONTROL_PERIOD)
         saturated = float(np.mean(self._stats.saturated)) if self._stats.saturated else 0.0
         status = DiagnosticStatus(name=f"{self.get_name()}: control loop", hardware_id="allegro_hand_v4")
         if self._clock_stopped:
