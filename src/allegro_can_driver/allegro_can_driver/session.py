@@ -290,10 +290,6 @@ class HandSession:
         self._command = (self._torque_frames(pwm), applied, self._clock() if now is None else now)
         return applied
 
-    def clear_command(self) -> None:
-        """Drop the stored command: zero torque from the next cycle."""
-        self._command = None
-
     def command_age(self, now: float | None = None) -> float:
         """Seconds since the stored command was set (inf when there is none)."""
         command = self._command
