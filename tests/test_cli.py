@@ -136,7 +136,8 @@ def test_test_vcan_on_a_host_without_can_utils_fails(monkeypatch) -> None:
 def test_help_lists_the_readmes_commands() -> None:
     result = _blindgrasp("--help")
     assert result.returncode == 0, result.stderr
-    for command in ("setup", "build", "test", "test-vcan", "demo", "bench", "run", "exec", "trial", "suite", "report", "sweep", "rehearsal"):
+    commands = "setup build test test-vcan demo bench run exec trial suite report sweep rehearsal".split()
+    for command in commands:
         assert f"    {command}" in result.stdout, command
     bad = _blindgrasp("no-such-command")
     assert bad.returncode == 2
