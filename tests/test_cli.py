@@ -136,7 +136,21 @@ def test_test_vcan_on_a_host_without_can_utils_fails(monkeypatch) -> None:
 def test_help_lists_the_readmes_commands() -> None:
     result = _blindgrasp("--help")
     assert result.returncode == 0, result.stderr
-    commands = "setup build test test-vcan demo bench run exec trial suite report sweep rehearsal".split()
+    commands = [
+        "setup",
+        "build",
+        "test",
+        "test-vcan",
+        "demo",
+        "bench",
+        "run",
+        "exec",
+        "trial",
+        "suite",
+        "report",
+        "sweep",
+        "rehearsal",
+    ]
     for command in commands:
         assert f"    {command}" in result.stdout, command
     bad = _blindgrasp("no-such-command")
