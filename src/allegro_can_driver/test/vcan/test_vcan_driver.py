@@ -637,8 +637,10 @@ def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wi
         assert session.state is SessionState.RECONNECTING, session.stats
         stalled_sent = session.stats.torque_frames_sent
     finally:
+        # Taken before SIGCONT: the continued hand may send its next set (on the other vCPU) before
+        # this process reads the clock again.
+        resumed_at = time.time()
         os.kill(pid, signal.SIGCONT)
-    resumed_at = time.time()
     run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.set_command(command))
     assert session.state is SessionState.STREAMING
     session.stop()
@@ -655,7 +657,8 @@ def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wi
     assert len(stalled) <= 3, f"the stopped hand streamed: {stalled[:8]}"
     back = min(f.time for f in frames if f.ident in POSITION_IDS and f.time > resumed_at)
     off = min((f.time for f in frames if f.text == SERVO_OFF and last_set < f.time < back), default=None)
-    assert off is not None, "no servo off while the stream was stalled"
+    around = [f"{f.time - last_set:+.3f} {f.text}" for f in frames if f.time > last_set - 0.03][:40]
+    assert off is not None, f"no servo off while the stream was stalled: {stats}; on the wire: {around}"
     torque = [f for f in frames if f.ident in TORQUE_IDS]
     # No torque frame later than a period after the last set but the answers to sets read by then,
     # and none at all from the servo off until the stream is back (a controller commanded throughout).
