@@ -297,8 +297,9 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
             gap = np.abs(err_vf - _interp_rows(t, t_obj, err_obj))
             gap[:, 3:] = np.abs(wrap_angle(gap[:, 3:]))
             valid = t <= t_obj[-1]
-            result["virtual_frame_object_gap_max"] = [float(v) for v in np.max(gap[valid], axis=0)]
-            result["virtual_frame_object_gap_final"] = [float(v) for v in gap[valid][-1]]
+            if np.any(valid):  # none when the object stopped reporting before the frame's first sample
+                result["virtual_frame_object_gap_max"] = [float(v) for v in np.max(gap[valid], axis=0)]
+                result["virtual_frame_object_gap_final"] = [float(v) for v in gap[valid][-1]]
             result["min_contacts"] = int(np.min(obj.contacts[sel]))
     else:
         result["dropped"] = None

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -351,3 +353,21 @@ def test_under_the_object_pose_frame_the_verdict_judges_the_object() -> None:
     assert not seen["success"]
     assert seen["outcome"] == "tolerance_not_kept"
     assert "judged: the object; task frame object_pose" in summary_text(seen)
+
+
+def test_a_drop_before_the_controllers_next_state_gives_metrics_without_a_frame_object_gap() -> None:
+    # A starved controller (the CAN path on a loaded host) reports nothing for 0.2 s after the
+    # command while the object drops 0.05 s into it: no frame sample overlaps the judged object.
+    data, _ = _synthetic_trial(drop_at=11.05)
+    c = data.controller
+    keep = (c.t < 11.0) | (c.t > 11.2)
+    fields = {f: getattr(c, f) for f in c.__dataclass_fields__}
+    data = replace(
+        data,
+        controller=ControllerSeries(**{f: v if not isinstance(v, np.ndarray) else v[keep] for f, v in fields.items()}),
+    )
+    m = compute_metrics(data)
+    assert m["dropped"] is True
+    assert not m["success"]
+    assert "virtual_frame_object_gap_max" not in m
+    assert m["object"]["in_tolerance_at_end"] is False
