@@ -111,6 +111,11 @@ PARAMS: dict[str, Param] = {
         "object_pose: learn from the samples how much farther the object turns than the fingertips (rolling) "
         "and propagate x between samples with it; false: rigidly with the fingertips",
     ),
+    "pose_dither": Param(
+        False,
+        "object_pose: apply the dither too (dither_enabled); off: its torques break the contacts' static "
+        "friction and the loop on the object's pose chases the object sliding over the tips",
+    ),
     "contact_timeout": Param(
         0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
     ),
@@ -279,6 +284,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         object_pose_timeout=float(values["object_pose_timeout"]),
         pose_correction_time=float(values["pose_correction_time"]),
         pose_learn_rolling=bool(values["pose_learn_rolling"]),
+        pose_dither=bool(values["pose_dither"]),
         contact_timeout=float(values["contact_timeout"]),
         max_grasp_condition=float(values["max_grasp_condition"]),
         check_reach=bool(values["check_reach"]),

@@ -50,6 +50,7 @@ controller:
     object_pose_timeout: 0.2        # s; older: x follows the fingertips alone (no jump), WARN
     pose_correction_time: 0.3       # s, blending of each pose sample (averages the camera noise)
     pose_learn_rolling: true        # learn the object's turn per turn of the tips (rolling), propagate with it
+    pose_dither: false              # object_pose: no dither (it lets the object slide over the tips)
     contact_timeout: 0.05           # s
     palm_frame: palm_link           # frame_id object_pose must carry
     check_reach: true               # set_reference refuses goals the fingers cannot reach (controller's model)

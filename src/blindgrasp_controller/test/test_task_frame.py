@@ -322,3 +322,34 @@ def test_a_flickering_contact_neither_switches_the_source_nor_moves_the_referenc
     assert sources[5:] == ["contacts"] * len(sources[5:])
     assert controller.reanchored <= 1  # once, onto the contacts
     np.testing.assert_allclose(info.error, 0.0, atol=1e-9)
+
+
+def test_object_pose_applies_no_dither_unless_asked_also_through_a_fallback():
+    """The dither lets the object slide over the tips, which a loop on its measured pose chases (pose_dither)."""
+    p_a, r_a = frame_pose()
+
+    def run_turn(**changes: object) -> tuple[list[np.ndarray], list[bool], list[str]]:
+        settings = {"dither_enabled": True, "tolerance": np.full(6, 0.01), **changes}
+        controller = hold(ProposedController, config(**settings))
+        assert controller.set_reference(0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.3], duration=0.2).accepted
+        assert controller.set_mode(Mode.TRACK)[0]
+        taus, dithered, sources = [], [], []
+        for k in range(1, 120):
+            t = k * DT
+            if k % 10 == 0 and t < 0.2:  # the stream stops at 0.2 s: fingertips from 0.4 s on
+                assert controller.offer_object_pose(t, p_a, quaternion(r_a)) == ""
+            tau, info = controller.step(t, SPHERE_GRASP, np.zeros(16))
+            taus.append(tau)
+            dithered.append(info.dither_active)
+            sources.append(info.task_frame)
+        return taus, dithered, sources
+
+    quiet, dithered, sources = run_turn(task_frame="object_pose", object_pose_timeout=0.2)
+    assert {"object_pose", "fingertips"} <= set(sources)
+    assert not any(dithered)
+    plain, _, _ = run_turn(task_frame="object_pose", object_pose_timeout=0.2, dither_enabled=False)
+    np.testing.assert_array_equal(np.array(quiet), np.array(plain))
+    _, asked, _ = run_turn(task_frame="object_pose", object_pose_timeout=0.2, pose_dither=True)
+    assert all(asked)
+    _, blind, _ = run_turn(task_frame="fingertips", pose_dither=False)  # the blind law keeps the paper's dither
+    assert all(blind)

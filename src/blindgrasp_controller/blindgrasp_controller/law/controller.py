@@ -141,6 +141,12 @@ class ControllerConfig:
     # Learn how much farther the object turns than the fingertip frame (rolling) from the pose
     # samples, and propagate x and ẋ with it between samples; False: rigidly with the fingertips.
     pose_learn_rolling: bool = True
+    # The dither under object_pose (off by default): its 150 Hz joint torques, a few N at the tips,
+    # also break the contacts' static friction. The blind law never sees the object slide over the
+    # tips; a loop on the measured object pose does and chases it: on flat faces (prism, cube) the
+    # tips then roll over the faces toward a collinear grasp, the loop saturates and the grasp is
+    # lost. The cost: without it the joints' static friction stops a turn nearer the band's edge.
+    pose_dither: bool = False
     contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
@@ -597,6 +603,8 @@ class VirtualFrameController:
             u = self._unused_joints
             tau[u] += self.config.park_kp[u] * (self.config.park_position[u] - q[u]) - self.config.park_kd[u] * qdot[u]
         dither = self.config.dither_enabled and not gated
+        if requested == TaskFrameSource.OBJECT_POSE.value and not self.config.pose_dither:
+            dither = False  # also through a fallback to the fingertips: no torque step on a stale stream
         if dither:
             phase = np.sin(2.0 * np.pi * self.config.dither_frequency * self._time)
             u = self._used_joints
