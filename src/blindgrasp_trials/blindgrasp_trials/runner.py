@@ -253,15 +253,36 @@ def _config_file(package: str, name: str) -> Path | None:
     return path if path.is_file() else None
 
 
+# The wall-clock CAN path (hub, emulated hand, driver, controller) runs at this nice value where the
+# runner may raise priority (root or CAP_SYS_NICE), as a lab PC runs a hand's driver and controller:
+# other work on the cores then delays its 3 ms cycle less. Without the permission: the default.
+REAL_TIME_NICE = -10
+
+
+def _raise_priority() -> None:  # runs in the child between fork and exec
+    with suppress(OSError):
+        os.nice(REAL_TIME_NICE)
+
+
 class RosProcess:
     """A node process started like ``ros2 run``; output to a log file; stopped by its PID."""
 
-    def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_path: Path) -> None:
+    def __init__(
+        self, name: str, cmd: list[str], env: dict[str, str], log_path: Path, *, real_time: bool = False
+    ) -> None:
         self.name = name
         self.cmd = cmd
         self.log_path = log_path
         self._log: TextIO = open(log_path, "w")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_raise_priority if real_time else None,  # noqa: PLW1509 - no threads touched before exec
+        )
+        self.real_time = real_time
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -315,10 +336,18 @@ def node_command(name: str, package: str, exe: str, *, params: dict[str, Any], o
 
 
 def _start(
-    name: str, package: str, exe: str, *, params: dict[str, Any], out_dir: Path, env: dict[str, str], config: str
+    name: str,
+    package: str,
+    exe: str,
+    *,
+    params: dict[str, Any],
+    out_dir: Path,
+    env: dict[str, str],
+    config: str,
+    real_time: bool = False,
 ) -> RosProcess:
     cmd = node_command(name, package, exe, params=params, out_dir=out_dir, config=config)
-    return RosProcess(name, cmd, env, out_dir / f"{name}.log")
+    return RosProcess(name, cmd, env, out_dir / f"{name}.log", real_time=real_time)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -733,6 +762,7 @@ def _record(
                 out_dir=out_dir,
                 env=env,
                 config="controller.yaml",
+                real_time=can,
             )
         )
 
@@ -864,19 +894,19 @@ def _start_can_path(  # noqa: PLR0917 - one call site, the trial's own state
         str(out_dir / "can.log"),
     ]
     hub_cmd += ["--events", str(out_dir / "can_faults.json"), *hub_arguments]
-    procs.append(RosProcess("hub", hub_cmd, env, out_dir / "hub.log"))
+    procs.append(RosProcess("hub", hub_cmd, env, out_dir / "hub.log", real_time=True))
     if not session.spin_until(lambda: Path(channel).exists(), 10.0, check):
         raise TrialError(f"the loopback CAN hub did not listen on {channel} within 10 s")
     procs.append(
         _start("can_hand", "blindgrasp_sim", "can_hand", params=hand_params, out_dir=out_dir, env=env,
-               config="can_hand.yaml")
+               config="can_hand.yaml", real_time=True)
     )  # fmt: skip
     # Its topics appear once it answers on the bus (after the grasp is formed): the driver may configure.
     if not session.spin_until(lambda: session.node.count_publishers("object_state") > 0, startup_timeout, check):
         raise TrialError(f"the emulated CAN hand was not up within {startup_timeout:.0f} s")
     procs.append(
         _start("driver", "allegro_can_driver", "driver", params=driver_parameters(channel), out_dir=out_dir, env=env,
-               config="driver.yaml")
+               config="driver.yaml", real_time=True)
     )  # fmt: skip
 
 
