@@ -141,6 +141,18 @@ def test_the_rolling_is_learned_so_a_slow_blend_does_not_lag():
     assert final < 0.005
 
 
+def test_tips_sliding_over_a_still_object_are_learned_as_b_minus_one_so_x_does_not_lag():
+    """The tips turn, the object does not (they slide over its faces): b -> -1, x stays on the object."""
+    traj = Trajectory(hand_rate=0.3, object_rate=0.0)
+    sliding = ObjectPoseEstimator(timeout=0.2, correction_time=0.3)
+    results = run(traj, latency=0.03, period=1 / 30, correction_time=0.3, end=3.0, est=sliding)
+    assert abs(sliding.rolling + 1.0) < 0.05
+    final = np.linalg.norm(rotation_log(results[-1][1].rotation.T @ results[-1][2][1]))
+    # At b = -0.5 the propagation moved x half the tips' turn and the blend pulled it back: a lag
+    # of about 0.5 x 0.3 rad/s x 0.3 s.
+    assert final < 0.01
+
+
 def test_the_rolling_learned_from_noisy_samples_stays_near_the_truth_and_a_still_hand_teaches_nothing():
     noisy = ObjectPoseEstimator(timeout=0.2, correction_time=0.3)
     run(Trajectory(hand_rate=0.3, object_rate=0.45), latency=0.03, period=1 / 30, correction_time=0.3,
@@ -353,3 +365,25 @@ def test_object_pose_applies_no_dither_unless_asked_also_through_a_fallback():
     assert all(asked)
     _, blind, _ = run_turn(task_frame="fingertips", pose_dither=False)  # the blind law keeps the paper's dither
     assert all(blind)
+
+
+def test_x_dot_keeps_half_the_tips_turn_rate_when_the_object_does_not_follow():
+    """b = -1 (tips sliding): x does not turn with the tips, but K_d must still damp the fingers' motion."""
+    p_a, r_a = frame_pose()
+    qdot = np.zeros(16)
+    qdot[[0, 1, 5, 13]] = [0.3, -0.2, 0.25, 0.4]
+    blind = hold(ProposedController, config())
+    controller = hold(ProposedController, config(task_frame="object_pose"))
+    for k in range(1, 21):
+        if k in (10, 20):
+            assert controller.offer_object_pose(k * DT, p_a, quaternion(r_a)) == ""
+        controller.step(k * DT, SPHERE_GRASP, np.zeros(16))
+        blind.step(k * DT, SPHERE_GRASP, np.zeros(16))
+    controller.pose_estimator.rolling = -1.0
+    _, tips = blind.step(21 * DT, SPHERE_GRASP, qdot)
+    _, info = controller.step(21 * DT, SPHERE_GRASP, qdot)
+    assert info.task_frame == "object_pose"
+    np.testing.assert_allclose(info.x, tips.x, atol=1e-9)  # the object frame sits on the fingertip frame
+    np.testing.assert_allclose(info.x_dot[:3], tips.x_dot[:3], atol=1e-12)
+    np.testing.assert_allclose(info.x_dot[3:], 0.5 * tips.x_dot[3:], atol=1e-12)
+    assert np.linalg.norm(tips.x_dot[3:]) > 0.01

@@ -30,6 +30,7 @@ from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
 from blindgrasp_controller.law.reach import check_motion
 from blindgrasp_controller.law.reference import QuinticRamp
 from blindgrasp_controller.law.task_frame import (
+    MIN_RATE_RATIO,
     ContactTracker,
     ObjectPoseEstimator,
     TaskFrameSource,
@@ -551,7 +552,8 @@ class VirtualFrameController:
             else:  # the tracked frame moves with the fingertip frame, turning (1 + b) times as fast
                 omega = frame.angular_velocity(tip_velocities)
                 linear = tip_velocities.mean(axis=0) + cross(omega, origin - frame.centroid)
-                x_dot = np.concatenate([linear, s_solve(x[3:], (1.0 + estimate.rolling) * omega)])
+                ratio = max(1.0 + estimate.rolling, MIN_RATE_RATIO)  # K_d damps the fingers whatever b is
+                x_dot = np.concatenate([linear, s_solve(x[3:], ratio * omega)])
         # The object frame starts on the fingertip frame and falls back onto it continuously: only a
         # change of the requested source or of the points used makes x jump.
         key = (requested, "contacts" if contact_points is not None else "tips")

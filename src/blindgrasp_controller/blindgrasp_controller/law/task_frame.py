@@ -42,7 +42,11 @@ MAX_CORRECTION_RATE = (0.05, 1.0)  # m/s, rad/s
 ROLL_BASELINE = (0.15, 0.4)  # s, shortest and longest pair
 ROLL_MEMORY = 3.0  # s
 ROLL_PRIOR = 0.05**2  # rad²
-ROLL_BOUNDS = (-0.5, 3.0)
+# b = -1: the object does not turn with the tips at all (they slide over its faces); a tighter lower
+# bound left x lagging an object the tips slid over. The law's ẋ keeps at least MIN_RATE_RATIO of
+# the frame's turn rate whatever b is, so K_d still damps the fingers (controller.py).
+ROLL_BOUNDS = (-1.0, 3.0)
+MIN_RATE_RATIO = 0.5
 
 
 class TaskFrameSource(StrEnum):
