@@ -15,7 +15,7 @@ import numpy as np
 
 from allegro_description.geometry import TORQUE_LIMIT
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
-from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
+from blindgrasp_controller.hand_model import HandModel, cross
 from blindgrasp_controller.law.frame import (
     VirtualFrame,
     compute_frame,
@@ -257,6 +257,24 @@ class ReferenceResult:
     message: str
     reference_goal: np.ndarray
     tolerance: np.ndarray
+
+
+@dataclass(frozen=True)
+class TaskCycle:
+    """What a law's task torques are computed from in one cycle (VirtualFrameController._task_torques)."""
+
+    frame: VirtualFrame
+    J_t: np.ndarray  # fingertip Jacobian of the used fingers (3n, 4n)
+    qdot_used: np.ndarray
+    r: np.ndarray  # reference (6,)
+    error: np.ndarray  # x - r, angles wrapped
+    error_rate: np.ndarray
+    dt: float
+    gated: bool
+    singular: bool
+    x: np.ndarray
+    G: np.ndarray  # grasp matrix
+    ill_conditioned: bool
 
 
 class VirtualFrameController:
@@ -590,8 +608,10 @@ class VirtualFrameController:
         eigen = np.linalg.eigvalsh(G @ G.T)
         ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
         task_tau, wrench, frozen = self._task_torques(
-            kin=kin, frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
-            dt=dt, gated=gated, singular=singular, x=x, origin=origin, G=G, ill_conditioned=ill,
+            TaskCycle(
+                frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
+                dt=dt, gated=gated, singular=singular, x=x, G=G, ill_conditioned=ill,
+            )
         )  # fmt: skip
         if self._posture is not None and (
             self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
@@ -645,24 +665,7 @@ class VirtualFrameController:
             out[cols] = w - J.T @ np.linalg.lstsq(J @ J.T, J @ w, rcond=1e-12)[0]
         return out
 
-    def _task_torques(
-        self,
-        *,
-        kin: HandKinematics,
-        frame: VirtualFrame,
-        J_t: np.ndarray,
-        qdot_used: np.ndarray,
-        r: np.ndarray,
-        error: np.ndarray,
-        error_rate: np.ndarray,
-        dt: float,
-        gated: bool,
-        singular: bool,
-        x: np.ndarray,
-        origin: np.ndarray,
-        G: np.ndarray,
-        ill_conditioned: bool,
-    ) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
         """Torques on the used joints (4n,), the manipulation wrench (6,), integrator frozen."""
         raise NotImplementedError
 
@@ -672,43 +675,26 @@ class ProposedController(VirtualFrameController):
 
     name = "proposed"
 
-    def _task_torques(
-        self,
-        *,
-        kin: HandKinematics,
-        frame: VirtualFrame,
-        J_t: np.ndarray,
-        qdot_used: np.ndarray,
-        r: np.ndarray,
-        error: np.ndarray,
-        error_rate: np.ndarray,
-        dt: float,
-        gated: bool,
-        singular: bool,
-        x: np.ndarray,
-        origin: np.ndarray,
-        G: np.ndarray,
-        ill_conditioned: bool,
-    ) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
         g = self.config.gains
-        frozen = self._integrate(error, dt, gated or singular or ill_conditioned)
-        u_m = -g.kp * error - g.ki * self._integral - g.kd * error_rate
-        if singular:
+        frozen = self._integrate(c.error, c.dt, c.gated or c.singular or c.ill_conditioned)
+        u_m = -g.kp * c.error - g.ki * self._integral - g.kd * c.error_rate
+        if c.singular:
             u_m = np.zeros(6)
         # Wrench wanted on the virtual frame: (PᵀĜ)† u_m = Ĝ† P⁻ᵀ u_m (Ĝ has full row rank, P is
         # invertible away from cos β = 0), so P⁻ᵀ u_m and the weight feed-forward share one Ĝ†.
         wrench = np.zeros(6)
-        if not singular:
+        if not c.singular:
             wrench[:3] = u_m[:3]
-            wrench[3:] = s_transpose_solve(x[3:], u_m[3:])
+            wrench[3:] = s_transpose_solve(c.x[3:], u_m[3:])
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
-        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
-        if ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
-            return J_t.T @ forces, np.zeros(6), True
-        forces = forces + G.T @ np.linalg.solve(G @ G.T, wrench)
-        return J_t.T @ forces, u_m, frozen
+        forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
+        if c.ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
+            return c.J_t.T @ forces, np.zeros(6), True
+        forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, wrench)
+        return c.J_t.T @ forces, u_m, frozen
 
     def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
         """Advance ∫e dt with clamping anti-windup; returns whether the integrator was held anywhere."""
@@ -767,46 +753,31 @@ class ConventionalController(VirtualFrameController):
         """C [N m s/rad] on the used joints, or None: the damping is the proposed law's -K_d ė (matched)."""
         return None if self.config.joint_damping is None else float(self.config.joint_damping)
 
-    def _task_torques(
-        self,
-        *,
-        kin: HandKinematics,
-        frame: VirtualFrame,
-        J_t: np.ndarray,
-        qdot_used: np.ndarray,
-        r: np.ndarray,
-        error: np.ndarray,
-        error_rate: np.ndarray,
-        dt: float,
-        gated: bool,
-        singular: bool,
-        x: np.ndarray,
-        origin: np.ndarray,
-        G: np.ndarray,
-        ill_conditioned: bool,
-    ) -> tuple[np.ndarray, np.ndarray, bool]:
-        n = frame.tips.shape[0]
+    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
+        n = c.frame.tips.shape[0]
         kp = self.config.gains.kp[:3]
-        position_force = -kp * (frame.centroid - r[:3])  # net force of the n position springs
-        desired = rotation_xyz(r[3:])
+        position_force = -kp * (c.frame.centroid - c.r[:3])  # net force of the n position springs
+        desired = rotation_xyz(c.r[3:])
         k_o = self.attitude_gain
-        attitude = k_o * frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
-        forces = internal_force(frame.tips, frame.centroid, self.config.internal_force_gain)
+        attitude = k_o * c.frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
+        forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
         forces = forces + np.tile(position_force / n, n) + attitude
-        moment = k_o * cross(frame.rotation.T, desired.T).sum(axis=0)
+        moment = k_o * cross(c.frame.rotation.T, desired.T).sum(axis=0)
         if self.config.joint_damping is not None:
             return (
-                J_t.T @ forces - self.config.joint_damping * qdot_used,
+                c.J_t.T @ forces - self.config.joint_damping * c.qdot_used,
                 np.concatenate([position_force, moment]),
                 True,
             )
         # Matched damping: the proposed law's derivative action, -K_d ė mapped through the same Ĝ†
         # and P⁻ᵀ, so the comparison differs in the integral and the springs, not in the damping.
-        if not (singular or ill_conditioned):
+        if not (c.singular or c.ill_conditioned):
             kd = self.config.gains.kd
-            damping = np.concatenate([-kd[:3] * error_rate[:3], s_transpose_solve(x[3:], -kd[3:] * error_rate[3:])])
-            forces = forces + G.T @ np.linalg.solve(G @ G.T, damping)
-        return J_t.T @ forces, np.concatenate([position_force, moment]), True
+            damping = np.concatenate(
+                [-kd[:3] * c.error_rate[:3], s_transpose_solve(c.x[3:], -kd[3:] * c.error_rate[3:])]
+            )
+            forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, damping)
+        return c.J_t.T @ forces, np.concatenate([position_force, moment]), True
 
 
 CONTROLLERS: dict[str, type[VirtualFrameController]] = {
