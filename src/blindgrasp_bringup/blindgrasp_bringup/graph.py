@@ -8,6 +8,7 @@ machine without ROS.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -62,6 +63,30 @@ class Arg:
 
 
 @dataclass(frozen=True)
+class ShareFile:
+    """An installed file, share/<package>/<path>: a viewer gets its path, or its text where ``text``."""
+
+    package: str
+    path: str
+    text: bool = False
+
+
+@dataclass(frozen=True)
+class Viewer:
+    """A node of a package a lab PC has from apt (robot_state_publisher, rviz2): none of our tables.
+
+    Its topics are relative names, so a namespaced hand is shown by viewers in that namespace.
+    """
+
+    package: str
+    executable: str
+    name: str
+    parameters: Mapping[str, Any] = field(default_factory=dict)  # values or ShareFiles
+    arguments: tuple[Any, ...] = ()  # strings or ShareFiles
+    when: tuple[str, bool] | None = None  # started only when this boolean argument has this value
+
+
+@dataclass(frozen=True)
 class LaunchedNode:
     """A node in a launch file: parameter overrides (values or Args) on top of its config file."""
 
@@ -80,6 +105,7 @@ class Launch:
     args: tuple[Arg, ...]
     nodes: tuple[LaunchedNode, ...]
     processes: tuple[Process, ...] = ()  # started before the nodes
+    viewers: tuple[Viewer, ...] = ()  # started after the nodes
 
     def arg(self, name: str) -> Arg:
         for arg in self.args:
@@ -115,6 +141,33 @@ _DRIVER_DELAY = Arg(
     "driver_delay", "20.0", "s before the driver starts (the emulated hand plans its grasp first)", float
 )
 
+_RVIZ = Arg("rviz", "false", "robot_state_publisher and RViz showing the hand, frames and forces", bool)
+
+# What RViz shows: the URDF the simulator loads (installed by blindgrasp_sim), the markers of the
+# controller and of the simulator (topics in the config, tested against the nodes' own names).
+CONTROLLER_MARKERS = "controller_markers"  # visualization_msgs/MarkerArray of the controller node
+SIM_MARKERS = "sim_markers"  # visualization_msgs/MarkerArray of the simulator (ground truth)
+PALM_FRAME = "palm_link"  # the URDF's base link: the frame of every pose and marker of the stack
+HAND_URDF = ShareFile("blindgrasp_sim", "urdf/allegro_hand_right.urdf", text=True)
+RVIZ_CONFIG = ShareFile("blindgrasp_bringup", "rviz/blindgrasp.rviz")
+
+
+def display_viewers(use_sim_time: Any, when: tuple[str, bool] | None = None) -> tuple[Viewer, ...]:
+    """robot_state_publisher (TF of the hand from joint_states) and RViz with the stack's config."""
+    return (
+        Viewer(
+            "robot_state_publisher",
+            "robot_state_publisher",
+            "robot_state_publisher",
+            {"robot_description": HAND_URDF, "use_sim_time": use_sim_time},
+            when=when,
+        ),
+        Viewer(
+            "rviz2", "rviz2", "rviz2", {"use_sim_time": use_sim_time}, arguments=("-d", RVIZ_CONFIG), when=when
+        ),
+    )
+
+
 # The paper-demos settings, the best-known configuration: defined here only (this module stays
 # light), imported by blindgrasp_trials.suites (the demos, `trial` and `sweep` defaults), so the
 # bring-up a person types service calls into runs what the recorded demos run.
@@ -132,7 +185,7 @@ LAUNCHES: dict[str, Launch] = {
         Launch(
             "blindgrasp_bringup",
             "bringup_launch.py",
-            (_USE_SIM, _SCENARIO, _SIM_MODE, _CHANNEL, _LAW, _GAINS, NAMESPACE),
+            (_USE_SIM, _SCENARIO, _SIM_MODE, _CHANNEL, _LAW, _GAINS, _RVIZ, NAMESPACE),
             (
                 LaunchedNode(SIM, {"scenario": _SCENARIO, "mode": _SIM_MODE, **DEMO_SIM}, ("use_sim", True)),
                 LaunchedNode(DRIVER, {"channel": _CHANNEL, "autostart": True}, ("use_sim", False)),
@@ -141,6 +194,14 @@ LAUNCHES: dict[str, Launch] = {
                     {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": _USE_SIM, **DEMO_CONTROLLER},
                 ),
             ),
+            viewers=display_viewers(_USE_SIM, ("rviz", True)),
+        ),
+        Launch(
+            "blindgrasp_bringup",
+            "display_launch.py",
+            (_USE_SIM_TIME, NAMESPACE),
+            (),
+            viewers=display_viewers(_USE_SIM_TIME),
         ),
         Launch(
             "blindgrasp_bringup",
@@ -216,6 +277,21 @@ def resolve(launch: Launch, given: Mapping[str, str] | None = None) -> list[Reso
     return nodes
 
 
+def resolve_viewers(launch: Launch, given: Mapping[str, str] | None = None) -> list[Viewer]:
+    """The viewers a launch file starts for these argument values, their Arg parameters resolved."""
+    text = {arg.name: (given or {}).get(arg.name, arg.default) for arg in launch.args}
+    viewers = []
+    for viewer in launch.viewers:
+        if viewer.when is not None and launch.arg(viewer.when[0]).value(text[viewer.when[0]]) != viewer.when[1]:
+            continue
+        parameters = {
+            key: launch.arg(value.name).value(text[value.name]) if isinstance(value, Arg) else value
+            for key, value in viewer.parameters.items()
+        }
+        viewers.append(dataclasses.replace(viewer, parameters=parameters))
+    return viewers
+
+
 def process_arguments(launch: Launch, process: Process, given: Mapping[str, str] | None = None) -> list[str]:
     """The command-line arguments a launch file gives one of its processes for these argument values."""
     text = {arg.name: (given or {}).get(arg.name, arg.default) for arg in launch.args}
@@ -224,7 +300,7 @@ def process_arguments(launch: Launch, process: Process, given: Mapping[str, str]
 
 def condition_cases(launch: Launch) -> list[dict[str, str]]:
     """Every combination of the boolean arguments the launch file's conditions read."""
-    names = sorted({item.when[0] for item in launch.nodes if item.when is not None})
+    names = sorted({item.when[0] for item in (*launch.nodes, *launch.viewers) if item.when is not None})
     return [dict(zip(names, values, strict=True)) for values in itertools.product(("true", "false"), repeat=len(names))]
 
 

@@ -17,7 +17,7 @@ from launch_ros.actions import LifecycleNode, Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import ExecutableInPackage
 
-from blindgrasp_bringup.graph import LAUNCHES, NAMESPACE, Arg, Launch, NodeSpec
+from blindgrasp_bringup.graph import LAUNCHES, NAMESPACE, Arg, Launch, NodeSpec, ShareFile, Viewer
 
 
 def config_path(spec: NodeSpec) -> str:
@@ -25,11 +25,41 @@ def config_path(spec: NodeSpec) -> str:
     return os.path.join(get_package_share_directory(spec.package), "config", spec.config)
 
 
+def share_path(item: ShareFile) -> str:
+    """Where an installed file is."""
+    return os.path.join(get_package_share_directory(item.package), item.path)
+
+
 def _value(value: Any) -> Any:
+    if isinstance(value, ShareFile):
+        if not value.text:
+            return share_path(value)
+        with open(share_path(value), encoding="utf-8") as handle:
+            return handle.read()
     if not isinstance(value, Arg):
         return value
     text = LaunchConfiguration(value.name)
     return text if value.kind is str else ParameterValue(text, value_type=value.kind)
+
+
+def _condition(when: tuple[str, bool] | None) -> dict[str, Any]:
+    if when is None:
+        return {}
+    condition = IfCondition if when[1] else UnlessCondition
+    return {"condition": condition(LaunchConfiguration(when[0]))}
+
+
+def _viewer(viewer: Viewer) -> Node:
+    return Node(
+        package=viewer.package,
+        executable=viewer.executable,
+        name=viewer.name,
+        namespace=LaunchConfiguration(NAMESPACE.name),
+        output="screen",
+        parameters=[{key: _value(v) for key, v in viewer.parameters.items()}],
+        arguments=[_value(a) for a in viewer.arguments],
+        **_condition(viewer.when),
+    )
 
 
 def description(file: str) -> LaunchDescription:
@@ -50,12 +80,11 @@ def description(file: str) -> LaunchDescription:
             "namespace": LaunchConfiguration(NAMESPACE.name),
             "output": "screen",
             "parameters": [config_path(item.spec), {key: _value(v) for key, v in item.overrides.items()}],
+            **_condition(item.when),
         }
-        if item.when is not None:
-            condition = IfCondition if item.when[1] else UnlessCondition
-            kwargs["condition"] = condition(LaunchConfiguration(item.when[0]))
         action = (LifecycleNode if item.spec.lifecycle else Node)(**kwargs)
         if item.delay is not None:
             action = TimerAction(period=LaunchConfiguration(item.delay.name), actions=[action])
         entities.append(action)
+    entities += [_viewer(viewer) for viewer in launch.viewers]
     return LaunchDescription(entities)

@@ -19,10 +19,16 @@ from blindgrasp_bringup.graph import (
     SIM,
     Arg,
     NodeSpec,
+    CONTROLLER_MARKERS,
+    HAND_URDF,
+    PALM_FRAME,
+    RVIZ_CONFIG,
+    SIM_MARKERS,
     condition_cases,
     overrides_file,
     process_arguments,
     resolve,
+    resolve_viewers,
     ros_arguments,
 )
 
@@ -171,3 +177,48 @@ def test_launch_description_builds_where_launch_is_installed(path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert module.generate_launch_description().entities
+
+
+def _installed_by_setup(package: str, path: str) -> bool:
+    """Whether the package's setup.py data_files glob installs src/<package>/<path> at share/<package>/<path>."""
+    setup = (SRC / package / "setup.py").read_text()
+    folder, name = path.rsplit("/", 1)
+    suffix = name.rsplit(".", 1)[1]
+    return f'(f"share/{{PACKAGE}}/{folder}", glob("{folder}/*.{suffix}"))' in setup
+
+
+def test_rviz_shows_the_shipped_urdf_and_the_nodes_markers():
+    display = LAUNCHES["display_launch.py"]
+    assert display.nodes == ()
+    publisher, rviz = resolve_viewers(display, {"use_sim_time": "true"})
+    assert (publisher.executable, rviz.executable) == ("robot_state_publisher", "rviz2")
+    assert publisher.parameters == {"robot_description": HAND_URDF, "use_sim_time": True}
+    assert rviz.arguments == ("-d", RVIZ_CONFIG) and rviz.parameters == {"use_sim_time": True}
+    for item in (HAND_URDF, RVIZ_CONFIG):
+        assert (SRC / item.package / item.path).is_file(), item
+        assert _installed_by_setup(item.package, item.path), f"{item.package}/setup.py does not install {item.path}"
+    urdf = (SRC / HAND_URDF.package / HAND_URDF.path).read_text()
+    # The fixed frame is the URDF's root link: a link no joint has as its child.
+    assert f'<link name="{PALM_FRAME}">' in urdf and f'<child link="{PALM_FRAME}"/>' not in urdf
+    config = yaml.safe_load((SRC / RVIZ_CONFIG.package / RVIZ_CONFIG.path).read_text())["Visualization Manager"]
+    assert config["Global Options"]["Fixed Frame"] == PALM_FRAME
+    topics = {d["Class"].split("/")[-1]: [] for d in config["Displays"]}
+    for d in config["Displays"]:
+        value = d.get("Topic", d.get("Description Topic", {})).get("Value")
+        if value:
+            topics[d["Class"].split("/")[-1]].append(value)
+    assert topics["RobotModel"] == ["robot_description"]  # what robot_state_publisher publishes
+    assert sorted(topics["MarkerArray"]) == sorted([CONTROLLER_MARKERS, SIM_MARKERS])
+    # Relative names: RViz in a hand's namespace shows that hand.
+    assert not any(t.startswith("/") for values in topics.values() for t in values)
+
+
+def test_bringup_starts_the_viewers_only_when_asked():
+    bringup = LAUNCHES["bringup_launch.py"]
+    assert resolve_viewers(bringup) == []
+    simulated = resolve_viewers(bringup, {"rviz": "true"})
+    assert [v.executable for v in simulated] == ["robot_state_publisher", "rviz2"]
+    assert all(v.parameters["use_sim_time"] is True for v in simulated)  # the simulator's clock
+    hardware = resolve_viewers(bringup, {"rviz": "true", "use_sim": "false"})
+    assert all(v.parameters["use_sim_time"] is False for v in hardware)
+    assert {"rviz": "true", "use_sim": "true"} in condition_cases(bringup)
