@@ -162,9 +162,7 @@ def display_viewers(use_sim_time: Any, when: tuple[str, bool] | None = None) -> 
             {"robot_description": HAND_URDF, "use_sim_time": use_sim_time},
             when=when,
         ),
-        Viewer(
-            "rviz2", "rviz2", "rviz2", {"use_sim_time": use_sim_time}, arguments=("-d", RVIZ_CONFIG), when=when
-        ),
+        Viewer("rviz2", "rviz2", "rviz2", {"use_sim_time": use_sim_time}, arguments=("-d", RVIZ_CONFIG), when=when),
     )
 
 

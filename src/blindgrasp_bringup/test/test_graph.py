@@ -11,19 +11,19 @@ import yaml
 from blindgrasp_bringup.graph import (
     CAN_HAND,
     CONTROLLER,
+    CONTROLLER_MARKERS,
     DEMO_CONTROLLER,
     DEMO_SIM,
     DRIVER,
+    HAND_URDF,
     LAUNCHES,
     NODES,
-    SIM,
-    Arg,
-    NodeSpec,
-    CONTROLLER_MARKERS,
-    HAND_URDF,
     PALM_FRAME,
     RVIZ_CONFIG,
+    SIM,
     SIM_MARKERS,
+    Arg,
+    NodeSpec,
     condition_cases,
     overrides_file,
     process_arguments,
@@ -193,13 +193,15 @@ def test_rviz_shows_the_shipped_urdf_and_the_nodes_markers():
     publisher, rviz = resolve_viewers(display, {"use_sim_time": "true"})
     assert (publisher.executable, rviz.executable) == ("robot_state_publisher", "rviz2")
     assert publisher.parameters == {"robot_description": HAND_URDF, "use_sim_time": True}
-    assert rviz.arguments == ("-d", RVIZ_CONFIG) and rviz.parameters == {"use_sim_time": True}
+    assert rviz.arguments == ("-d", RVIZ_CONFIG)
+    assert rviz.parameters == {"use_sim_time": True}
     for item in (HAND_URDF, RVIZ_CONFIG):
         assert (SRC / item.package / item.path).is_file(), item
         assert _installed_by_setup(item.package, item.path), f"{item.package}/setup.py does not install {item.path}"
     urdf = (SRC / HAND_URDF.package / HAND_URDF.path).read_text()
     # The fixed frame is the URDF's root link: a link no joint has as its child.
-    assert f'<link name="{PALM_FRAME}">' in urdf and f'<child link="{PALM_FRAME}"/>' not in urdf
+    assert f'<link name="{PALM_FRAME}">' in urdf
+    assert f'<child link="{PALM_FRAME}"/>' not in urdf
     config = yaml.safe_load((SRC / RVIZ_CONFIG.package / RVIZ_CONFIG.path).read_text())["Visualization Manager"]
     assert config["Global Options"]["Fixed Frame"] == PALM_FRAME
     topics = {d["Class"].split("/")[-1]: [] for d in config["Displays"]}
