@@ -57,3 +57,15 @@ def euler_xyz_angles(r: np.ndarray) -> np.ndarray:
     beta = np.arcsin(np.clip(m[..., 0, 2], -1.0, 1.0))
     gamma = np.arctan2(-m[..., 0, 1], m[..., 0, 0])
     return np.stack([alpha, beta, gamma], axis=-1)
+
+
+def quaternion_matrix(xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w), ROS order."""
+    x, y, z, w = (float(v) for v in xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

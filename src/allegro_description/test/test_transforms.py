@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from allegro_description import transforms
 from allegro_description.transforms import axis_angle_matrix, rpy_matrix
 
 
@@ -28,3 +29,19 @@ def test_axis_angle_matches_elementary_rotations_and_normalises():
     R = axis_angle_matrix((1, 2, 3), 1.1)
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_quaternion_matrix_is_the_rotation_of_a_ros_quaternion():
+    half = np.sqrt(0.5)
+    quarter_turn_z = transforms.quaternion_matrix(np.array([0.0, 0.0, half, half]))  # x, y, z, w
+    np.testing.assert_allclose(quarter_turn_z, transforms.axis_angle_matrix((0.0, 0.0, 1.0), np.pi / 2), atol=1e-12)
+    np.testing.assert_allclose(transforms.quaternion_matrix(np.array([0.0, 0.0, 0.0, 1.0])), np.eye(3))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        r = transforms.quaternion_matrix(q)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(transforms.quaternion_matrix(-q), r, atol=1e-12)  # q and -q: one rotation
+        axis = q[:3] / np.linalg.norm(q[:3])
+        np.testing.assert_allclose(r @ axis, axis, atol=1e-12)  # the axis stays put

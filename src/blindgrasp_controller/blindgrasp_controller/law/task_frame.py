@@ -24,7 +24,7 @@ from enum import StrEnum
 import numpy as np
 
 from allegro_description.joints import FINGERS
-from allegro_description.transforms import euler_xyz_angles
+from allegro_description.transforms import euler_xyz_angles, quaternion_matrix
 
 HISTORY_SECONDS = 0.5  # fingertip-frame history for latency compensation [s]
 QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | above this: refused (not a rotation)
@@ -57,16 +57,6 @@ class TaskFrameSource(StrEnum):
     OBJECT_POSE = "object_pose"
 
 
-def quaternion_matrix(xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in xyzw)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def rotation_log(r: np.ndarray) -> np.ndarray:
