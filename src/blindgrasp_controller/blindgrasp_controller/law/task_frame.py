@@ -57,8 +57,6 @@ class TaskFrameSource(StrEnum):
     OBJECT_POSE = "object_pose"
 
 
-
-
 def rotation_log(r: np.ndarray) -> np.ndarray:
     """Rotation vector (axis · angle) of a rotation matrix."""
     cos_angle = max(-1.0, min(1.0, 0.5 * (float(np.trace(r)) - 1.0)))
