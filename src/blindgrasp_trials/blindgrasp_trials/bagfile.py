@@ -222,9 +222,13 @@ def _stamp(header: Any) -> float:
 
 
 class _Columns:
-    """NumPy columns filled one row per message; sized from the bag's count, grown if it was low."""
+    """NumPy columns filled one row per message; sized from the bag's count, grown if it was low.
+
+    Every table has the time column t [s] first (sorted on in arrays()); the others are given.
+    """
 
     def __init__(self, capacity: int, **columns: tuple[tuple[int, ...], DTypeLike, Any]) -> None:
+        columns = {"t": ((), np.float64, 0.0), **columns}
         self.n = 0
         self._spec = columns  # name: (row shape, dtype, fill value)
         self.data: dict[str, NDArray[Any]] = {
@@ -243,6 +247,12 @@ class _Columns:
         self.n += 1
         return self.n - 1
 
+    def stamped_row(self, header: Any) -> tuple[int, dict[str, NDArray[Any]]]:
+        """A new row with t set from a std_msgs/Header stamp: (its index, the columns)."""
+        i = self.row()
+        self.data["t"][i] = _stamp(header)
+        return i, self.data
+
     def arrays(self) -> dict[str, NDArray[Any]]:
         """The filled rows in time order (stable: equal stamps keep their receive order)."""
         out = {name: col[: self.n] if len(col) == self.n else col[: self.n].copy() for name, col in self.data.items()}
@@ -255,6 +265,13 @@ class _Columns:
         return out
 
 
+def _pose_into(cols: dict[str, NDArray[Any]], i: int, pose: Any) -> None:
+    """A geometry_msgs/Pose into row i of the position and quaternion (x, y, z, w) columns."""
+    p, q = pose.position, pose.orientation
+    cols["position"][i] = (p.x, p.y, p.z)
+    cols["quaternion"][i] = (q.x, q.y, q.z, q.w)
+
+
 class _JointCollector:
     """Reorders JointState messages into driver order by name; drops malformed ones (counted)."""
 
@@ -262,7 +279,7 @@ class _JointCollector:
         self.index = {name: i for i, name in enumerate(names)}
         self.n = len(names)
         row = ((self.n,), np.float64, np.nan)
-        self.columns = _Columns(capacity, t=((), np.float64, 0.0), position=row, velocity=row, effort=row)
+        self.columns = _Columns(capacity, position=row, velocity=row, effort=row)
         self.rejected = 0
 
     def add(self, msg: Any) -> None:
@@ -275,9 +292,7 @@ class _JointCollector:
         if len(set(order)) != len(order) or len(order) != self.n:
             self.rejected += 1
             return
-        i = self.columns.row()
-        cols = self.columns.data
-        cols["t"][i] = _stamp(msg.header)
+        i, cols = self.columns.stamped_row(msg.header)
         for field in ("position", "velocity", "effort"):
             values = np.asarray(getattr(msg, field), dtype=float)
             if values.size == self.n:
@@ -296,7 +311,6 @@ class _ControllerCollector:
         six = ((6,), np.float64, np.nan)
         self.columns = _Columns(
             capacity,
-            t=((), np.float64, 0.0),
             x=six,
             reference=six,
             reference_goal=six,
@@ -308,9 +322,7 @@ class _ControllerCollector:
         )
 
     def add(self, msg: Any) -> None:
-        i = self.columns.row()
-        cols = self.columns.data
-        cols["t"][i] = _stamp(msg.header)
+        i, cols = self.columns.stamped_row(msg.header)
         for field in ("x", "reference", "reference_goal", "tolerance", "x_initial"):
             cols[field][i] = np.asarray(getattr(msg, field), dtype=float)
         cols["saturated"][i] = bool(msg.saturated)
@@ -325,7 +337,6 @@ class _ObjectCollector:
     def __init__(self, capacity: int) -> None:
         self.columns = _Columns(
             capacity,
-            t=((), np.float64, 0.0),
             position=((3,), np.float64, np.nan),
             quaternion=((4,), np.float64, np.nan),
             held=((), np.bool_, False),
@@ -335,12 +346,8 @@ class _ObjectCollector:
         )
 
     def add(self, msg: Any) -> None:
-        i = self.columns.row()
-        cols = self.columns.data
-        p, q = msg.pose.position, msg.pose.orientation
-        cols["t"][i] = _stamp(msg.header)
-        cols["position"][i] = (p.x, p.y, p.z)
-        cols["quaternion"][i] = (q.x, q.y, q.z, q.w)
+        i, cols = self.columns.stamped_row(msg.header)
+        _pose_into(cols, i, msg.pose)
         cols["held"][i] = bool(msg.held)
         cols["dropped"][i] = bool(msg.dropped)
         cols["drop_time"][i] = float(msg.drop_time)
@@ -355,16 +362,13 @@ class _ContactCollector:
         four = (len(FINGER_ORDER),)
         self.columns = _Columns(
             capacity,
-            t=((), np.float64, 0.0),
             in_contact=(four, np.bool_, False),
             normal_force=(four, np.float64, 0.0),
             slip_speed=(four, np.float64, 0.0),
         )
 
     def add(self, msg: Any) -> None:
-        i = self.columns.row()
-        cols = self.columns.data
-        cols["t"][i] = _stamp(msg.header)
+        i, cols = self.columns.stamped_row(msg.header)
         for tip in msg.fingertips:
             if tip.finger in FINGER_ORDER:
                 k = FINGER_ORDER.index(tip.finger)
@@ -382,19 +386,14 @@ class _PoseCollector:
     def __init__(self, capacity: int) -> None:
         self.columns = _Columns(
             capacity,
-            t=((), np.float64, 0.0),
             position=((3,), np.float64, np.nan),
             quaternion=((4,), np.float64, np.nan),
         )
         self.frames: dict[str, None] = {}
 
     def add(self, msg: Any) -> None:
-        i = self.columns.row()
-        cols = self.columns.data
-        p, q = msg.pose.position, msg.pose.orientation
-        cols["t"][i] = _stamp(msg.header)
-        cols["position"][i] = (p.x, p.y, p.z)
-        cols["quaternion"][i] = (q.x, q.y, q.z, q.w)
+        i, cols = self.columns.stamped_row(msg.header)
+        _pose_into(cols, i, msg.pose)
         self.frames.setdefault(str(msg.header.frame_id))
 
     def series(self) -> MeasuredPoseSeries | None:
@@ -408,16 +407,13 @@ class _TactileCollector:
         four = (len(FINGER_ORDER),)
         self.columns = _Columns(
             capacity,
-            t=((), np.float64, 0.0),
             valid=(four, np.bool_, False),
             point=((*four, 3), np.float64, np.nan),
             normal_force=(four, np.float64, np.nan),
         )
 
     def add(self, msg: Any) -> None:
-        i = self.columns.row()
-        cols = self.columns.data
-        cols["t"][i] = _stamp(msg.header)
+        i, cols = self.columns.stamped_row(msg.header)
         for contact in msg.contacts:
             if contact.finger in FINGER_ORDER:
                 k = FINGER_ORDER.index(contact.finger)
@@ -432,7 +428,7 @@ class _TactileCollector:
 
 class _ClockCollector:
     def __init__(self, capacity: int) -> None:
-        self.columns = _Columns(capacity, t=((), np.float64, 0.0))
+        self.columns = _Columns(capacity)
 
     def add(self, msg: Any) -> None:
         self.columns.data["t"][self.columns.row()] = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
