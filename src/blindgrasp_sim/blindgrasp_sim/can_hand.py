@@ -25,13 +25,11 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from blindgrasp_bringup.graph import CAN_HAND
 from blindgrasp_bringup.parameters import Param
 from blindgrasp_bringup.qos import STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -40,6 +38,7 @@ from allegro_can_driver.emulator import JointModel
 from allegro_can_driver.physics_hand import PhysicsHand
 from blindgrasp_msgs.msg import ControllerState
 from blindgrasp_msgs.srv import ApplyWrench
+from blindgrasp_sim.entry import run_node
 from blindgrasp_sim.node import WorldTopics, declare_parameters
 from blindgrasp_sim.parameters import SCENARIO_PARAMETERS, WORLD_PARAMETERS, physics_settings, start_scenario
 from blindgrasp_sim.physics import World
@@ -174,19 +173,7 @@ class CanHandNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run blindgrasp_sim can_hand``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CanHandNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(CanHandNode, lambda _node, executor: executor.spin(), args)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -39,6 +39,7 @@ from blindgrasp_msgs.msg import (
 )
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
+from blindgrasp_sim.entry import run_node
 from blindgrasp_sim.parameters import (
     NODE_NAME,
     PARAMS,
@@ -587,19 +588,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run blindgrasp_sim sim``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimNode, SimNode.run, args)
 
 
 if __name__ == "__main__":
