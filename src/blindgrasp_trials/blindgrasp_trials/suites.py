@@ -319,53 +319,27 @@ def demo_trials() -> tuple[TrialSpec, ...]:
         "sim_params": DEMO_SIM,
         "controller_params": DEMO_CONTROLLER,
     }
-    rotate = (0.0, 0.0, 0.0, 0.0, 0.0, 0.6)
-    lift = (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
-    return (
+    rotate = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.6), ROTATION_DEMO_TOLERANCE, 3.0)  # Δr, tolerance, ramp [s]
+    lift = ((0.0, 0.0, 0.04, 0.0, 0.0, 0.0), TRANSLATION_DEMO_TOLERANCE, 2.0)
+    demos = (  # name, scenario, mass [kg], motion, label, the paper's hardware figure
+        ("demo1-sphere-0.20kg-rotate", "sphere", 0.20, rotate, "demo 1: sphere 0.20 kg, ψ 0.6 rad", "4.56"),
+        ("demo2-cube-0.20kg-rotate", "cube", 0.20, rotate, "demo 2: cube 0.20 kg, ψ 0.6 rad", "2.57"),
+        ("demo3-sphere-0.09kg-rotate", "sphere", 0.09, rotate, "demo 3: sphere 0.09 kg, ψ 0.6 rad", "3.74"),
+        ("demo4-sphere-0.20kg-translate", "sphere", 0.20, lift, "demo 4: sphere 0.20 kg, z 0.04 m", "3.00"),
+    )
+    return tuple(
         TrialSpec(
-            name="demo1-sphere-0.20kg-rotate",
-            scenario="sphere",
-            mass=0.20,
-            reference=rotate,
-            tolerance=ROTATION_DEMO_TOLERANCE,
-            ramp_time=3.0,
-            label="demo 1: sphere 0.20 kg, ψ 0.6 rad",
-            paper="tolerance reached at 4.56 s (hardware)",
+            name=name,
+            scenario=scenario,
+            mass=mass,
+            reference=reference,
+            tolerance=tolerance,
+            ramp_time=ramp_time,
+            label=label,
+            paper=f"tolerance reached at {seconds} s (hardware)",
             **common,
-        ),
-        TrialSpec(
-            name="demo2-cube-0.20kg-rotate",
-            scenario="cube",
-            mass=0.20,
-            reference=rotate,
-            tolerance=ROTATION_DEMO_TOLERANCE,
-            ramp_time=3.0,
-            label="demo 2: cube 0.20 kg, ψ 0.6 rad",
-            paper="tolerance reached at 2.57 s (hardware)",
-            **common,
-        ),
-        TrialSpec(
-            name="demo3-sphere-0.09kg-rotate",
-            scenario="sphere",
-            mass=0.09,
-            reference=rotate,
-            tolerance=ROTATION_DEMO_TOLERANCE,
-            ramp_time=3.0,
-            label="demo 3: sphere 0.09 kg, ψ 0.6 rad",
-            paper="tolerance reached at 3.74 s (hardware)",
-            **common,
-        ),
-        TrialSpec(
-            name="demo4-sphere-0.20kg-translate",
-            scenario="sphere",
-            mass=0.20,
-            reference=lift,
-            tolerance=TRANSLATION_DEMO_TOLERANCE,
-            ramp_time=2.0,
-            label="demo 4: sphere 0.20 kg, z 0.04 m",
-            paper="tolerance reached at 3.00 s (hardware)",
-            **common,
-        ),
+        )
+        for name, scenario, mass, (reference, tolerance, ramp_time), label, seconds in demos
     )
 
 
