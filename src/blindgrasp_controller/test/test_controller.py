@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from allegro_description.joints import FINGER_JOINTS, FINGERS
+from allegro_description.postures import PARKED_FINGER
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import (
@@ -102,6 +104,12 @@ def test_hand_gravity_compensation_and_parked_ring_finger():
     gravity = HandModel().gravity_torques(q)
     np.testing.assert_allclose(tau[USED_JOINTS], gravity[USED_JOINTS], atol=1e-12)
     np.testing.assert_allclose(tau[RING], gravity[RING] - 0.3 * 0.1 - 0.003 * 0.5, atol=1e-12)
+
+
+def test_an_unused_finger_parks_by_default_where_the_simulator_forms_the_grasp_with_the_ring():
+    park = ControllerConfig().park_position
+    for finger in FINGERS:
+        np.testing.assert_array_equal(park[list(FINGER_JOINTS[finger])], PARKED_FINGER)
 
 
 def test_off_commands_zero_and_still_tracks_the_frame():
@@ -564,3 +572,18 @@ def test_the_gate_closes_deep_inside_the_band_and_opens_only_outside_it():
         states.append((info.all_in_tolerance, info.integrator_frozen))
     # 7 mm: in the band, not deep enough; 4 mm: gate closes; 7 mm again: stays closed; 12 mm: opens; 7 mm: open.
     assert states == [(True, False), (True, True), (True, True), (False, False), (True, False)]
+
+
+@pytest.mark.parametrize("controller_cls", [ProposedController, ConventionalController])
+def test_step_info_reports_the_tip_points_and_the_forces_the_torques_apply(controller_cls):
+    gains = PidGains(np.array([500, 400, 300, 0.3, 0.2, 0.1]), np.zeros(6), np.array([5, 5, 5, 0.01, 0.01, 0.01]))
+    controller = started(controller_cls, bare(gains=gains, internal_force_gain=60.0, nominal_object_mass=0.1))
+    assert controller.set_reference(Frame.INITIAL, [0.004, -0.002, 0.003], [0.05, -0.03, 0.02], duration=0.001).accepted
+    qdot = np.linspace(-0.2, 0.2, 16)
+    tau, info = controller.step(DT, SPHERE_GRASP, qdot)
+    np.testing.assert_allclose(info.tips, HandModel().fingertip_positions(SPHERE_GRASP)[USED], atol=1e-12)
+    np.testing.assert_allclose(info.tip_forces.reshape(-1), tip_forces(tau), atol=1e-9)
+    assert np.abs(info.tip_forces).max() > 0.1  # not a zero placeholder
+    _, off = controller_cls(bare()).step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert off.tips.shape == (3, 3)
+    np.testing.assert_array_equal(off.tip_forces, 0.0)  # OFF commands nothing

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 
 from allegro_description.geometry import TORQUE_LIMIT
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
+from allegro_description.postures import PARKED_FINGER
 from blindgrasp_controller.hand_model import HandModel, cross
 from blindgrasp_controller.law.frame import (
     VirtualFrame,
@@ -79,8 +81,8 @@ PAPER_DITHER_OFFSET = _per_joint(
         "thumb": (-0.0250, -0.0130, -0.0180, 0.0010),
     }
 )
-# Parked posture of an unused finger (the ring by default): flexed, clear of the grasp.
-DEFAULT_PARK_POSITION = np.tile([0.0, 1.2, 1.2, 1.0], 4)
+# Parked posture of an unused finger (the ring by default): the one the simulator forms the grasp with.
+DEFAULT_PARK_POSITION = np.tile(PARKED_FINGER, 4)
 # Joint PD gains for the parked finger; the distal joint's inertia is ~1.4e-5 kg m², so K_d·T/I
 # stays below 1 at 3 ms with K_d = 0.003.
 DEFAULT_PARK_KP = np.tile([0.3, 0.3, 0.3, 0.3], 4)
@@ -242,6 +244,8 @@ class StepInfo:
     fault: str = ""  # non-empty when the command was replaced by zero effort
     task_frame: str = TaskFrameSource.FINGERTIPS.value  # source of x this cycle (after any fallback)
     ill_conditioned: bool = False  # Ĝ near rank loss: manipulation and weight terms off this cycle
+    tips: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # points of the frame (n, 3) [m]
+    tip_forces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # commanded at them (n, 3) [N]
 
     @property
     def saturated(self) -> bool:
@@ -275,6 +279,15 @@ class TaskCycle:
     x: np.ndarray
     G: np.ndarray  # grasp matrix
     ill_conditioned: bool
+
+
+class TaskOutput(NamedTuple):
+    """What a law asks of the tips in one cycle."""
+
+    forces: np.ndarray  # tip forces (3n,) [N], applied through Ĵ_hᵀ
+    wrench: np.ndarray  # the manipulation wrench (6,) it reports
+    frozen: bool  # integrator held
+    joint_torques: np.ndarray | None = None  # a joint-space term beside Ĵ_hᵀ f (4n,) [N m]
 
 
 class VirtualFrameController:
@@ -584,7 +597,7 @@ class VirtualFrameController:
             info = StepInfo(
                 Mode.OFF, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
                 self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, 0, singular,
-                np.zeros(NUM_JOINTS), dt, task_frame=source,
+                np.zeros(NUM_JOINTS), dt, task_frame=source, tips=frame.tips, tip_forces=np.zeros_like(frame.tips),
             )  # fmt: skip
             self._last_saturated = False
             return np.zeros(NUM_JOINTS), info
@@ -607,12 +620,16 @@ class VirtualFrameController:
         G = grasp_matrix(frame.tips, origin)
         eigen = np.linalg.eigvalsh(G @ G.T)
         ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
-        task_tau, wrench, frozen = self._task_torques(
+        task = self._task_torques(
             TaskCycle(
                 frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
                 dt=dt, gated=gated, singular=singular, x=x, G=G, ill_conditioned=ill,
             )
         )  # fmt: skip
+        wrench, frozen = task.wrench, task.frozen
+        task_tau = J_t.T @ task.forces
+        if task.joint_torques is not None:
+            task_tau = task_tau + task.joint_torques
         if self._posture is not None and (
             self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
         ):
@@ -646,7 +663,7 @@ class VirtualFrameController:
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
-            fault, source, ill,
+            fault, source, ill, frame.tips, task.forces.reshape(-1, 3),
         )  # fmt: skip
         return clipped, info
 
@@ -665,8 +682,8 @@ class VirtualFrameController:
             out[cols] = w - J.T @ np.linalg.lstsq(J @ J.T, J @ w, rcond=1e-12)[0]
         return out
 
-    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Torques on the used joints (4n,), the manipulation wrench (6,), integrator frozen."""
+    def _task_torques(self, c: TaskCycle) -> TaskOutput:
+        """The tip forces, the manipulation wrench and whether the integrator was held."""
         raise NotImplementedError
 
 
@@ -675,7 +692,7 @@ class ProposedController(VirtualFrameController):
 
     name = "proposed"
 
-    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _task_torques(self, c: TaskCycle) -> TaskOutput:
         g = self.config.gains
         frozen = self._integrate(c.error, c.dt, c.gated or c.singular or c.ill_conditioned)
         u_m = -g.kp * c.error - g.ki * self._integral - g.kd * c.error_rate
@@ -692,9 +709,9 @@ class ProposedController(VirtualFrameController):
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
         forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
         if c.ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
-            return c.J_t.T @ forces, np.zeros(6), True
+            return TaskOutput(forces, np.zeros(6), True)
         forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, wrench)
-        return c.J_t.T @ forces, u_m, frozen
+        return TaskOutput(forces, u_m, frozen)
 
     def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
         """Advance ∫e dt with clamping anti-windup; returns whether the integrator was held anywhere."""
@@ -753,7 +770,7 @@ class ConventionalController(VirtualFrameController):
         """C [N m s/rad] on the used joints, or None: the damping is the proposed law's -K_d ė (matched)."""
         return None if self.config.joint_damping is None else float(self.config.joint_damping)
 
-    def _task_torques(self, c: TaskCycle) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _task_torques(self, c: TaskCycle) -> TaskOutput:
         n = c.frame.tips.shape[0]
         kp = self.config.gains.kp[:3]
         position_force = -kp * (c.frame.centroid - c.r[:3])  # net force of the n position springs
@@ -764,10 +781,8 @@ class ConventionalController(VirtualFrameController):
         forces = forces + np.tile(position_force / n, n) + attitude
         moment = k_o * cross(c.frame.rotation.T, desired.T).sum(axis=0)
         if self.config.joint_damping is not None:
-            return (
-                c.J_t.T @ forces - self.config.joint_damping * c.qdot_used,
-                np.concatenate([position_force, moment]),
-                True,
+            return TaskOutput(
+                forces, np.concatenate([position_force, moment]), True, -self.config.joint_damping * c.qdot_used
             )
         # Matched damping: the proposed law's derivative action, -K_d ė mapped through the same Ĝ†
         # and P⁻ᵀ, so the comparison differs in the integral and the springs, not in the damping.
@@ -777,7 +792,7 @@ class ConventionalController(VirtualFrameController):
                 [-kd[:3] * c.error_rate[:3], s_transpose_solve(c.x[3:], -kd[3:] * c.error_rate[3:])]
             )
             forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, damping)
-        return c.J_t.T @ forces, np.concatenate([position_force, moment]), True
+        return TaskOutput(forces, np.concatenate([position_force, moment]), True)
 
 
 CONTROLLERS: dict[str, type[VirtualFrameController]] = {
