@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
+from allegro_description.postures import PARKED_FINGER
 from blindgrasp_sim.physics import SCENARIOS, PhysicsSettings, World, get_scenario
 from blindgrasp_sim.physics.grasp import GRASP_FINGERS, grasp_frame
 from blindgrasp_sim.physics.kinematics import fingertip_positions, solve_fingertip_ik
@@ -54,6 +55,10 @@ def test_grasp_is_formed_from_object_and_hand(world, name):
     assert (tips[2] - tips[:2].mean(axis=0)) @ u > 0
     assert world.link_clearance() >= world.settings.link_clearance
     assert abs(world.virtual_frame_beta()) < 1.2  # away from the XYZ Euler singularity at ±π/2
+    # The unused ring where the controller parks it: nothing moves when the controller takes over.
+    ring = list(FINGER_JOINTS["ring"])
+    np.testing.assert_array_equal(plan.q_contact[ring], PARKED_FINGER)
+    np.testing.assert_array_equal(plan.q_squeeze[ring], PARKED_FINGER)
     state = world.object_state()
     assert state.held
     assert not state.dropped

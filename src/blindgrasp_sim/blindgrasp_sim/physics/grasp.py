@@ -21,6 +21,7 @@ import numpy as np
 
 from allegro_description.geometry import LINK_WIDTH
 from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
+from allegro_description.postures import PARKED_FINGER
 from allegro_description.transforms import euler_xyz_angles, euler_xyz_matrix
 from blindgrasp_sim.physics.kinematics import (
     finger_jacobian,
@@ -38,9 +39,9 @@ GRASP_FINGERS = ("index", "middle", "thumb")
 FINGER_REST = np.array([0.0, 0.7, 0.6, 0.5])
 THUMB_REST = np.array([1.2, 0.4, 0.5, 0.5])
 # The unused ring finger, parked flexed toward the palm: the controller's default park posture
-# (blindgrasp_controller DEFAULT_PARK_POSITION), so nothing moves when the controller takes over;
-# the grasp keeps the object clear of it.
-RING_PARKED = np.array([0.0, 1.2, 1.2, 1.0])
+# (allegro_description.postures), so nothing moves when the controller takes over; the grasp keeps
+# the object clear of it.
+RING_PARKED = np.array(PARKED_FINGER)
 # Distance a link box's centre line keeps from the object: half the box's cross-section diagonal
 # (LINK_WIDTH / sqrt(2) = 13.9 mm) plus 1.5 mm; palm-face sample points keep 3 mm.
 LINK_CLEARANCE = LINK_WIDTH / np.sqrt(2.0) + 0.0015
