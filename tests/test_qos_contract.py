@@ -96,6 +96,7 @@ def test_the_table_is_read_completely():
         "/tactile_contacts",
         "/clock",
         "/diagnostics",
+        "/controller_markers",
     }
     assert CONTRACT["/joint_states"].publishers == {"sim", "driver"}
     assert CONTRACT["/tactile_contacts"].publishers == {"sim"}  # "a tactile fingertip driver" is not ours

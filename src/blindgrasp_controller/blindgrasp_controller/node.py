@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from blindgrasp_bringup.graph import CONTROLLER_MARKERS
 from blindgrasp_bringup.qos import CONTROL_QOS, SENSOR_QOS, STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
@@ -30,11 +31,13 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS, NamedValuesError, in_driver_order
 from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.law.task_frame import contact_arrays
+from blindgrasp_controller.markers import controller_markers
 from blindgrasp_controller.params import (
     MODEL_PARAMS,
     NODE_NAME,
@@ -148,6 +151,11 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(self._values["watchdog_period"], self._on_watchdog, clock=steady)
         self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._on_diagnostics, clock=steady)
+        if self._values["marker_period"] > 0.0:
+            self._marker_pub = self.create_publisher(MarkerArray, CONTROLLER_MARKERS, STATE_QOS)
+            self.create_timer(self._values["marker_period"], self._on_markers, clock=steady)
+        self._last_stamp: Any = None  # stamp of the last step's joint state
+        self._object_pose: tuple[np.ndarray, np.ndarray] | None = None  # last accepted object_pose sample
 
         self._cycle = 0
         self._rejected = 0
@@ -215,6 +223,7 @@ class ControllerNode(Node):
         self._stats.compute.append(compute)
         self._stats.saturated.append(info.saturated)
         self._last_info = info
+        self._last_stamp = stamp
         self._state_pub.publish(state_message(self._controller, self._cycle, msg, info, period=period, compute=compute))
 
     def _on_object_pose(self, msg: PoseStamped) -> None:
@@ -226,11 +235,12 @@ class ControllerNode(Node):
             )
         else:
             p, o = msg.pose.position, msg.pose.orientation
+            position, quaternion = np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])
             reason = self._controller.offer_object_pose(
-                msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
-                np.array([p.x, p.y, p.z]),
-                np.array([o.x, o.y, o.z, o.w]),
+                msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, position, quaternion
             )
+            if not reason:
+                self._object_pose = (position, quaternion / np.linalg.norm(quaternion))
         if reason:
             self.get_logger().warning(f"object_pose refused: {reason}", throttle_duration_sec=1.0)
 
@@ -248,6 +258,16 @@ class ControllerNode(Node):
             )
         if reason:
             self.get_logger().warning(f"tactile_contacts refused: {reason}", throttle_duration_sec=1.0)
+
+    def _on_markers(self) -> None:
+        info = self._last_info
+        if info is None:
+            return
+        # The measured object pose only while it is the frame's fresh source.
+        pose = self._object_pose if info.task_frame == "object_pose" else None
+        self._marker_pub.publish(
+            controller_markers(info, self._last_stamp, controller=self._controller.name, object_pose=pose)
+        )
 
     def _reject(self, reason: str) -> None:
         self._rejected += 1

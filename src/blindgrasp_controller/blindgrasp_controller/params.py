@@ -143,6 +143,7 @@ PARAMS: dict[str, Param] = {
     ),
     "watchdog_period": Param(0.01, f"period of the stale-input check, (0, {MAX_WATCHDOG_PERIOD}] [s]", False),
     "diagnostics_period": Param(1.0, "period of /diagnostics [s]", False),
+    "marker_period": Param(0.1, "period of the RViz markers on controller_markers, 0 = none [s]", False),
     "executor": Param("events", "events (rclpy.experimental.EventsExecutor) or single_threaded", False),
 }
 MODEL_PARAMS = ("model_tip_offsets", "model_tip_points", "model_link_masses")
@@ -231,6 +232,9 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         value = float(values[name])
         if not (np.isfinite(value) and 0.0 < value <= upper):
             raise ValueError(f"{name} must be in (0, {upper}] s, got {value}: a larger value switches the guard off")
+    marker_period = float(values["marker_period"])
+    if not (np.isfinite(marker_period) and 0.0 <= marker_period <= 60.0):
+        raise ValueError(f"marker_period must be 0 (no markers) or in (0, 60] s, got {marker_period}")
     fingers = tuple(values["fingers"])
     unused = [f for f in FINGERS if f not in fingers]
     park = {key: np.zeros(16) for key in ("park_position", "park_kp", "park_kd")}

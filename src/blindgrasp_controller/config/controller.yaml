@@ -63,4 +63,5 @@ controller:
     clock_wall_timeout: 5.0         # s, with use_sim_time: no joint state for this long (sim stalled or gone): zero effort, WARN
     watchdog_period: 0.01
     diagnostics_period: 1.0
+    marker_period: 0.1              # s, RViz markers on controller_markers (0: none)
     executor: events

@@ -363,6 +363,7 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     """object_pose over a real topic; a refused sample changes nothing; the stream stops: no jump, a WARN."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import PoseStamped
+    from visualization_msgs.msg import MarkerArray
 
     from blindgrasp_controller.hand_model import HandModel
     from blindgrasp_controller.law import compute_frame
@@ -373,6 +374,8 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     hand = HandStandIn(rclpy_node)
     diagnostics: list = []
     rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    markers: list = []
+    rclpy_node.create_subscription(MarkerArray, "controller_markers", markers.append, 10)
     pose_pub = rclpy_node.create_publisher(PoseStamped, "object_pose", 10)
     frame = compute_frame(HandModel().fingertip_positions(SPHERE_GRASP)[[0, 1, 3]])
     centroid = frame.centroid
@@ -423,6 +426,15 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     assert call(rclpy_node, spin, mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_TRACK)).success
     assert spin(rclpy_node, lambda: abs(hand.states[-1].error[5]) < 0.005, timeout=10), proc.output()
 
+    def drawn() -> set[str]:
+        return {m.ns for m in markers[-1].markers} if markers else set()
+
+    # RViz: the measured pose where it was measured, beside the frame, reference, band, forces.
+    assert spin(rclpy_node, lambda: "object_pose" in drawn(), timeout=10), proc.output()
+    assert {"virtual_frame", "reference", "tolerance", "tip_forces", "status"} <= drawn()
+    origin = next(m for m in markers[-1].markers if m.ns == "object_pose").points[0]
+    np.testing.assert_allclose([origin.x, origin.y, origin.z], centroid, atol=1e-6)
+
     stream["frame"] = "camera_link"  # refused: not the palm frame; nothing changes
     since = hand.stamp_seconds(hand.tick)
 
@@ -444,6 +456,7 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     stream["on"] = False  # the camera stops mid-TRACK
     assert spin(rclpy_node, lambda: hand.states[-1].task_frame == "fingertips", timeout=10), proc.output()
     assert spin(rclpy_node, lambda: len(hand.states) > start + 60, timeout=10)
+    assert spin(rclpy_node, lambda: "object_pose" not in drawn(), timeout=10), "a stale pose is not drawn"
     states = hand.states[start:]
     errors = np.array([s.error for s in states])
     assert np.max(np.abs(np.diff(errors, axis=0))) < 1e-3, "the fallback must not jump"

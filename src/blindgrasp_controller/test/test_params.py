@@ -83,6 +83,8 @@ def test_model_overrides():
         ("joint_state_timeout", 1e9, "switches the guard off"),
         ("clock_wall_timeout", 1e9, "clock_wall_timeout"),
         ("watchdog_period", 5.0, "watchdog_period"),
+        ("marker_period", -0.1, "marker_period must be 0"),
+        ("marker_period", float("nan"), "marker_period must be 0"),
         # Gain sets not in use (the default profile is paper_hardware) are validated too.
         ("ki", [0.5] * 5 + [float("nan")], "ki contains NaN"),
         ("kd", [-1.0] * 6, "kd must be >= 0"),
