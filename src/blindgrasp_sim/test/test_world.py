@@ -247,7 +247,8 @@ def test_a_grasp_that_cannot_be_formed_leaves_the_world_unchanged(world):
 
 
 def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_reach():
-    from blindgrasp_sim.physics.grasp import REACH_HEADROOM, motion_margin, solve_grasp, virtual_frame
+    from allegro_description.frame import virtual_frame_pose
+    from blindgrasp_sim.physics.grasp import REACH_HEADROOM, motion_margin, solve_grasp
     from blindgrasp_sim.physics.kinematics import finger_limits
 
     scenario = get_scenario("sphere")
@@ -261,7 +262,7 @@ def test_motion_margin_follows_the_rigid_frame_motion_and_flags_what_is_out_of_r
     assert 0.0 < margin < 0.5
     # Check it independently: the tip triangle turned by headroom·0.6 rad about its own ρz.
     tips = fingertip_positions(q)[[FINGERS.index(f) for f in GRASP_FINGERS]]
-    centre, R = virtual_frame(tips)
+    centre, R = virtual_frame_pose(tips)
     rz = R[:, 2]
     angle = REACH_HEADROOM * 0.6
     K = np.array([[0, -rz[2], rz[1]], [rz[2], 0, -rz[0]], [-rz[1], rz[0], 0]])

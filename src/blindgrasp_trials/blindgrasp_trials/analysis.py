@@ -2,7 +2,7 @@
 
 A bag recorded on hardware with ``ros2 bag record`` may lack controller_state; the virtual frame
 is then recomputed from joint_states with the controller's own kinematics
-(``blindgrasp_controller.hand_model.HandModel`` and ``blindgrasp_controller.law.virtual_frame``).
+(``blindgrasp_controller.law.virtual_frame_of_joints``: its HandModel, its fingers, allegro_description.frame).
 """
 
 from __future__ import annotations
@@ -21,26 +21,23 @@ from blindgrasp_trials.plots import plot_trial
 from blindgrasp_trials.suites import DEFAULT_TOLERANCE
 from blindgrasp_trials.trialdata import ControllerSeries, JointSeries, TrialData
 
-# Fingertips that define the virtual frame, rows of HandModel.fingertip_positions: index, middle, thumb.
-FRAME_FINGERS = (0, 1, 3)
-
 
 def virtual_frame_from_joints(
     joints: JointSeries, delta: Sequence[float], tolerance: Sequence[float]
 ) -> ControllerSeries:
-    """The virtual frame x(t) from joint angles with the controller's kinematic model.
+    """The virtual frame x(t) from joint angles, as the controller computes it (its kinematic model, its fingers).
 
     The goal is x(first sample) + delta (the recording carries no reference).
     """
     from blindgrasp_controller.hand_model import HandModel  # noqa: PLC0415 - only for bags without controller_state
-    from blindgrasp_controller.law import virtual_frame  # noqa: PLC0415
+    from blindgrasp_controller.law import virtual_frame_of_joints  # noqa: PLC0415
 
     model = HandModel()
     good = np.all(np.isfinite(joints.position), axis=1)
     if not np.any(good):
         raise ValueError("joint_states carry no complete joint positions: cannot recompute the virtual frame")
     t = joints.t[good]
-    x = np.array([virtual_frame(model.fingertip_positions(q)[list(FRAME_FINGERS)]) for q in joints.position[good]])
+    x = np.array([virtual_frame_of_joints(q, model) for q in joints.position[good]])
     n = t.size
     goal = np.tile(x[0] + np.asarray(delta, dtype=float), (n, 1))
     return ControllerSeries(

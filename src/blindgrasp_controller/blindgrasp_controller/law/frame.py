@@ -2,7 +2,9 @@
 
 x = (p_a, γ_a): p_a the centroid of the n tip points; R_pa = [ρx ρy ρz] from tips 1, 2, 3
 (index, middle, thumb by default); γ_a the XYZ Euler angles of R_pa (R = Rx(α) Ry(β) Rz(γ)),
-with β = asin(ρz1) (the paper prints sqrt(1 - ρz1²), which is cos β) and atan2 for α, γ.
+with β = asin(ρz1) (the paper prints sqrt(1 - ρz1²), which is cos β) and atan2 for α, γ. The frame
+itself is allegro_description.frame (the simulator and the trial analysis use the same one); this
+module adds its derivatives and the wrench maps.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from allegro_description import transforms
+from allegro_description.frame import tip_frame, virtual_frame
 from allegro_description.joints import FINGERS
 from blindgrasp_controller.hand_model import HandModel, cross, skew
 
@@ -185,28 +188,11 @@ class VirtualFrame:
 
 
 def compute_frame(tips: np.ndarray) -> VirtualFrame:
-    """Virtual frame of n >= 3 tip points (n, 3); orientation from tips 0, 1, 2."""
-    tips = np.asarray(tips, dtype=float)
-    if tips.ndim != 2 or tips.shape[1] != 3 or tips.shape[0] < 3:
-        raise ValueError(f"tips must have shape (n >= 3, 3), got {tips.shape}")
-    p1, p2, p3 = tips[0], tips[1], tips[2]
-    dy = p1 - p2
-    ny = float(np.sqrt(dy @ dy))
-    cz = cross(p3 - p1, p2 - p1)
-    nz = float(np.sqrt(cz @ cz))
-    if ny < 1e-9 or nz < 1e-12:
-        raise ValueError("tip points are coincident or collinear: the virtual frame is undefined")
-    rho_y, rho_z = dy / ny, cz / nz
-    rotation = np.column_stack([cross(rho_y, rho_z), rho_y, rho_z])
-    return VirtualFrame(tips, tips.mean(axis=0), rotation, euler_xyz(rotation), ny, cz, nz)
-
-
-def virtual_frame(tips: np.ndarray) -> np.ndarray:
-    """The virtual frame x = (p_a, γ_a) (6,) of tip points (n, 3) in the palm frame.
-
-    Rows 0, 1, 2 are fingers 1, 2, 3 of the paper (index, middle, thumb); further rows only move p_a.
-    """
-    return compute_frame(tips).x
+    """Virtual frame of n >= 3 tip points (n, 3); orientation from tips 0, 1, 2 (allegro_description.frame)."""
+    f = tip_frame(tips)
+    return VirtualFrame(
+        np.asarray(tips, dtype=float), f.centroid, f.rotation, euler_xyz(f.rotation), f.dy_norm, f.cz, f.cz_norm
+    )
 
 
 def virtual_frame_of_joints(

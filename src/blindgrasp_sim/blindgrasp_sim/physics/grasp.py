@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from allegro_description.frame import virtual_frame, virtual_frame_pose
 from allegro_description.geometry import LINK_WIDTH
 from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
@@ -364,15 +365,6 @@ REACH_STEPS = 12  # IK continuation steps along one motion
 REACH_RESIDUAL = 1e-3  # m a tip may miss along a motion before the motion counts as out of reach
 
 
-def virtual_frame(tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(p_a, R_pa) of the controller's virtual frame from (index, middle, thumb) tip centres."""
-    p1, p2, p3 = tips
-    ry = (p1 - p2) / np.linalg.norm(p1 - p2)
-    rz = np.cross(p3 - p1, p2 - p1)
-    rz /= np.linalg.norm(rz)
-    return tips.mean(axis=0), np.column_stack([np.cross(ry, rz), ry, rz])
-
-
 def motion_margin(
     q: np.ndarray,
     reach: tuple[tuple[float, ...], ...],
@@ -392,7 +384,7 @@ def motion_margin(
     """
     idx = {f: list(FINGER_JOINTS[f]) for f in GRASP_FINGERS}
     tips0 = np.array([fingertip_position(f, q[idx[f]]) for f in GRASP_FINGERS])
-    centre0, R0 = virtual_frame(tips0)
+    centre0, R0 = virtual_frame_pose(tips0)
     gamma0 = euler_xyz_angles(R0)
     local = (tips0 - centre0) @ R0  # tips in the frame
     worst = np.inf
@@ -437,4 +429,4 @@ def _link_touches(
 
 def euler_beta(tips: np.ndarray) -> float:
     """β = asin(ρz_x) of the controller's virtual frame from (index, middle, thumb) tip positions."""
-    return float(euler_xyz_angles(virtual_frame(tips)[1])[1])
+    return float(virtual_frame(tips)[4])
