@@ -68,7 +68,8 @@ class SensorFeed:
 class InProcessHand:
     """The protocol's TrialHand on a World and a controller law in this process (recording every tick)."""
 
-    def __init__(self, spec: TrialSpec) -> None:
+    def __init__(self, spec: TrialSpec, scenario: Any = None) -> None:
+        """scenario: a blindgrasp_sim Scenario to run instead of the spec's (a study's variant of it)."""
         from blindgrasp_controller.law import make_controller  # noqa: PLC0415 - pybullet/law only when used
         from blindgrasp_controller.params import config_from, defaults, model_from  # noqa: PLC0415
         from blindgrasp_sim.parameters import physics_settings, start_scenario  # noqa: PLC0415
@@ -82,12 +83,13 @@ class InProcessHand:
         self.law = make_controller(values["controller"], config_from(values), model_from(values))
         self.torque_limit = float(values.get("torque_limit", 0.65))
         self.world = World(physics_settings(self.sim_params))
-        self.scenario = start_scenario(self.sim_params)
+        self.scenario = scenario if scenario is not None else start_scenario(self.sim_params)
         self.plan = self.world.reset(self.scenario)
         self.sensors = SensorFeed(self.sim_params, self.law)
         self.task_frame_ticks: dict[str, int] = {}  # cycles per source of x actually used (after fallbacks)
         self._rows: dict[str, list[Any]] = {k: [] for k in ROW_KEYS}
         self._effort = np.zeros(16)
+        self.info: Any = None  # the law's latest StepInfo
         self._answer()
 
     # -- recording ---------------------------------------------------------------------------------
@@ -99,6 +101,7 @@ class InProcessHand:
         q, qd, applied = self.world.joint_state()
         effort, info = self.law.step(t, q, qd)
         self._effort = effort
+        self.info = info
         self.task_frame_ticks[info.task_frame] = self.task_frame_ticks.get(info.task_frame, 0) + 1
         o = self.world.object_state()
         contacts = self.world.contacts()
@@ -233,10 +236,15 @@ ROW_KEYS = (
 )  # fmt: skip
 
 
-def run_inprocess(spec: TrialSpec, *, stop_after_drop: bool = True) -> dict[str, Any]:
-    """Run one trial in this process; returns its metrics (metrics.compute_metrics), plus the grasp plan."""
+def run_inprocess(
+    spec: TrialSpec, *, stop_after_drop: bool = True, hand: InProcessHand | None = None
+) -> dict[str, Any]:
+    """Run one trial in this process; returns its metrics (metrics.compute_metrics), plus the grasp plan.
+
+    hand: a fresh InProcessHand for spec (a subclass with a study's additions), closed here; None: a new one.
+    """
     started = time.monotonic()
-    hand = InProcessHand(spec)
+    hand = hand if hand is not None else InProcessHand(spec)
     try:
         state = run_protocol(hand, spec, stop_after_drop=stop_after_drop, state=ProtocolState())
         metadata = {

@@ -1,10 +1,13 @@
-"""A trial in one process without ROS: the simulator's World and the controller's law, lockstep.
+"""A trial in one process without ROS: the shared in-process trial, summarised on one line, with study switches.
 
-For parameter studies: the same TrialSpec, the same parameter mapping (runner.sim_parameters /
-runner.controller_parameters over the nodes' defaults) and the same sequence as the runner (HOLD
-on the first answer, through the start-up hold, the reference one tick after the release, TRACK),
-but no bag and no processes, so a 10 s trial takes seconds. Results are a short summary per trial,
-not the recorded trial's metrics; the suites' numbers come from the real runs.
+For parameter studies: each trial runs through blindgrasp_trials.inprocess.run_inprocess, i.e. the
+same TrialSpec and parameter mapping as the runner (runner.sim_parameters /
+runner.controller_parameters over the nodes' defaults), the one trial protocol
+(protocol.run_protocol: HOLD on the first answer, through the start-up hold, the reference one tick
+after the release, TRACK, the spec's wrench pulses, DROP_GRACE after a drop) and the shared metrics
+(metrics.compute_metrics); no bag and no processes, so a 10 s trial takes seconds. This tool adds
+candidate pinch tilts (--tilts), a state trace (--trace) and the used joints' least limit margin;
+the suites' numbers come from the recorded runs.
 
   ./blindgrasp exec python src/blindgrasp_trials/tools/fast_trial.py SUITE [--set k=v ...] [--sim k=v ...]
 """
@@ -21,24 +24,24 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
-from blindgrasp_controller.law import make_controller
-from blindgrasp_controller.params import config_from, defaults
-from blindgrasp_sim.parameters import physics_settings, start_scenario
-from blindgrasp_sim.physics import Scenario, World
-from blindgrasp_trials.inprocess import SensorFeed
-from blindgrasp_trials.runner import controller_parameters, sim_parameters
+from blindgrasp_controller.law import Mode
+from blindgrasp_sim.parameters import start_scenario
+from blindgrasp_sim.physics import World
+from blindgrasp_trials.inprocess import InProcessHand, run_inprocess
+from blindgrasp_trials.runner import sim_parameters
 from blindgrasp_trials.suites import TrialSpec, get_suite
 
 TRACE = 0  # ticks between state prints; 0 = none
 TILTS: tuple[float, ...] = ()  # candidate pinch tilts replacing the scenario's; () = the scenario's
+USED_JOINTS = np.r_[0:8, 12:16]  # index, middle, thumb: the ring is parked
 
 
 @dataclass
 class Summary:
-    """What a fast trial shows."""
+    """What a fast trial shows: the shared metrics' virtual-frame figures, plus the least limit margin."""
 
     name: str
-    dropped_at: float | None
+    dropped_at: float | None  # s after the reference command
     final_error: list[float]
     tolerance: list[float]
     first_in: float | None
@@ -62,98 +65,70 @@ class Summary:
         )
 
 
-def world_for(spec: TrialSpec) -> tuple[World, Scenario]:
-    """The World and scenario the simulator node would build for this trial."""
-    params = sim_parameters(spec)
-    scenario = start_scenario(params)
-    if TILTS:
-        scenario = replace(scenario, grasp=replace(scenario.grasp, tilts=TILTS))
-    return World(physics_settings(params)), scenario
+class StudyHand(InProcessHand):
+    """The in-process hand with this tool's switches: the TILTS grasp candidates and the TRACE print."""
+
+    def __init__(self, spec: TrialSpec) -> None:
+        scenario = start_scenario(sim_parameters(spec))
+        if TILTS:
+            scenario = replace(scenario, grasp=replace(scenario.grasp, tilts=TILTS))
+        super().__init__(spec, scenario=scenario)
+        self._tracked = 0
+
+    def _answer(self) -> None:
+        super()._answer()
+        if TRACE and self.law.mode == Mode.TRACK:
+            self._tracked += 1
+            if self._tracked % TRACE == 1:
+                q = self._rows["q"][-1]
+                _trace(self.world, self.world.time, q=q, margin=joint_margins(q), info=self.info)
+
+    def min_limit_margin(self, since: float) -> float:
+        """The used joints' least distance to a joint limit from simulated time `since` on [rad]."""
+        t = np.asarray(self._rows["t"])
+        q = np.asarray(self._rows["q"])[t >= since]
+        return float(np.min(joint_margins(q)[..., USED_JOINTS]))
+
+
+def joint_margins(q: np.ndarray) -> np.ndarray:
+    """Distance of each joint (..., 16) to its nearer limit [rad]."""
+    from blindgrasp_sim.physics.kinematics import finger_limits  # noqa: PLC0415
+
+    limits = np.vstack([finger_limits(f) for f in ("index", "middle", "ring", "thumb")])
+    return np.minimum(q - limits[:, 0], limits[:, 1] - q)
+
+
+def world_for(spec: TrialSpec) -> tuple[World, Any]:
+    """The World and scenario a fast trial runs (the simulator node's, with TILTS if given); close the World."""
+    hand = StudyHand(spec)
+    return hand.world, hand.scenario
 
 
 def run(spec: TrialSpec) -> Summary:
-    """Run one trial in process and summarise it."""
-    from blindgrasp_sim.physics.kinematics import finger_limits  # noqa: PLC0415
-
-    values = defaults()
-    values.update(controller_parameters(spec))
-    law = make_controller(values["controller"], config_from(values))
-    world, scenario = world_for(spec)
-    limits = np.vstack([finger_limits(f) for f in ("index", "middle", "ring", "thumb")])
-    used = np.r_[0:8, 12:16]
-    with world:
-        world.reset(scenario)
-        sensors = SensorFeed(sim_parameters(spec), law)  # object_pose / tactile as the simulator gives them
-        sensors.feed(world)
-        q, qd, _ = world.joint_state()
-        law.step(world.time, q, qd)
-        world.step(np.zeros(16))
-        sensors.feed(world)
-        q, qd, _ = world.joint_state()
-        law.step(world.time, q, qd)
-        ok, message = law.set_mode(1, reset_integrator=True)
-        if not ok:
-            raise RuntimeError(message)
-        while world.held:
-            sensors.feed(world)
-            q, qd, _ = world.joint_state()
-            effort, _ = law.step(world.time, q, qd)
-            world.step(effort)
-        result = law.set_reference(0, spec.reference[:3], spec.reference[3:], spec.tolerance, spec.ramp_time)
-        if not result.accepted:
-            raise RuntimeError(result.message)
-        goal = result.reference_goal
-        law.set_mode(2)
-        t0 = world.time
-        ticks = round(spec.duration / 0.003)
-        errors, times, saturated, margins, contacts = [], [], 0, [], []
-        dropped_at = None
-        for _ in range(ticks):
-            sensors.feed(world)
-            q, qd, _ = world.joint_state()
-            effort, info = law.step(world.time, q, qd)
-            e = info.x - goal
-            e[3:] = (e[3:] + np.pi) % (2 * np.pi) - np.pi
-            errors.append(e)
-            times.append(world.time - t0)
-            saturated += info.saturated_joints > 0
-            joint_margin = np.minimum(q - limits[:, 0], limits[:, 1] - q)
-            margins.append(float(np.min(joint_margin[used])))
-            if TRACE and len(times) % TRACE == 1:
-                _trace(world, times[-1], q=q, margin=joint_margin, used=used, e=e, info=info)
-            world.step(effort)
-            state = world.object_state()
-            contacts.append(state.contacts)
-            if state.dropped:
-                dropped_at = state.drop_time - t0
-                break
-    err = np.array(errors)
-    t = np.array(times)
-    tol = np.asarray(spec.tolerance)
-    inside = np.all(np.abs(err) <= tol, axis=1)
-    first = float(t[np.argmax(inside)]) if inside.any() else None
-    settled = None
-    if dropped_at is None and inside[-1]:
-        outside = np.nonzero(~inside)[0]
-        settled = 0.0 if outside.size == 0 else float(t[min(outside[-1] + 1, len(t) - 1)])
+    """Run one trial in process (the shared protocol and metrics) and summarise it."""
+    hand = StudyHand(spec)
+    metrics = run_inprocess(spec, hand=hand)
+    vf = metrics["virtual_frame"]
+    axes = vf["axes"]
     return Summary(
         spec.name,
-        dropped_at,
-        err[-1].tolist(),
-        tol.tolist(),
-        first,
-        settled,
-        np.max(np.abs(err), axis=0).tolist(),
-        saturated / len(t),
-        float(min(margins)),
-        int(min(contacts)),
+        metrics["drop_time_after_reference"],
+        list(vf["final_error"]),
+        list(metrics["tolerance"]),
+        vf["first_in_tolerance"],
+        vf["settling_time"],
+        [axes[a]["peak_abs"] for a in ("x", "y", "z", "roll", "pitch", "yaw")],
+        float(metrics["torque"]["saturated_fraction"]),
+        hand.min_limit_margin(since=metrics["reference_time"]),
+        int(metrics["min_contacts"]),
     )
 
 
-def _trace(
-    world: World, t: float, *, q: np.ndarray, margin: np.ndarray, used: np.ndarray, e: np.ndarray, info: Any
-) -> None:
-    """Every TRACE ticks: error, the joint nearest a limit, integrator, and which hand links touch the object."""
+def _trace(world: World, t: float, *, q: np.ndarray, margin: np.ndarray, info: Any) -> None:
+    """Every TRACE ticks under TRACK (t: simulated time): error, nearest limit, integrator, links touching."""
+    used = USED_JOINTS
+    e = info.x - info.reference_goal
+    e[3:] = (e[3:] + np.pi) % (2 * np.pi) - np.pi
     j = int(used[np.argmin(margin[used])])
     touching = sorted(
         {(pt[3], round(pt[9], 2)) for pt in pb.getContactPoints(world.hand, world.obj, physicsClientId=world.client)}
