@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from allegro_description.joints import FINGERS
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")  # a sensor model _named builds
 # Independent random streams of the two sensors from one seed.
 _POSE_STREAM = 1
 _TACTILE_STREAM = 2
@@ -283,6 +284,14 @@ SENSOR_PARAMETERS: dict[str, Any] = {
 }
 
 
+def _named(prefix: str, make: Callable[..., T], **kwargs: Any) -> T:
+    """make(**kwargs); its ValueError (which starts with the field's name) names the node parameter instead."""
+    try:
+        return make(**kwargs)
+    except ValueError as exc:
+        raise ValueError(f"{prefix}{exc}") from None
+
+
 def sensor_models(values: Mapping[str, Any]) -> tuple[ObjectPoseSensor, TactileSensor | None]:
     """The node's sensor models from its parameter values (a name left out keeps its default).
 
@@ -293,28 +302,26 @@ def sensor_models(values: Mapping[str, Any]) -> tuple[ObjectPoseSensor, TactileS
     seed = v["sensor_seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sensor_seed must be an integer >= 0, got {seed!r}")
-    try:
-        pose = ObjectPoseSensor(
-            rate=v["object_pose_rate"],
-            latency=v["object_pose_latency"],
-            position_noise=v["object_pose_position_noise"],
-            orientation_noise=v["object_pose_orientation_noise"],
-            dropout=v["object_pose_dropout"],
-            dropout_burst=v["object_pose_dropout_burst"],
-            seed=seed,
-        )
-    except ValueError as exc:
-        raise ValueError(f"object_pose_{exc}") from None
+    pose = _named(
+        "object_pose_",
+        ObjectPoseSensor,
+        rate=v["object_pose_rate"],
+        latency=v["object_pose_latency"],
+        position_noise=v["object_pose_position_noise"],
+        orientation_noise=v["object_pose_orientation_noise"],
+        dropout=v["object_pose_dropout"],
+        dropout_burst=v["object_pose_dropout_burst"],
+        seed=seed,
+    )
     if not v["tactile_enabled"]:
         return pose, None
-    try:
-        tactile = TactileSensor(
-            position_noise=v["tactile_position_noise"],
-            force_threshold=v["tactile_force_threshold"],
-            force_noise=v["tactile_force_noise"],
-            measure_force=v["tactile_measure_force"],
-            seed=seed,
-        )
-    except ValueError as exc:
-        raise ValueError(f"tactile_{exc}") from None
+    tactile = _named(
+        "tactile_",
+        TactileSensor,
+        position_noise=v["tactile_position_noise"],
+        force_threshold=v["tactile_force_threshold"],
+        force_noise=v["tactile_force_noise"],
+        measure_force=v["tactile_measure_force"],
+        seed=seed,
+    )
     return pose, tactile
