@@ -97,6 +97,7 @@ def test_the_table_is_read_completely():
         "/clock",
         "/diagnostics",
         "/controller_markers",
+        "/sim_markers",
     }
     assert CONTRACT["/joint_states"].publishers == {"sim", "driver"}
     assert CONTRACT["/tactile_contacts"].publishers == {"sim"}  # "a tactile fingertip driver" is not ours

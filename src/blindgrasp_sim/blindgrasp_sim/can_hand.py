@@ -87,7 +87,9 @@ class CanHandNode(Node):
             self.hand.begin()
         self.hand.start()
         # The topics appear once the hand answers on the bus: a driver started after them finds it.
-        self.topics = WorldTopics(self, {name: value(name).value for name in SENSOR_PARAMETERS})
+        self.topics = WorldTopics(
+            self, {name: value(name).value for name in SENSOR_PARAMETERS}, float(value("marker_period").value)
+        )
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
         self.hand.on_period = self._publish  # (called only once the driver has asked for streaming)
         self.create_subscription(ControllerState, "controller_state", self._on_controller_state, STATE_QOS)

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from blindgrasp_bringup.graph import SIM_MARKERS
 from blindgrasp_bringup.qos import CONTROL_QOS, STATE_QOS
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -26,6 +27,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
 
 from allegro_description.geometry import MAX_MOTOR_TORQUE
 from allegro_description.joints import JOINT_NAMES
@@ -40,6 +42,7 @@ from blindgrasp_msgs.msg import (
 from blindgrasp_msgs.srv import ApplyWrench, ResetScenario, StepSimulation
 from blindgrasp_sim.commands import CommandHold
 from blindgrasp_sim.entry import run_node
+from blindgrasp_sim.markers import sim_markers
 from blindgrasp_sim.parameters import (
     NODE_NAME,
     PARAMS,
@@ -94,6 +97,8 @@ def check_parameter(name: str, value: Any) -> str:
         return f"mode must be one of {MODES}, got {value!r}"
     if name == "scenario" and value not in SCENARIOS:
         return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
+    if name == "marker_period" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+        return f"marker_period must be a finite number >= 0 (0: no markers), got {value!r}"
     if name == "paced_answer_window" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
         return f"paced_answer_window must be a finite number >= 0, got {value!r}"
     if name in ("lockstep_timeout", "command_timeout", "diagnostics_period") and not (
@@ -138,12 +143,25 @@ class WorldTopics:
     emulated CAN hand (can_hand.py) publish the same world through this one class.
     """
 
-    def __init__(self, node: Node, sensor_values: Mapping[str, Any]) -> None:
+    def __init__(self, node: Node, sensor_values: Mapping[str, Any], marker_period: float = 0.0) -> None:
+        self._node = node
         self.object_pub = node.create_publisher(ObjectState, "object_state", STATE_QOS)
         self.contact_pub = node.create_publisher(ContactState, "contact_state", STATE_QOS)
         self.pose_pub = node.create_publisher(PoseStamped, "object_pose", STATE_QOS)
         self.tactile_pub = node.create_publisher(TactileContacts, "tactile_contacts", STATE_QOS)
         self.pose_sensor, self.tactile_sensor = sensor_models(sensor_values)
+        self.marker_pub: Any = None
+        self._marker_period_ns = 0
+        self._last_marker_ns: int | None = None
+        self.set_marker_period(marker_period)
+
+    def set_marker_period(self, period: float) -> None:
+        """sim_markers every `period` seconds of the world's stamps; 0: none (the topic is created on first use)."""
+        if not (math.isfinite(period) and period >= 0.0):
+            raise ValueError(f"marker_period must be >= 0 s (0: no markers), got {period}")
+        if period > 0.0 and self.marker_pub is None:
+            self.marker_pub = self._node.create_publisher(MarkerArray, SIM_MARKERS, STATE_QOS)
+        self._marker_period_ns = round(period * 1e9)
 
     def publish_sensors(self, world: World, stamp_ns: int) -> None:
         """object_pose (when a sample is due) and tactile_contacts of the world as it is at stamp_ns."""
@@ -202,6 +220,18 @@ class WorldTopics:
             tip.position.x, tip.position.y, tip.position.z = map(float, c.position)
             contacts.fingertips.append(tip)
         self.contact_pub.publish(contacts)
+        self._publish_markers(world, stamp_ns)
+
+    def _publish_markers(self, world: World, stamp_ns: int) -> None:
+        """sim_markers every marker_period of the world's stamps (from the thread that steps the world)."""
+        if self.marker_pub is None or self._marker_period_ns == 0:
+            return
+        last = self._last_marker_ns
+        if last is not None and 0 <= stamp_ns - last < self._marker_period_ns:
+            return
+        self._last_marker_ns = stamp_ns
+        centre, quaternion = world.object_pose()
+        self.marker_pub.publish(sim_markers(world.object_spec, centre, quaternion, world.contacts(), to_time(stamp_ns)))
 
 
 class SimNode(Node):
@@ -242,7 +272,11 @@ class SimNode(Node):
         self.joint_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATE_QOS)
-        self.topics = WorldTopics(self, {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS})
+        self.topics = WorldTopics(
+            self,
+            {name: self.get_parameter(name).value for name in SENSOR_PARAMETERS},
+            float(self.get_parameter("marker_period").value),
+        )
         # The effort subscription lives on a node of its own with its own executor, so the loop can
         # wait for the tick's command anywhere, also inside the step service's callback. It ignores
         # the process's arguments (a launch file's name:= would rename it too: two nodes, one name)
@@ -319,6 +353,8 @@ class SimNode(Node):
                 self.commands.timeout = param.value
             elif param.name == "wait_for_grasp":
                 self.wait_for_grasp = param.value
+            elif param.name == "marker_period":
+                self.topics.set_marker_period(param.value)
                 if not param.value:
                     self.waiting = False
         return SetParametersResult(successful=True)

@@ -62,6 +62,7 @@ PARAMS: dict[str, Param] = {
         "controller reports HOLD or TRACK on controller_state, or the start service is called",
     ),
     "diagnostics_period": Param(1.0, "wall seconds between /diagnostics messages"),
+    "marker_period": Param(0.1, "seconds (the world's stamps) between RViz markers on sim_markers, 0 = none"),
     "physics_step": Param(0.001, "pybullet step [s], must divide the 3 ms tick (start-up only)", runtime=False),
     "gravity": Param([0.0, 0.0, -9.81], "gravity in the palm frame [m/s²] (start-up only)", runtime=False),
     "viscous_friction": Param(0.001, "joint viscous friction b in -b·q̇ [N·m·s/rad] (start-up only)", runtime=False),

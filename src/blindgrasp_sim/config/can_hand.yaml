@@ -11,3 +11,4 @@ blindgrasp_can_hand:
     wait_for_grasp: true      # the world stands still until the controller reports HOLD/TRACK (or the start service)
     joint_armature: [0.01]    # kg·m², as sim.yaml
     diagnostics_period: 1.0   # wall s
+    marker_period: 0.1        # s of the world's stamps, RViz markers on sim_markers (0: none)

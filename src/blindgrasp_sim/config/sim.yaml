@@ -17,6 +17,7 @@ blindgrasp_sim:
     start_paused: false
     wait_for_grasp: true      # the world stands still at the grasp until the controller reports HOLD/TRACK (or the start service)
     diagnostics_period: 1.0   # wall s
+    marker_period: 0.1        # s of the world's stamps, RViz markers on sim_markers (0: none)
     physics_step: 0.001       # s (start-up only)
     gravity: [0.0, 0.0, -9.81]  # m/s², palm frame (start-up only)
     viscous_friction: 0.001   # N·m·s/rad (start-up only)

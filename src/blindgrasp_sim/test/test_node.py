@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from allegro_description.joints import JOINT_NAMES
+from allegro_description.transforms import quaternion_matrix
 
 pytestmark = pytest.mark.integration
 
@@ -226,21 +227,18 @@ def test_bad_parameters_are_refused(ros_process, rclpy_node, spin):
     assert not set_param("torque_limit", 5.0).results[0].successful  # start-up only
     assert not set_param("lockstep_timeout", -1.0).results[0].successful
     assert not set_param("mode", "turbo").results[0].successful
+    assert not set_param("marker_period", -0.5).results[0].successful
+    assert set_param("marker_period", 0.0).results[0].successful  # RViz markers off at run time
     assert set_param("mode", "paced").results[0].successful
 
 
 def _quaternion_matrix(q) -> np.ndarray:
-    x, y, z, w = q.x, q.y, q.z, q.w
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return quaternion_matrix(np.array([q.x, q.y, q.z, q.w]))
 
 
 def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
+    from visualization_msgs.msg import Marker, MarkerArray
+
     from blindgrasp_msgs.msg import ContactState, ObjectState
     from blindgrasp_msgs.srv import ResetScenario, StepSimulation
 
@@ -261,6 +259,8 @@ def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
     contacts: list = []
     rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
     rclpy_node.create_subscription(ContactState, "contact_state", contacts.append, 10)
+    markers: list = []
+    rclpy_node.create_subscription(MarkerArray, "sim_markers", markers.append, 10)
     reset = rclpy_node.create_client(ResetScenario, "reset_scenario")
     # A 5 cm cube does not fit the 6 cm cube's stored placement: the simulator searches one at
     # start-up before it offers its services (tens of seconds on a loaded machine, cached after).
@@ -292,6 +292,31 @@ def test_object_size_and_com_offset_parameters(ros_process, rclpy_node, spin):
     refused = call(rclpy_node, spin, reset, ResetScenario.Request(scenario="paper-prism"))
     assert not refused.success
     assert "3 size values" in refused.message
+
+    # RViz (sim_markers, every 0.1 s of stamps): the 5 cm cube at its geometric centre, the contacts.
+    assert call(rclpy_node, spin, step, StepSimulation.Request(ticks=40)).success  # > 0.1 s: one is due
+
+    def drawn_since_the_steps() -> bool:
+        return any(stamp_ns(m.markers[0]) > last_ns for m in markers)
+
+    assert spin(rclpy_node, drawn_since_the_steps, timeout=30), sim.output()
+    drawn = markers[-1]
+    at = stamp_ns(drawn.markers[0])
+    state = next(o for o in objects if stamp_ns(o) == at)
+    tips = next(c for c in contacts if stamp_ns(c) == at)
+    (body,) = [m for m in drawn.markers if m.ns == "object"]
+    assert body.type == Marker.CUBE
+    np.testing.assert_allclose([body.scale.x, body.scale.y, body.scale.z], 0.05)
+    rotation = _quaternion_matrix(state.pose.orientation)
+    com = np.array([state.pose.position.x, state.pose.position.y, state.pose.position.z])
+    centre = com - rotation @ np.array([0.005, 0.0, 0.0])
+    np.testing.assert_allclose([body.pose.position.x, body.pose.position.y, body.pose.position.z], centre, atol=1e-9)
+    drawn_tips = [
+        np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]) for m in drawn.markers if m.ns == "contacts"
+    ]
+    touching = [np.array([f.position.x, f.position.y, f.position.z]) for f in tips.fingertips if f.in_contact]
+    assert len(drawn_tips) == len(touching) >= 2
+    np.testing.assert_allclose(drawn_tips, touching, atol=1e-9)
 
 
 class ControllerStandIn(Answerer):

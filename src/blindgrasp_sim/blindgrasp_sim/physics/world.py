@@ -232,6 +232,13 @@ class World:
         """The object is still fixed by the start-up hold."""
         return self._constraint is not None
 
+    @property
+    def object_spec(self) -> ObjectSpec:
+        """The object in the world (the scenario's, with its mass and friction overrides)."""
+        if self._object_spec is None:
+            raise RuntimeError("no object: reset to a scenario first")
+        return self._object_spec
+
     def plan_grasp(self, scenario: Scenario) -> GraspPlan:
         """Form the scenario's grasp (grasp.py) and check it against the real collision shapes.
 
