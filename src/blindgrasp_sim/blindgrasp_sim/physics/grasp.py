@@ -181,6 +181,14 @@ PLACED_RESTS = (
 PLACED_RESIDUAL = 2e-4  # m a placed finger's tip may miss its contact
 
 
+def _object_distance(
+    obj: ObjectSpec, points: np.ndarray, centre: np.ndarray, rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances (n,) of palm-frame points (n, 3) to the object at (centre, rotation) and their gradients."""
+    local = (points - centre) @ rotation
+    return signed_distance(obj, local), distance_gradient(obj, local) @ rotation.T
+
+
 def _solve_contacts(
     obj: ObjectSpec,
     R_obj: np.ndarray,
@@ -211,9 +219,7 @@ def _solve_contacts(
                 rows.append(row)
                 errs.append(c[k] + offsets[i, k] - tip[k])
             sample_points, sample_jacobians = link_sample_points(f, qi, 3, tip_radius)
-            local = (sample_points - c) @ R_obj
-            dist = signed_distance(obj, local)
-            grads = distance_gradient(obj, local) @ R_obj.T
+            dist, grads = _object_distance(obj, sample_points, c, R_obj)
             for Jp, d, n in zip(sample_jacobians, dist, grads, strict=True):
                 if d < LINK_CLEARANCE:
                     row = np.zeros(15)
@@ -221,9 +227,7 @@ def _solve_contacts(
                     row[12:] = -n
                     rows.append(row)
                     errs.append(LINK_CLEARANCE - d)
-        local = (fixed_points - c) @ R_obj
-        dist = signed_distance(obj, local)
-        grads = distance_gradient(obj, local) @ R_obj.T
+        dist, grads = _object_distance(obj, fixed_points, c, R_obj)
         for d, n, need in zip(dist, grads, fixed_clearance, strict=True):
             if d < need:
                 row = np.zeros(15)
