@@ -198,6 +198,34 @@ class TrialBagWriter:
         self.close()
 
 
+def object_state_message(
+    types: Mapping[str, Any],
+    header: Any,
+    position: Iterable[float],
+    quaternion: Iterable[float],
+    *,
+    held: bool,
+    dropped: bool = False,
+    drop_time: float = -1.0,
+    contacts: int = 3,
+) -> Any:
+    """A blindgrasp_msgs/ObjectState of the typestore's types (the twist zero): for bags written without ROS."""
+    (x, y, z), (qx, qy, qz, qw) = (float(v) for v in position), (float(v) for v in quaternion)
+    vector = types["geometry_msgs/msg/Vector3"]
+    return types["blindgrasp_msgs/msg/ObjectState"](
+        header=header,
+        pose=types["geometry_msgs/msg/Pose"](
+            position=types["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+            orientation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        ),
+        twist=types["geometry_msgs/msg/Twist"](linear=vector(x=0.0, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0)),
+        held=held,
+        dropped=dropped,
+        drop_time=drop_time,
+        contacts=contacts,
+    )
+
+
 def read_metadata(path: Path | str) -> dict[str, Any]:
     """The trial metadata (custom_data of metadata.yaml); keys not written by us stay plain strings."""
     meta_path = Path(path) / "metadata.yaml"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from allegro_description import JOINT_NAMES
-from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore
+from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore, object_state_message
 
 DT = 0.003
 SENSOR_TOPICS = ("object_pose", "tactile_contacts")
@@ -99,21 +99,7 @@ def write_synthetic_bag(
             if answered and k not in lost.get("effort_commands", ()):
                 bag.write_message("effort_commands", ns, cmd)
             quat = [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]
-            obj = T["blindgrasp_msgs/msg/ObjectState"](
-                header=_header(T, t),
-                pose=T["geometry_msgs/msg/Pose"](
-                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.1),
-                    orientation=T["geometry_msgs/msg/Quaternion"](x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
-                ),
-                twist=T["geometry_msgs/msg/Twist"](
-                    linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                ),
-                held=t < 0.1,
-                dropped=False,
-                drop_time=-1.0,
-                contacts=3,
-            )
+            obj = object_state_message(T, _header(T, t), (0.0, 0.0, 0.1), quat, held=t < 0.1)
             bag.write_message("object_state", ns, obj)
             tips = [
                 T["blindgrasp_msgs/msg/FingertipContact"](

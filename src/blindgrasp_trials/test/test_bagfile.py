@@ -302,3 +302,28 @@ def test_bags_without_the_sensing_inputs_read_as_before(tmp_path: Path, syntheti
     hw = tmp_path / "hw"
     synthetic_bag(hw, ticks=50, with_truth=False)
     assert read_trial(hw).measured_pose is None
+
+
+def test_an_object_state_message_reads_back_as_written(tmp_path: Path) -> None:
+    from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore, object_state_message
+
+    store = make_typestore()
+    T = store.types
+    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=2, nanosec=500_000_000), frame_id="")
+    quat = (0.0, 0.0, np.sin(0.1), np.cos(0.1))
+    msg = object_state_message(T, header, (0.01, -0.02, 0.1), quat, held=True, dropped=True, drop_time=2.4, contacts=2)
+    assert (msg.twist.linear.x, msg.twist.angular.z) == (0.0, 0.0)
+    bag = tmp_path / "bag"
+    with TrialBagWriter(bag, {}, typestore=store) as writer:
+        writer.write_message("object_state", 2_500_000_000, msg)
+    obj = read_trial(bag).object
+    assert obj is not None
+    np.testing.assert_array_equal(obj.t, [2.5])
+    np.testing.assert_array_equal(obj.position, [[0.01, -0.02, 0.1]])
+    np.testing.assert_array_equal(obj.quaternion, [quat])
+    assert (bool(obj.held[0]), bool(obj.dropped[0]), float(obj.drop_time[0]), int(obj.contacts[0])) == (
+        True,
+        True,
+        2.4,
+        2,
+    )

@@ -38,7 +38,7 @@ def _bag_bytes(bag: Path) -> int:
 def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
     """A trial directory with bag/ of ``seconds`` of simulated trial; returns the bag's size [bytes]."""
     from allegro_description import JOINT_NAMES  # noqa: PLC0415 - ROS-side imports only here
-    from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore  # noqa: PLC0415
+    from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore, object_state_message  # noqa: PLC0415
     from blindgrasp_trials.suites import TrialSpec  # noqa: PLC0415
 
     store = make_typestore()
@@ -80,18 +80,7 @@ def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
             )  # fmt: skip
             bag.write_message("controller_state", ns, cs)
             quat = [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]
-            obj = T["blindgrasp_msgs/msg/ObjectState"](
-                header=header,
-                pose=T["geometry_msgs/msg/Pose"](
-                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.1),
-                    orientation=T["geometry_msgs/msg/Quaternion"](x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
-                ),
-                twist=T["geometry_msgs/msg/Twist"](
-                    linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                ),
-                held=t < t0, dropped=False, drop_time=-1.0, contacts=3,
-            )  # fmt: skip
+            obj = object_state_message(T, header, (0.0, 0.0, 0.1), quat, held=t < t0)
             bag.write_message("object_state", ns, obj)
             tips = [
                 T["blindgrasp_msgs/msg/FingertipContact"](
