@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
 import uuid
+from collections.abc import Iterator
 
 import can
 import numpy as np
@@ -347,40 +349,44 @@ def test_reconnect_reopens_a_broken_bus(hand, channel, make_session):
 
 
 # ---- another sender ------------------------------------------------------------------------------------
-def _other_sender(channel, stop):
-    bus = can.Bus(interface="virtual", channel=channel)
+@contextlib.contextmanager
+def another_sender(channel) -> Iterator[None]:
+    """A second program sending torque frames on the bus (every 3 ms) while the block runs."""
+    stop = threading.Event()
+
+    def send() -> None:
+        bus = can.Bus(interface="virtual", channel=channel)
+        try:
+            while not stop.is_set():
+                bus.send(codec.encode_set_torque(0, [10, 10, 10, 10]))
+                time.sleep(0.003)
+        finally:
+            bus.shutdown()
+
+    other = threading.Thread(target=send, daemon=True)
+    other.start()
     try:
-        while not stop.is_set():
-            bus.send(codec.encode_set_torque(0, [10, 10, 10, 10]))
-            time.sleep(0.003)
+        yield
     finally:
-        bus.shutdown()
+        stop.set()
+        other.join()
 
 
 def test_refuses_to_start_when_another_sender_is_on_the_bus(hand, channel, make_session):
-    stop = threading.Event()
-    other = threading.Thread(target=_other_sender, args=(channel, stop), daemon=True)
-    other.start()
-    try:
+    with another_sender(channel):
         session = make_session()
         with pytest.raises(SecondSenderError, match="another sender"):
             session.start()
         assert session.state is SessionState.FAULT
         assert session.stats.torque_frames_sent == 0
         assert hand.stats.servo_off_received == 0  # it did not touch the hand the other program drives
-    finally:
-        stop.set()
-        other.join()
 
 
 def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_session):
     session = make_session()
     session.start()
     run_for(session, 0.1, command=np.full(16, 0.05))
-    stop = threading.Event()
-    other = threading.Thread(target=_other_sender, args=(channel, stop), daemon=True)
-    other.start()
-    try:
+    with another_sender(channel):
         assert wait_until(lambda: session.state is SessionState.FAULT, 1.0, session)
         sent = session.stats.torque_frames_sent
         samples = run_for(session, 0.1, command=np.full(16, 0.05))
@@ -395,9 +401,6 @@ def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_se
         time.sleep(0.05)
         assert (hand.stats.servo_off_received, hand.stats.periodic_read_received) == (servo_off, periodic)
         assert hand.periods_ms[0] == 3
-    finally:
-        stop.set()
-        other.join()
 
 
 # ---- bus errors ---------------------------------------------------------------------------------------
