@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -94,6 +95,13 @@ def call(node, spin, client, request, proc=None):
     future = client.call_async(request)
     assert spin(node, future.done, timeout=10), f"service call timed out\n{proc.output() if proc else ''}"
     return future.result()
+
+
+def warning(diagnostics: list, text: str) -> Callable[[], bool]:
+    """A predicate: has a WARN status whose message contains text arrived in diagnostics (DiagnosticArrays)?"""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    return lambda: any(s.level == DiagnosticStatus.WARN and text in s.message for a in diagnostics for s in a.status)
 
 
 def library_command(mode_calls: list, goal_request: dict | None = None) -> np.ndarray:
@@ -310,7 +318,7 @@ def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, 
     Also: `-p startup_mode:=OFF` reaches the node as YAML's bool false and is taken as OFF, and limits
     past what the V4 takes are refused live.
     """
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
@@ -336,14 +344,7 @@ def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, 
 
     assert spin(rclpy_node, zero_after_stall, timeout=10), proc.output()
 
-    def warned() -> bool:
-        return any(
-            s.level == DiagnosticStatus.WARN and "simulated clock stands still" in s.message
-            for array in diagnostics
-            for s in array.status
-        )
-
-    assert spin(rclpy_node, warned, timeout=10), proc.output()
+    assert spin(rclpy_node, warning(diagnostics, "simulated clock stands still"), timeout=10), proc.output()
     assert "simulated clock stands" in proc.output()
     assert proc.alive()
 
@@ -361,7 +362,7 @@ def test_a_stopped_simulated_clock_gives_zero_effort_and_a_warning(ros_process, 
 
 def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a_jump(ros_process, rclpy_node, spin):
     """object_pose over a real topic; a refused sample changes nothing; the stream stops: no jump, a WARN."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from visualization_msgs.msg import MarkerArray
 
@@ -462,12 +463,5 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     assert np.max(np.abs(np.diff(errors, axis=0))) < 1e-3, "the fallback must not jump"
     assert np.max(np.abs(errors[:, 5])) < 0.005  # still the object's last known turn, not the fingertips' 0.05
 
-    def warned() -> bool:
-        return any(
-            s.level == DiagnosticStatus.WARN and "object_pose unavailable" in s.message
-            for a in diagnostics
-            for s in a.status
-        )
-
-    assert spin(rclpy_node, warned, timeout=10), proc.output()
+    assert spin(rclpy_node, warning(diagnostics, "object_pose unavailable"), timeout=10), proc.output()
     assert "task frame: object_pose unavailable" in proc.output()
