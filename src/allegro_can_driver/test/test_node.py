@@ -73,6 +73,36 @@ class Probe:
         self.pub.publish(msg)
 
 
+class Lifecycle:
+    """The driver's change_state / get_state services from the test node, failing with the driver's output."""
+
+    def __init__(self, node, spin, proc) -> None:
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        self.node, self.spin, self.proc = node, spin, proc
+        self._change = node.create_client(ChangeState, f"/{NODE}/change_state")
+        self._get = node.create_client(GetState, f"/{NODE}/get_state")
+        ready = spin(node, lambda: self._change.service_is_ready() and self._get.service_is_ready(), timeout=30)
+        assert ready, proc.output()
+
+    def transition(self, tid: int) -> bool:
+        """Request transition tid; whether the driver took it."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        future = self._change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        assert self.spin(self.node, future.done, timeout=10), self.proc.output()
+        return future.result().success
+
+    def state(self) -> str:
+        """The driver's lifecycle state label."""
+        from lifecycle_msgs.srv import GetState
+
+        future = self._get.call_async(GetState.Request())
+        assert self.spin(self.node, future.done, timeout=10), self.proc.output()
+        return future.result().current_state.label
+
+
 def spin_commanding(probe, spin, predicate, timeout, efforts=None, *, names=JOINT_NAMES):
     """Spin, publishing a command at every received joint state (as the controller does)."""
     seen = [len(probe.states)]
@@ -150,23 +180,11 @@ def test_joint_states_effort_echo_rejects_and_watchdog(ros_process, rclpy_node, 
 
 def test_lifecycle_transitions_gate_streaming_and_commands(ros_process, rclpy_node, spin):
     from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState, GetState
 
     proc = ros_process("allegro_can_driver", "driver", params=driver_params())
     probe = Probe(rclpy_node)
-    change = rclpy_node.create_client(ChangeState, f"/{NODE}/change_state")
-    get = rclpy_node.create_client(GetState, f"/{NODE}/get_state")
-    assert spin(rclpy_node, lambda: change.service_is_ready() and get.service_is_ready(), timeout=30), proc.output()
-
-    def transition(tid):
-        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
-        assert spin(rclpy_node, future.done, timeout=10), proc.output()
-        return future.result().success
-
-    def state():
-        future = get.call_async(GetState.Request())
-        assert spin(rclpy_node, future.done, timeout=10)
-        return future.result().current_state.label
+    lifecycle = Lifecycle(rclpy_node, spin, proc)
+    transition, state = lifecycle.transition, lifecycle.state
 
     assert state() == "unconfigured"
     assert transition(Transition.TRANSITION_CONFIGURE)
@@ -202,24 +220,12 @@ def test_lifecycle_transitions_gate_streaming_and_commands(ros_process, rclpy_no
 
 def test_an_invalid_transition_is_refused_and_the_driver_keeps_running(ros_process, rclpy_node, spin):
     from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState, GetState
 
     proc = ros_process("allegro_can_driver", "driver", params=driver_params(autostart=True))
     probe = Probe(rclpy_node)
-    change = rclpy_node.create_client(ChangeState, f"/{NODE}/change_state")
-    get = rclpy_node.create_client(GetState, f"/{NODE}/get_state")
-    assert spin(rclpy_node, lambda: change.service_is_ready() and get.service_is_ready(), timeout=30), proc.output()
+    lifecycle = Lifecycle(rclpy_node, spin, proc)
+    transition, state = lifecycle.transition, lifecycle.state
     assert spin(rclpy_node, lambda: len(probe.states) >= 10, timeout=30), proc.output()
-
-    def transition(tid):
-        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
-        assert spin(rclpy_node, future.done, timeout=10), proc.output()
-        return future.result().success
-
-    def state():
-        future = get.call_async(GetState.Request())
-        assert spin(rclpy_node, future.done, timeout=10), proc.output()
-        return future.result().current_state.label
 
     # Not valid while active: configure, 5 (unconfigured-shutdown), an id no transition has.
     for tid in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN, 99):
