@@ -117,7 +117,7 @@ PARAMS: dict[str, Param] = {
         "friction and the loop on the object's pose chases the object sliding over the tips",
     ),
     "contact_timeout": Param(
-        0.05, "tactile_contacts older than this (or a used finger without contact): fingertips [s]"
+        0.05, "a used finger without a valid contact this long: its contact held where last seen, fingertips [s]"
     ),
     "palm_frame": Param("palm_link", "frame_id that object_pose must carry (the palm frame)", False),
     "check_reach": Param(True, "set_reference refuses a goal the fingers cannot reach from this grasp (own model)"),

@@ -9,6 +9,7 @@ from allegro_description.transforms import euler_xyz_angles
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import ControllerConfig, ConventionalController, Mode, PidGains, ProposedController
+from blindgrasp_controller.law.frame import wrap_angle
 from blindgrasp_controller.law.task_frame import (
     ObjectPoseEstimator,
     contact_arrays,
@@ -334,6 +335,47 @@ def test_a_flickering_contact_neither_switches_the_source_nor_moves_the_referenc
     assert sources[5:] == ["contacts"] * len(sources[5:])
     assert controller.reanchored <= 1  # once, onto the contacts
     np.testing.assert_allclose(info.error, 0.0, atol=1e-9)
+
+
+def test_a_lost_contact_is_held_on_its_fingertip_and_neither_the_reference_nor_x_jumps():
+    """A finger's contact lost for longer than contact_timeout while the hand moves, then back.
+
+    Switching to the tip centres and back re-anchored the reference twice by the moving difference
+    between the two frames: over a trial's losses the goal wandered by tenths of a radian.
+    """
+    controller = hold(ProposedController, config(task_frame="contacts"))
+    points = np.zeros((4, 3))
+    points[:, 2] = 0.006  # on each tip's surface, in its fingertip frame
+    moved = points.copy()
+    moved[1] = [0.003, -0.002, 0.005]  # where the middle finger's contact has rolled to meanwhile
+    q = SPHERE_GRASP.copy()
+    infos = []
+    for k in range(1, 260):
+        t = k * DT
+        lost = 60 <= k < 100  # 0.12 s without the middle finger's contact (timeout 0.05 s)
+        valid = np.array([True, not lost, False, True])
+        assert controller.offer_contacts(t, moved if k >= 100 else points, valid) == ""
+        q[[1, 2, 5, 6, 13, 14]] += 1e-4  # the fingers curl on: the two frames' difference changes
+        _, info = controller.step(t, q, np.zeros(16))
+        infos.append(info)
+    sources = [info.task_frame for info in infos]
+    assert sources[20:60] == ["contacts"] * 40
+    assert "fingertips" in sources[60:100]  # stale: reported and warned as the fallback
+    assert sources[-1] == "contacts"  # back
+    assert controller.reanchored <= 1  # once, onto the contacts at the start
+    goals = np.array([info.reference_goal for info in infos[20:]])
+    np.testing.assert_allclose(goals - goals[0], 0.0, atol=1e-12)  # the reference never moved
+    x = np.array([info.x for info in infos[20:]])
+    steps = np.diff(x, axis=0)
+    steps[:, 3:] = wrap_angle(steps[:, 3:])
+    # No tick moves x as a switch to the tip centres would (millimetres, tenths of a radian): the
+    # fingers move it by ~10 µm and ~0.1 mrad a tick, the contact that rolled 3.6 mm blends in over 0.2 s.
+    assert np.max(np.abs(steps[:, :3])) < 5e-5
+    assert np.max(np.abs(steps[:, 3:])) < 2e-3
+    # ... and it did blend in: x ends where the new contact puts the frame, not where the held one did.
+    kin = HandModel().forward(q)
+    palm = np.array([kin.tip_frames[f] + kin.tip_rotations[f] @ moved[f] for f in USED])
+    np.testing.assert_allclose(x[-1][:3], palm.mean(axis=0), atol=2e-4)
 
 
 def test_object_pose_applies_no_dither_unless_asked_also_through_a_fallback():

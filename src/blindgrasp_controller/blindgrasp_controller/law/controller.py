@@ -150,7 +150,7 @@ class ControllerConfig:
     # tips then roll over the faces toward a collinear grasp, the loop saturates and the grasp is
     # lost. The cost: without it the joints' static friction stops a turn nearer the band's edge.
     pose_dither: bool = False
-    contact_timeout: float = 0.05  # s without a contact measurement: back to the fingertip points
+    contact_timeout: float = 0.05  # s without a finger's contact: held where last seen, reported as fingertips
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
     max_grasp_condition: float = 1e6
@@ -343,7 +343,9 @@ class VirtualFrameController:
         reason = check_contacts(stamp, points, valid)
         if reason:
             return self.refuse_contacts(reason)
-        self._contacts.offer(float(stamp), np.asarray(points, dtype=float), np.asarray(valid, dtype=bool))
+        self._contacts.offer(
+            float(stamp), np.asarray(points, dtype=float), np.asarray(valid, dtype=bool), self.config.contact_timeout
+        )
         return ""
 
     def refuse_contacts(self, reason: str) -> str:
@@ -356,8 +358,8 @@ class VirtualFrameController:
         """task_frame may change in OFF and HOLD (re-anchored there), not while tracking."""
         return self.mode != Mode.TRACK
 
-    def _contact_points(self, t: float) -> np.ndarray | None:
-        """The used fingers' contact points in their fingertip frames, if each was seen recently."""
+    def _contact_points(self, t: float) -> tuple[np.ndarray | None, bool]:
+        """The used fingers' contact points in their fingertip frames once each was seen; whether all are fresh."""
         return self._contacts.points(t, list(self._fidx), self.config.contact_timeout)
 
     # ----------------------------------------------------------------------------- modes
@@ -547,7 +549,9 @@ class VirtualFrameController:
         self._time += dt
         requested = self.config.task_frame
         n = len(self._fidx)
-        contact_points = self._contact_points(t) if requested == TaskFrameSource.CONTACTS.value else None
+        contact_points, contacts_fresh = (
+            self._contact_points(t) if requested == TaskFrameSource.CONTACTS.value else (None, False)
+        )
         if contact_points is None:
             tips = kin.tip_points[list(self._fidx)]
             jac = kin.tip_jacobians()[list(self._fidx)]
@@ -563,7 +567,8 @@ class VirtualFrameController:
         qdot_used = qdot[self._used_joints]
         x = frame.x
         origin = frame.centroid  # the point Ĝ's moments are taken about
-        source = TaskFrameSource.CONTACTS.value if contact_points is not None else TaskFrameSource.FINGERTIPS.value
+        # Stale contacts are held where they were last seen: x moves with the fingertips only.
+        source = TaskFrameSource.CONTACTS.value if contacts_fresh else TaskFrameSource.FINGERTIPS.value
         estimate = None
         if requested == TaskFrameSource.OBJECT_POSE.value:
             self._pose.timeout = self.config.object_pose_timeout

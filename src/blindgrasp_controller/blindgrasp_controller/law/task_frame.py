@@ -275,35 +275,60 @@ class ObjectPoseEstimator:
 
 
 class ContactTracker:
-    """Each finger's contact point in its fingertip frame, smoothed, held through brief losses.
+    """Each finger's contact point in its fingertip frame, smoothed, and held where it was last seen.
 
     A contact point moves slowly over the fingertip as it rolls, while a tactile reading flickers
-    (noise, a force near the threshold): each finger keeps its last valid point, low-pass
-    filtered over `smoothing` seconds, and counts as in contact until `timeout` after it was last
-    seen. So the task frame switches between contacts and tip points only on a real loss.
+    (noise, a force near the threshold) or stops: each finger keeps its last valid point, low-pass
+    filtered over `smoothing` seconds. Once every used finger has been seen, the frame is always
+    built from these points; a loss (no valid reading for `timeout`) only makes them stale, so the
+    frame goes on moving with the fingertips from where the contacts were, with no switch to the
+    tip centres (a jump of millimetres and tenths of a radian) and no reference to re-anchor. A
+    contact seen again after a loss blends in over `rejoin` seconds.
     """
 
-    def __init__(self, smoothing: float = 0.02) -> None:
+    def __init__(self, smoothing: float = 0.02, rejoin: float = 0.2) -> None:
         self.smoothing = smoothing
-        self._points = np.zeros((4, 3))
+        self.rejoin = rejoin
+        self._points = np.zeros((4, 3))  # each finger's measured point, low-pass filtered
+        self._held = np.zeros((4, 3))  # each finger's point when its contact came back after a loss
         self._seen = np.full(4, -np.inf)  # stamp of each finger's last valid contact
+        self._rejoined = np.full(4, -np.inf)  # stamp at which each finger's contact came back
+        self._last = -np.inf  # stamp of the newest measurement
 
-    def offer(self, stamp: float, points: np.ndarray, valid: np.ndarray) -> None:
-        """Take a checked measurement (check_contacts)."""
+    def offer(self, stamp: float, points: np.ndarray, valid: np.ndarray, loss_gap: float) -> None:
+        """Take a checked measurement (check_contacts); loss_gap: a finger unseen this long was lost."""
+        step = stamp - self._last if np.isfinite(self._last) else 0.0
+        self._last = max(self._last, stamp)
         for f in np.flatnonzero(valid):
-            if np.isfinite(self._seen[f]) and stamp >= self._seen[f]:
-                alpha = 1.0 if self.smoothing <= 0.0 else min(1.0, (stamp - self._seen[f]) / self.smoothing)
-                self._points[f] += alpha * (points[f] - self._points[f])
-            else:
-                self._points[f] = points[f]
+            if not np.isfinite(self._seen[f]):
+                self._points[f] = points[f]  # the first contact of this finger
+            elif step > 0.0:  # (a late measurement changes no point)
+                if stamp - self._seen[f] > loss_gap:  # back after a loss: blend from where it was held
+                    self._held[f] = self._output(f, stamp)
+                    self._rejoined[f] = stamp
+                    self._points[f] = points[f]
+                else:
+                    alpha = 1.0 if self.smoothing <= 0.0 else min(1.0, step / self.smoothing)
+                    self._points[f] += alpha * (points[f] - self._points[f])
             self._seen[f] = max(self._seen[f], stamp)
 
-    def points(self, t: float, fingers: list[int], timeout: float) -> np.ndarray | None:
-        """The fingers' contact points (n, 3) if each was seen within timeout of t (and not after it)."""
+    def _output(self, f: int, t: float) -> np.ndarray:
+        """Finger f's point at t: the measured one, reached from the held one along a smoothstep after a loss."""
+        w = 1.0 if self.rejoin <= 0.0 else min(1.0, max(0.0, (t - self._rejoined[f]) / self.rejoin))
+        if w >= 1.0:
+            return self._points[f].copy()
+        blend = w * w * (3.0 - 2.0 * w)  # zero rate at both ends: no kink in x
+        return self._held[f] + blend * (self._points[f] - self._held[f])
+
+    def points(self, t: float, fingers: list[int], timeout: float) -> tuple[np.ndarray | None, bool]:
+        """The fingers' contact points (n, 3), once each has been seen, and whether all were seen within timeout.
+
+        None until every finger has been seen (or when a stamp lies ahead of t): the tip centres then.
+        """
         seen = self._seen[fingers]
-        if np.any(t - seen > timeout) or np.any(seen > t + FUTURE_TOLERANCE):
-            return None
-        return self._points[fingers].copy()
+        if not np.all(np.isfinite(seen)) or np.any(seen > t + FUTURE_TOLERANCE):
+            return None, False
+        return np.array([self._output(f, t) for f in fingers]), bool(np.all(t - seen <= timeout))
 
 
 def contact_arrays(readings: Iterable[tuple[str, bool, Sequence[float]]]) -> tuple[np.ndarray, np.ndarray, str]:
