@@ -116,6 +116,9 @@ PARAMS: dict[str, Param] = {
         "object_pose: apply the dither too (dither_enabled); off: its torques break the contacts' static "
         "friction and the loop on the object's pose chases the object sliding over the tips",
     ),
+    "contact_damping_scale": Param(
+        True, "contacts: rotational K_d x (l_c/l_t)^2, the fingertip frame's joint damping on the contacts' triangle"
+    ),
     "contact_timeout": Param(
         0.05, "a used finger without a valid contact this long: its contact held where last seen, fingertips [s]"
     ),
@@ -290,6 +293,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         pose_learn_rolling=bool(values["pose_learn_rolling"]),
         pose_dither=bool(values["pose_dither"]),
         contact_timeout=float(values["contact_timeout"]),
+        contact_damping_scale=bool(values["contact_damping_scale"]),
         max_grasp_condition=float(values["max_grasp_condition"]),
         check_reach=bool(values["check_reach"]),
         reach_margin=float(values["reach_margin"]),

@@ -52,6 +52,7 @@ controller:
     pose_learn_rolling: true        # learn the object's turn per turn of the tips (rolling), propagate with it
     pose_dither: false              # object_pose: no dither (it lets the object slide over the tips)
     contact_timeout: 0.05           # s
+    contact_damping_scale: true     # contacts: rotational K_d x (l_c/l_t)^2 (the fingertips' joint damping)
     palm_frame: palm_link           # frame_id object_pose must carry
     check_reach: true               # set_reference refuses goals the fingers cannot reach (controller's model)
     reach_margin: 0.01              # rad kept from the joint limits along the motion

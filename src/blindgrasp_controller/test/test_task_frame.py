@@ -429,3 +429,32 @@ def test_x_dot_keeps_half_the_tips_turn_rate_when_the_object_does_not_follow():
     np.testing.assert_allclose(info.x_dot[:3], tips.x_dot[:3], atol=1e-12)
     np.testing.assert_allclose(info.x_dot[3:], 0.5 * tips.x_dot[3:], atol=1e-12)
     assert np.linalg.norm(tips.x_dot[3:]) > 0.01
+
+
+@pytest.mark.parametrize("scaled", [True, False])
+def test_under_contacts_the_rotational_damping_keeps_the_fingertip_frames_joint_damping(scaled):
+    """K_d's rotational part × (ℓ_c/ℓ_t)²: the same moment on the contacts' smaller triangle needs forces ∝ 1/ℓ."""
+    gains = PidGains(np.zeros(6), np.zeros(6), np.array([0.01, 0.01, 0.01, 0.2, 0.2, 0.2]))
+    cfg = ControllerConfig(task_frame="contacts", gains=gains, contact_damping_scale=scaled)
+    controller = hold(ProposedController, cfg)
+    kin = HandModel().forward(SPHERE_GRASP)
+    tips = kin.tip_points[USED]
+    points = np.zeros((4, 3))
+    for f in USED:  # on each tip's surface toward the tips' centroid: a smaller triangle
+        direction = tips.mean(axis=0) - kin.tip_frames[f]
+        points[f] = kin.tip_rotations[f].T @ (0.012 * direction / np.linalg.norm(direction))
+    valid = np.array([True, True, False, True])
+    qdot = np.zeros(16)
+    qdot[[0, 4, 12]] = [0.3, -0.2, 0.4]  # abduction: the frame turns
+    assert controller.offer_contacts(DT, points, valid) == ""
+    _, info = controller.step(DT, SPHERE_GRASP, qdot)
+    assert info.task_frame == "contacts"
+    contacts = info.tips
+    ratio = np.sqrt(np.mean(np.sum((contacts - contacts.mean(axis=0)) ** 2, axis=1))) / np.sqrt(
+        np.mean(np.sum((tips - tips.mean(axis=0)) ** 2, axis=1))
+    )
+    assert 0.5 < ratio < 0.9  # the contacts' triangle is smaller
+    factor = ratio**2 if scaled else 1.0
+    kd = gains.kd * np.repeat([1.0, factor], 3)
+    assert np.linalg.norm(info.error_rate[3:]) > 0.05
+    np.testing.assert_allclose(info.manipulation_wrench, -kd * info.error_rate, rtol=1e-9, atol=1e-12)

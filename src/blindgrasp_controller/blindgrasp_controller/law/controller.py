@@ -150,6 +150,11 @@ class ControllerConfig:
     # tips then roll over the faces toward a collinear grasp, the loop saturates and the grasp is
     # lost. The cost: without it the joints' static friction stops a turn nearer the band's edge.
     pose_dither: bool = False
+    # Under contacts the same moment needs forces ∝ 1/ℓ on the contacts' smaller triangle (spread ℓ_c
+    # vs the tips' ℓ_t), so K_d's angular damping becomes (ℓ_t/ℓ_c)² times the fingertips' joint
+    # damping, past the 333 Hz loop's stability bound: the demo 4 sphere oscillated, saturated,
+    # dropped. True: the rotational K_d × (ℓ_c/ℓ_t)², the joint-space damping of the fingertip frame.
+    contact_damping_scale: bool = True
     contact_timeout: float = 0.05  # s without a finger's contact: held where last seen, reported as fingertips
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
@@ -279,6 +284,8 @@ class TaskCycle:
     x: np.ndarray
     G: np.ndarray  # grasp matrix
     ill_conditioned: bool
+    # K_d's rotational factor: (ℓ_c/ℓ_t)² under contacts (contact_damping_scale), else 1.
+    rotational_damping: float = 1.0
 
 
 class TaskOutput(NamedTuple):
@@ -622,6 +629,9 @@ class VirtualFrameController:
         latch = self._gate_latched and all_in
         gated = bool(self.config.tolerance_gating and (deep or latch) and all_in and self._ramp.done(self._time))
         self._gate_latched = gated
+        rotational_damping = 1.0
+        if contact_points is not None and self.config.contact_damping_scale:
+            rotational_damping = _spread_ratio(frame.tips, kin.tip_points[list(self._fidx)]) ** 2
         G = grasp_matrix(frame.tips, origin)
         eigen = np.linalg.eigvalsh(G @ G.T)
         ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
@@ -629,6 +639,7 @@ class VirtualFrameController:
             TaskCycle(
                 frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
                 dt=dt, gated=gated, singular=singular, x=x, G=G, ill_conditioned=ill,
+                rotational_damping=rotational_damping,
             )
         )  # fmt: skip
         wrench, frozen = task.wrench, task.frozen
@@ -700,7 +711,8 @@ class ProposedController(VirtualFrameController):
     def _task_torques(self, c: TaskCycle) -> TaskOutput:
         g = self.config.gains
         frozen = self._integrate(c.error, c.dt, c.gated or c.singular or c.ill_conditioned)
-        u_m = -g.kp * c.error - g.ki * self._integral - g.kd * c.error_rate
+        kd = g.kd if c.rotational_damping == 1.0 else g.kd * np.repeat([1.0, c.rotational_damping], 3)
+        u_m = -g.kp * c.error - g.ki * self._integral - kd * c.error_rate
         if c.singular:
             u_m = np.zeros(6)
         # Wrench wanted on the virtual frame: (PᵀĜ)† u_m = Ĝ† P⁻ᵀ u_m (Ĝ has full row rank, P is
@@ -792,12 +804,19 @@ class ConventionalController(VirtualFrameController):
         # Matched damping: the proposed law's derivative action, -K_d ė mapped through the same Ĝ†
         # and P⁻ᵀ, so the comparison differs in the integral and the springs, not in the damping.
         if not (c.singular or c.ill_conditioned):
-            kd = self.config.gains.kd
+            kd = self.config.gains.kd * np.repeat([1.0, c.rotational_damping], 3)
             damping = np.concatenate(
                 [-kd[:3] * c.error_rate[:3], s_transpose_solve(c.x[3:], -kd[3:] * c.error_rate[3:])]
             )
             forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, damping)
         return TaskOutput(forces, np.concatenate([position_force, moment]), True)
+
+
+def _spread_ratio(points: np.ndarray, reference: np.ndarray) -> float:
+    """RMS distance of points from their centroid over the same for reference points (both (n, 3))."""
+    spread = float(np.sqrt(np.mean(np.sum((points - points.mean(axis=0)) ** 2, axis=1))))
+    base = float(np.sqrt(np.mean(np.sum((reference - reference.mean(axis=0)) ** 2, axis=1))))
+    return spread / base if base > 0.0 else 1.0
 
 
 CONTROLLERS: dict[str, type[VirtualFrameController]] = {
