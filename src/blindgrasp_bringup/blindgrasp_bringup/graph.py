@@ -255,39 +255,46 @@ LAUNCHES: dict[str, Launch] = {
 }
 
 
-def resolve(launch: Launch, given: Mapping[str, str] | None = None) -> list[ResolvedNode]:
-    """The nodes a launch file starts for these argument values (defaults for the rest)."""
+def _argument_text(launch: Launch, given: Mapping[str, str] | None) -> dict[str, str]:
+    """Every argument's text: the given one, else its default; KeyError for an argument the file has not."""
     given = dict(given or {})
     unknown = set(given) - {arg.name for arg in launch.args}
     if unknown:
         raise KeyError(f"{launch.file} has no argument(s) {sorted(unknown)}")
-    text = {arg.name: given.get(arg.name, arg.default) for arg in launch.args}
-    nodes = []
-    for item in launch.nodes:
-        if item.when is not None and launch.arg(item.when[0]).value(text[item.when[0]]) != item.when[1]:
-            continue
-        parameters = {
-            key: launch.arg(value.name).value(text[value.name]) if isinstance(value, Arg) else value
-            for key, value in item.overrides.items()
-        }
-        namespace = text.get(NAMESPACE.name, "")
-        nodes.append(ResolvedNode(item.spec, namespace, parameters))
-    return nodes
+    return {arg.name: given.get(arg.name, arg.default) for arg in launch.args}
+
+
+def _started(launch: Launch, when: tuple[str, bool] | None, text: Mapping[str, str]) -> bool:
+    return when is None or launch.arg(when[0]).value(text[when[0]]) == when[1]
+
+
+def _values(launch: Launch, parameters: Mapping[str, Any], text: Mapping[str, str]) -> dict[str, Any]:
+    """Parameters with each Arg replaced by the value its argument's text gives."""
+    return {
+        key: launch.arg(value.name).value(text[value.name]) if isinstance(value, Arg) else value
+        for key, value in parameters.items()
+    }
+
+
+def resolve(launch: Launch, given: Mapping[str, str] | None = None) -> list[ResolvedNode]:
+    """The nodes a launch file starts for these argument values (defaults for the rest)."""
+    text = _argument_text(launch, given)
+    namespace = text.get(NAMESPACE.name, "")
+    return [
+        ResolvedNode(item.spec, namespace, _values(launch, item.overrides, text))
+        for item in launch.nodes
+        if _started(launch, item.when, text)
+    ]
 
 
 def resolve_viewers(launch: Launch, given: Mapping[str, str] | None = None) -> list[Viewer]:
     """The viewers a launch file starts for these argument values, their Arg parameters resolved."""
-    text = {arg.name: (given or {}).get(arg.name, arg.default) for arg in launch.args}
-    viewers = []
-    for viewer in launch.viewers:
-        if viewer.when is not None and launch.arg(viewer.when[0]).value(text[viewer.when[0]]) != viewer.when[1]:
-            continue
-        parameters = {
-            key: launch.arg(value.name).value(text[value.name]) if isinstance(value, Arg) else value
-            for key, value in viewer.parameters.items()
-        }
-        viewers.append(dataclasses.replace(viewer, parameters=parameters))
-    return viewers
+    text = _argument_text(launch, given)
+    return [
+        dataclasses.replace(viewer, parameters=_values(launch, viewer.parameters, text))
+        for viewer in launch.viewers
+        if _started(launch, viewer.when, text)
+    ]
 
 
 def process_arguments(launch: Launch, process: Process, given: Mapping[str, str] | None = None) -> list[str]:
