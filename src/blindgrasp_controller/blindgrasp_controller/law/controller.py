@@ -17,7 +17,7 @@ import numpy as np
 from allegro_description.geometry import TORQUE_LIMIT
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
-from blindgrasp_controller.hand_model import HandModel, cross
+from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
     VirtualFrame,
     compute_frame,
@@ -38,6 +38,7 @@ from blindgrasp_controller.law.task_frame import (
     TaskFrameSource,
     check_contacts,
 )
+from blindgrasp_controller.postures import check_posture, default_table
 
 # Smaller non-zero request values are no motion or tolerance a hand can show: they are refused.
 MIN_MEANINGFUL_VALUE = 1e-9
@@ -49,6 +50,13 @@ class Mode(IntEnum):
     OFF = 0
     HOLD = 1
     TRACK = 2
+    POSTURE = 3  # joint PD with gravity compensation to a named posture, along a joint-space ramp
+    GRAVITY = 4  # hand gravity compensation only: the fingers float and can be posed by hand
+
+
+# Modes that act in joint space (no virtual frame); a change into or out of one is rate limited.
+JOINT_MODES = (Mode.POSTURE, Mode.GRAVITY)
+MODE_NAMES = ", ".join(f"{m.value} ({m.name})" for m in Mode)
 
 
 class Frame(IntEnum):
@@ -165,6 +173,14 @@ class ControllerConfig:
     gating_fraction: float = 1.0  # the gate closes inside this fraction of the band (1 = the paper)
     reach_margin: float = 0.01  # rad
     allow_unreachable: bool = False
+    # POSTURE and GRAVITY (joint space, all 16 joints, the torque limit still last).
+    postures: dict[str, np.ndarray] = field(default_factory=default_table)  # name -> 16 angles [rad]
+    posture_kp: np.ndarray = field(default_factory=lambda: np.full(NUM_JOINTS, 0.5))  # [N m/rad]
+    posture_kd: np.ndarray = field(default_factory=lambda: np.full(NUM_JOINTS, 0.005))  # [N m s/rad]
+    posture_speed: float = 1.0  # peak joint speed of a posture ramp [rad/s]
+    # Largest torque change per second of any joint while a mode change into or out of a joint mode
+    # settles (the limiter is off otherwise, so OFF/HOLD/TRACK are the paper's law unchanged).
+    mode_torque_rate: float = 2.0  # [N m/s]
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -173,8 +189,20 @@ class ControllerConfig:
         object.__setattr__(self, "fingers", fingers)
         for name, size in (("integral_limit", 6), ("tolerance", 6), ("gravity", 3)):
             object.__setattr__(self, name, _vec(getattr(self, name), size, name))
-        for name in ("dither_amplitude", "dither_offset", "torque_limit", "park_position", "park_kp", "park_kd"):
+        for name in (
+            "dither_amplitude", "dither_offset", "torque_limit", "park_position", "park_kp", "park_kd",
+            "posture_kp", "posture_kd",
+        ):  # fmt: skip
             object.__setattr__(self, name, _vec(getattr(self, name), NUM_JOINTS, name))
+        if not isinstance(self.postures, dict):
+            raise ValueError("postures must be a dict of name -> 16 joint angles")
+        object.__setattr__(self, "postures", {str(k): check_posture(str(k), v) for k, v in self.postures.items()})
+        if np.any(self.posture_kp < 0.0) or np.any(self.posture_kd < 0.0):
+            raise ValueError("posture_kp and posture_kd must be >= 0")
+        for name in ("posture_speed", "mode_torque_rate"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
         if np.any(self.torque_limit <= 0.0):
             raise ValueError("torque_limit must be > 0")
         if np.any(self.tolerance < 0.0) or np.any(self.integral_limit < 0.0):
@@ -251,6 +279,8 @@ class StepInfo:
     ill_conditioned: bool = False  # Ĝ near rank loss: manipulation and weight terms off this cycle
     tips: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # points of the frame (n, 3) [m]
     tip_forces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # commanded at them (n, 3) [N]
+    posture: str = ""  # POSTURE: the posture being approached
+    rate_limited: bool = False  # a mode change's torque rate limit shaped this command
 
     @property
     def saturated(self) -> bool:
@@ -334,6 +364,10 @@ class VirtualFrameController:
         self._frame_key: tuple[str, str] | None = None  # (requested source, points used) of the last cycle
         self.reanchored = 0  # reference shifts on a change of the task frame's source
         self._gate_latched = False
+        self.posture = ""  # name of the POSTURE target
+        self._joint_ramp: QuinticRamp | None = None  # POSTURE's joint reference (16,)
+        self._last_tau = np.zeros(NUM_JOINTS)  # the last command [N m]
+        self._rate_limit = False  # a joint mode was entered or left and the torque has not caught up
 
     # ----------------------------------------------------------------------------- sensing inputs
     @property
@@ -370,27 +404,41 @@ class VirtualFrameController:
         return self._contacts.points(t, list(self._fidx), self.config.contact_timeout)
 
     # ----------------------------------------------------------------------------- modes
-    def set_mode(self, mode: int, reset_integrator: bool = False) -> tuple[bool, str]:
-        """Switch mode using the latest measurement; returns (success, message). Refusals change nothing."""
+    def set_mode(self, mode: int, reset_integrator: bool = False, posture: str = "") -> tuple[bool, str]:
+        """Switch mode using the latest measurement; returns (success, message). Refusals change nothing.
+
+        posture: the posture name for POSTURE (a key of config.postures).
+        """
         try:
             mode = Mode(int(mode))
-        except ValueError:
-            return False, f"unknown mode {mode}; expected 0 (OFF), 1 (HOLD) or 2 (TRACK)"
+        except (TypeError, ValueError):
+            return False, f"unknown mode {mode}; expected {MODE_NAMES}"
         previous = self.mode
         if mode == Mode.OFF:
+            # No rate limit into OFF: a stop gives zero effort at once.
             self.mode = Mode.OFF
             self._ramp = None
+            self._joint_ramp = None
+            self.posture = ""
+            self._rate_limit = False
             self._integral[:] = 0.0
             return True, "OFF: zero effort"
+        if mode in JOINT_MODES:
+            return self._enter_joint_mode(mode, previous, posture)
         if self._last_x is None:
             return False, "no joint state received yet: cannot take the grasp"
         if self._last_singular:
             return False, "virtual frame orientation is singular (cos beta ~ 0): choose another grasp"
         x = self._last_x
-        if mode == Mode.HOLD or previous == Mode.OFF:
+        fresh = previous == Mode.OFF or previous in JOINT_MODES  # a new grasp: capture x(0)
+        if previous in JOINT_MODES:
+            self._rate_limit = True
+            self._joint_ramp = None
+            self.posture = ""
+        if mode == Mode.HOLD or fresh:
             assert self._last_q is not None
             self._posture = self._last_q[self._used_joints].copy()
-        if previous == Mode.OFF:
+        if fresh:
             self._pose.reset()  # a new grasp: the object frame is tied to the hand afresh
             self.x_initial = x.copy()
             self.goal = x.copy()
@@ -400,7 +448,7 @@ class VirtualFrameController:
             self.goal = x.copy()
             self._ramp = QuinticRamp(self._time, 0.0, x, x)
             # The integral carries (m - m̂)·g and friction: kept from TRACK unless asked to reset.
-            reset = reset_integrator or previous == Mode.OFF
+            reset = reset_integrator or fresh
             if reset:
                 self._integral[:] = 0.0
             self._pending_duration = None
@@ -413,8 +461,41 @@ class VirtualFrameController:
             self._start_ramp(duration)
             self._pending_duration = None
         self.mode = Mode.TRACK
-        captured = " (x(0) captured)" if previous == Mode.OFF else ""
+        captured = " (x(0) captured)" if fresh else ""
         return True, f"TRACK{captured}: following the reference goal"
+
+    def _enter_joint_mode(self, mode: Mode, previous: Mode, posture: str) -> tuple[bool, str]:
+        """POSTURE (to a named posture) or GRAVITY; the torque then changes at most mode_torque_rate."""
+        if mode == Mode.POSTURE:
+            if posture not in self.config.postures:
+                known = ", ".join(sorted(self.config.postures)) or "none"
+                what = f"unknown posture {posture!r}" if posture else "POSTURE needs a posture name"
+                return False, f"{what}; known: {known}"
+            if self._last_q is None:
+                return False, "no joint state received yet: cannot start a posture ramp"
+            goal = self.config.postures[posture]
+            if previous == Mode.POSTURE and self._joint_ramp is not None:
+                q0, v0, a0 = self._joint_ramp.evaluate(self._time)  # re-planned mid-way: r, ṙ, r̈ continuous
+            else:
+                q0, v0, a0 = self._last_q.copy(), np.zeros(NUM_JOINTS), np.zeros(NUM_JOINTS)
+            # A rest-to-rest quintic peaks at 1.875 h / T: T from the joint with the longest way.
+            duration = 1.875 * float(np.max(np.abs(goal - q0))) / self.config.posture_speed
+            if np.any(v0):
+                duration = max(duration, 0.1)
+            self._joint_ramp = QuinticRamp(self._time, duration, q0, goal, v0=v0, a0=a0)
+            self.posture = posture
+            message = f"POSTURE {posture!r}: joint ramp of {duration:.2f} s"
+        else:
+            self._joint_ramp = None
+            self.posture = ""
+            message = "GRAVITY: hand gravity compensation only, the fingers float"
+        if previous != mode:
+            self._rate_limit = True
+        self.mode = mode
+        self._ramp = None  # the virtual-frame reference is taken afresh on HOLD or TRACK
+        self._integral[:] = 0.0
+        self._pending_duration = None
+        return True, message
 
     def _reanchor(self, delta: np.ndarray) -> None:
         """X jumped by delta (its source changed): move x(0), the goal and the ramp with it, so e does not jump."""
@@ -470,8 +551,10 @@ class VirtualFrameController:
                 f"refused: tolerance {tol.tolist()} exceeds max_translation {self.config.max_translation} m "
                 f"or max_rotation {self.config.max_rotation} rad"
             )
-        if self.mode == Mode.OFF:
-            return refuse("refused: controller is OFF; switch to HOLD or TRACK first (that captures x(0))")
+        if self.mode == Mode.OFF or self.mode in JOINT_MODES:
+            return refuse(
+                f"refused: controller is {self.mode.name}; switch to HOLD or TRACK first (that captures x(0))"
+            )
         if frame == Frame.INITIAL:
             goal = self.x_initial + delta
         elif frame == Frame.CURRENT:
@@ -605,7 +688,10 @@ class VirtualFrameController:
         self._frame_key = key
         self._last_q, self._last_x, self._last_singular = q, x, singular
         zero6 = np.zeros(6)
+        if self.mode in JOINT_MODES:
+            return self._joint_step(kin, q, qdot, dt, frame=frame, x=x, x_dot=x_dot, source=source)
         if self.mode == Mode.OFF or self._ramp is None:
+            self._last_tau = np.zeros(NUM_JOINTS)
             info = StepInfo(
                 Mode.OFF, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
                 self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, 0, singular,
@@ -674,14 +760,63 @@ class VirtualFrameController:
         clipped = np.clip(tau, -limit, limit)
         saturated = int(np.count_nonzero(np.abs(tau) > limit))
         self._last_saturated = saturated > 0
+        clipped, limited = self._limit_rate(clipped, dt, bool(fault))
         reference = r.copy()
         reference[3:] = wrap_angle(reference[3:])
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
-            fault, source, ill, frame.tips, task.forces.reshape(-1, 3),
+            fault, source, ill, frame.tips, task.forces.reshape(-1, 3), rate_limited=limited,
         )  # fmt: skip
         return clipped, info
+
+    def _joint_step(
+        self, kin: HandKinematics, q: np.ndarray, qdot: np.ndarray, dt: float, *, frame: VirtualFrame,
+        x: np.ndarray, x_dot: np.ndarray, source: str,
+    ) -> tuple[np.ndarray, StepInfo]:  # fmt: skip
+        """POSTURE: τ = K_p (q_r - q) + K_d (q̇_r - q̇) + τ̂_g(q) on all 16 joints; GRAVITY: τ̂_g(q) alone."""
+        # Gravity compensation is what these modes are for: applied whatever hand_gravity_compensation says.
+        tau = self.model.gravity_torques_from(kin, self.config.gravity)
+        if self.mode == Mode.POSTURE and self._joint_ramp is not None:
+            r, rdot, _ = self._joint_ramp.evaluate(self._time)
+            tau = tau + self.config.posture_kp * (r - q) + self.config.posture_kd * (rdot - qdot)
+        fault = ""
+        if not np.all(np.isfinite(tau)):
+            fault = "non-finite torque computed: zero effort commanded"
+            tau = np.zeros(NUM_JOINTS)
+        limit = self.config.torque_limit
+        clipped = np.clip(tau, -limit, limit)
+        saturated = int(np.count_nonzero(np.abs(tau) > limit))
+        self._last_saturated = saturated > 0
+        clipped, limited = self._limit_rate(clipped, dt, bool(fault))
+        zero6 = np.zeros(6)
+        info = StepInfo(
+            self.mode, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
+            self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, saturated,
+            self._last_singular, tau, dt, fault, source, tips=frame.tips, tip_forces=np.zeros_like(frame.tips),
+            posture=self.posture, rate_limited=limited,
+        )  # fmt: skip
+        return clipped, info
+
+    def _limit_rate(self, tau: np.ndarray, dt: float, fault: bool) -> tuple[np.ndarray, bool]:
+        """After a change into or out of a joint mode: each torque moves at most mode_torque_rate·dt per cycle.
+
+        Off again once the law's command is within one cycle's step of the output, so outside such
+        transitions the command passes unchanged (bit for bit). A fault's zero effort is never delayed.
+        """
+        limited = False
+        if fault:
+            self._rate_limit = False
+        elif self._rate_limit:
+            step = self.config.mode_torque_rate * dt
+            delta = tau - self._last_tau
+            if np.all(np.abs(delta) <= step):
+                self._rate_limit = False
+            else:
+                tau = self._last_tau + np.clip(delta, -step, step)
+                limited = True
+        self._last_tau = tau.copy()
+        return tau, limited
 
     def _null_space_torques(self, J_t: np.ndarray, q_used: np.ndarray, qdot_used: np.ndarray) -> np.ndarray:
         """Σ_i (I - Ĵ_iᵀ (Ĵ_i Ĵ_iᵀ)⁻¹ Ĵ_i)(K_n (q_i* - q_i) - D_n q̇_i): no tip force, only posture."""

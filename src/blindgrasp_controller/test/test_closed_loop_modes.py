@@ -1,0 +1,62 @@
+"""POSTURE and GRAVITY in closed loop with the simulator's pybullet World, in this process (no ROS).
+
+The World forms the sphere grasp at reset; the law then runs at the 333 Hz tick on its joint
+states, as the controller node would.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blindgrasp_controller.law import ControllerConfig, Mode, ProposedController
+from blindgrasp_controller.postures import default_table
+
+INDEX_MIDDLE = list(range(8))
+
+
+def closed_loop(mode: Mode, posture: str, seconds: float, hold_time: float, coulomb_friction: float):
+    """(q at the start, q at the end, the largest |τ|, the largest torque step per tick) of one run."""
+    from blindgrasp_sim.parameters import physics_settings, start_scenario
+    from blindgrasp_sim.physics import World
+
+    world = World(physics_settings({"coulomb_friction": coulomb_friction}))
+    try:
+        world.reset(start_scenario({"scenario": "sphere", "hold_time": hold_time}))
+        law = ProposedController(ControllerConfig())
+        q, qd, _ = world.joint_state()
+        tau, _ = law.step(world.time, q, qd)
+        q_start = q.copy()
+        if mode != Mode.OFF:
+            ok, message = law.set_mode(mode, posture=posture)
+            assert ok, message
+        peak, largest_step, last = 0.0, 0.0, tau
+        for _ in range(round(seconds / 0.003)):
+            world.step(tau)
+            q, qd, _ = world.joint_state()
+            tau, _ = law.step(world.time, q, qd)
+            peak = max(peak, float(np.max(np.abs(tau))))
+            largest_step = max(largest_step, float(np.max(np.abs(tau - last))))
+            last = tau
+        return q_start, q, peak, largest_step
+    finally:
+        world.close()
+
+
+def test_posture_opens_the_hand_from_the_formed_grasp():
+    goal = default_table()["open"]
+    q_start, q, peak, _ = closed_loop(Mode.POSTURE, "open", 4.5, hold_time=0.5, coulomb_friction=0.02)
+    assert np.max(np.abs(q_start - goal)) > 1.0  # a long way to go
+    assert np.max(np.abs(q - goal)) < 0.06, np.round(q - goal, 3)
+    assert peak <= ControllerConfig().torque_limit[0] + 1e-12
+
+
+def test_gravity_keeps_the_fingers_nearly_still_where_zero_effort_lets_them_fall():
+    # No joint friction: only the compensation holds the fingers (the object stays fixed in the world).
+    q_start, q, _, largest_step = closed_loop(Mode.GRAVITY, "", 1.5, hold_time=10.0, coulomb_friction=0.0)
+    moved = np.abs(q - q_start)
+    assert np.max(moved[INDEX_MIDDLE]) < 0.03, np.round(q - q_start, 3)
+    assert np.max(moved) < 0.15, np.round(q - q_start, 3)
+    # From OFF the compensation comes in at mode_torque_rate (2 N m/s): 6 mN m per tick.
+    assert largest_step <= 2.0 * 0.003 + 1e-9
+    q_start, q, _, _ = closed_loop(Mode.OFF, "", 1.5, hold_time=10.0, coulomb_friction=0.0)
+    assert np.max(np.abs(q - q_start)) > 0.5
