@@ -36,6 +36,8 @@ def test_service_constants_and_defaults():
     ) == (0, 1, 2)
     assert SetControllerMode.Request.MODE_OFF == 0
     assert SetControllerMode.Request.MODE_TRACK == 2
+    assert (SetControllerMode.Request.MODE_POSTURE, SetControllerMode.Request.MODE_GRAVITY) == (3, 4)
+    assert SetControllerMode.Request().posture == ""
     req = SetReference.Request()
     assert len(req.tolerance) == 6
     assert len(SetReference.Response().reference_goal) == 6

@@ -78,6 +78,8 @@ def state_message(
     state.task_frame_requested = controller.config.task_frame
     state.mode = int(info.mode)
     state.cycle = cycle
+    state.posture = info.posture
+    state.torque_rate_limited = info.rate_limited
     state.x = info.x
     state.x_dot = info.x_dot
     state.x_initial = info.x_initial
@@ -315,7 +317,9 @@ class ControllerNode(Node):
     def _on_set_mode(
         self, request: SetControllerMode.Request, response: SetControllerMode.Response
     ) -> SetControllerMode.Response:
-        ok, message = self._controller.set_mode(request.mode, reset_integrator=request.reset_integrator)
+        ok, message = self._controller.set_mode(
+            request.mode, reset_integrator=request.reset_integrator, posture=request.posture
+        )
         response.success = ok
         response.message = message
         response.mode = int(self._controller.mode)

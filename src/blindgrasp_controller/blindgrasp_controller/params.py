@@ -35,6 +35,7 @@ from blindgrasp_controller.law.gains import (
     PidGains,
     epsilon_rule,
 )
+from blindgrasp_controller.postures import table_from
 
 NODE_NAME = CONTROLLER.name  # the key of config/controller.yaml and the name every launch file gives it
 GAIN_PROFILES = (*PROFILES, "custom", "custom_epsilon")
@@ -133,6 +134,13 @@ PARAMS: dict[str, Param] = {
         -1.0, "conventional: joint damping C [N m s/rad]; < 0 = matched: the proposed law's -K_d de/dt through G^+"
     ),
     "attitude_gain": Param(-1.0, "conventional: attitude stiffness K_o [N m]; < 0 = mean rotational K_p / 2"),
+    "posture_file": Param("", "YAML table of named postures for POSTURE; empty = the shipped config/postures.yaml"),
+    "posture_kp": Param(0.5, "POSTURE: joint stiffness, every joint [N m/rad]"),
+    "posture_kd": Param(0.005, "POSTURE: joint damping, every joint [N m s/rad]"),
+    "posture_speed": Param(1.0, "POSTURE: peak joint speed of the ramp to a posture, > 0 [rad/s]"),
+    "mode_torque_rate": Param(
+        2.0, "largest joint torque change per second after a change into or out of POSTURE or GRAVITY, > 0 [N m/s]"
+    ),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
     "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),
     "model_link_masses": Param([0.0], "controller model: 20 values, 4 links + tip per finger [kg]"),
@@ -300,6 +308,11 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         allow_unreachable=bool(values["allow_unreachable"]),
         joint_damping=None if values["joint_damping"] < 0.0 else float(values["joint_damping"]),
         attitude_gain=None if values["attitude_gain"] < 0.0 else float(values["attitude_gain"]),
+        postures=table_from(str(values["posture_file"])),
+        posture_kp=float(values["posture_kp"]),
+        posture_kd=float(values["posture_kd"]),
+        posture_speed=float(values["posture_speed"]),
+        mode_torque_rate=float(values["mode_torque_rate"]),
     )
 
 

@@ -60,6 +60,11 @@ controller:
     max_grasp_condition: 1000000.0  # cond(G G^T) above which the manipulation term is off (sphere grasp: 2.8e3)
     joint_damping: -1.0             # conventional: < 0 = matched (the proposed law's K_d de/dt through G^+)
     attitude_gain: -1.0             # conventional: < 0 = mean rotational K_p / 2
+    posture_file: ""                # POSTURE's table of named postures; "" = share/blindgrasp_controller/config/postures.yaml
+    posture_kp: 0.5                 # POSTURE joint stiffness [N m/rad]
+    posture_kd: 0.005               # POSTURE joint damping [N m s/rad]
+    posture_speed: 1.0              # POSTURE ramp's peak joint speed [rad/s]
+    mode_torque_rate: 2.0           # N m/s: torque rate limit after a change into or out of POSTURE/GRAVITY
     joint_state_timeout: 0.05
     clock_wall_timeout: 5.0         # s, with use_sim_time: no joint state for this long (sim stalled or gone): zero effort, WARN
     watchdog_period: 0.01

@@ -465,3 +465,53 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
 
     assert spin(rclpy_node, warning(diagnostics, "object_pose unavailable"), timeout=10), proc.output()
     assert "task frame: object_pose unavailable" in proc.output()
+
+
+def test_posture_and_gravity_modes_over_the_service(ros_process, rclpy_node, spin, tmp_path):
+    from blindgrasp_msgs.msg import ControllerState
+    from blindgrasp_msgs.srv import SetControllerMode
+
+    # A user's own posture table (posture_file), one posture only.
+    flat = [0.2, 0.1, 0.1, 0.1, 0.0, 0.1, 0.1, 0.1, 0.0, 1.2, 1.2, 1.0, 0.9, 0.2, 0.1, 0.1]
+    table = tmp_path / "my_postures.yaml"
+    table.write_text(f"postures:\n  flat: {flat}\n")
+    params = {**NODE_PARAMS, "posture_file": str(table), "posture_speed": 50.0, "mode_torque_rate": 20.0}
+    proc = ros_process("blindgrasp_controller", "controller", params=params)
+    hand = HandStandIn(rclpy_node)
+    client = rclpy_node.create_client(SetControllerMode, "set_mode")
+    assert spin(rclpy_node, lambda: len(hand.states) > 5, timeout=30), proc.output()
+
+    def request(mode: int, posture: str = "") -> SetControllerMode.Response:
+        return call(rclpy_node, spin, client, SetControllerMode.Request(mode=mode, posture=posture), proc)
+
+    refused = request(SetControllerMode.Request.MODE_POSTURE, "open")  # not in this table
+    assert not refused.success
+    assert "unknown posture 'open'" in refused.message
+    assert "flat" in refused.message
+    assert refused.mode == Mode.OFF
+
+    values = defaults()
+    values.update(gain_profile="custom", kp=KP, ki=[0.0] * 6, kd=KD, posture_file=str(table))
+    config = config_from(values)
+    model = make_controller("proposed", config).model
+    gravity = model.gravity_torques(SPHERE_GRASP, config.gravity)
+
+    reply = request(SetControllerMode.Request.MODE_POSTURE, "flat")
+    assert reply.success, reply.message
+    assert reply.mode == ControllerState.MODE_POSTURE
+    # The stand-in hand does not move: after the ramp the command is K_p (posture - q) + τ_g, clipped.
+    expected = np.clip(gravity + 0.5 * (np.array(flat) - SPHERE_GRASP), -0.65, 0.65)
+    done = lambda: bool(hand.commands()) and np.allclose(hand.commands()[-1].effort, expected, atol=1e-9)  # noqa: E731
+    assert spin(rclpy_node, done, timeout=10), (hand.commands()[-1].effort, expected)
+    state = hand.states[-1]
+    assert state.mode == ControllerState.MODE_POSTURE
+    assert state.posture == "flat"
+
+    reply = request(SetControllerMode.Request.MODE_GRAVITY)
+    assert reply.success, reply.message
+    assert reply.mode == ControllerState.MODE_GRAVITY
+    floating = lambda: bool(hand.commands()) and np.allclose(hand.commands()[-1].effort, gravity, atol=1e-9)  # noqa: E731
+    assert spin(rclpy_node, floating, timeout=10), (hand.commands()[-1].effort, gravity)
+    assert any(s.torque_rate_limited for s in hand.states)  # the change was shaped by the rate limit
+    assert hand.states[-1].mode == ControllerState.MODE_GRAVITY
+    assert hand.states[-1].posture == ""

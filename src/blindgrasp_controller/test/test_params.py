@@ -91,6 +91,10 @@ def test_model_overrides():
         ("m_bar", [0.0] * 6, "m_bar must be > 0"),
         ("epsilon", float("nan"), "epsilon"),
         ("startup_mode", True, "startup_mode"),
+        ("posture_file", "/nonexistent/postures.yaml", "cannot read posture file"),
+        ("posture_speed", 0.0, "posture_speed"),
+        ("posture_kd", -0.1, "posture_kp and posture_kd"),
+        ("mode_torque_rate", float("inf"), "mode_torque_rate"),
     ],
 )
 def test_bad_parameters_are_refused_with_the_reason(name, value, text):

@@ -5,6 +5,8 @@
 uint8 MODE_OFF = 0     # zero effort is commanded
 uint8 MODE_HOLD = 1    # reference frozen at the virtual frame seen when hold was entered
 uint8 MODE_TRACK = 2   # reference follows the last accepted SetReference request
+uint8 MODE_POSTURE = 3 # joint PD with gravity compensation to a named posture (field posture)
+uint8 MODE_GRAVITY = 4 # hand gravity compensation only
 
 std_msgs/Header header             # stamp: time of the joint state the command was computed from
 string controller                  # "proposed" (Shaw-Cortez et al.) or "conventional" (Tahara et al. 2010)
@@ -12,6 +14,8 @@ string task_frame                  # source of x this cycle: "fingertips", "cont
 string task_frame_requested        # the task_frame parameter; differs from task_frame while falling back
 uint8 mode                         # one of MODE_*
 uint64 cycle                       # control cycles since start
+string posture                     # MODE_POSTURE: the posture being approached; empty otherwise
+bool torque_rate_limited           # a mode change's torque rate limit shaped this cycle's command
 
 float64[6] x                       # virtual frame x = (p_a [m], gamma_a [rad])
 float64[6] x_dot                   # task-frame velocity dx/dt [m/s, rad/s]
