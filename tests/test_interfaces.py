@@ -37,6 +37,7 @@ def test_service_constants_and_defaults():
     assert SetControllerMode.Request.MODE_OFF == 0
     assert SetControllerMode.Request.MODE_TRACK == 2
     assert (SetControllerMode.Request.MODE_POSTURE, SetControllerMode.Request.MODE_GRAVITY) == (3, 4)
+    assert SetControllerMode.Request.MODE_GRASP == 5
     assert SetControllerMode.Request().posture == ""
     req = SetReference.Request()
     assert len(req.tolerance) == 6

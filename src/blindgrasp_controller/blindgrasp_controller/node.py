@@ -80,6 +80,7 @@ def state_message(
     state.cycle = cycle
     state.posture = info.posture
     state.torque_rate_limited = info.rate_limited
+    state.event = info.event
     state.x = info.x
     state.x_dot = info.x_dot
     state.x_initial = info.x_initial
@@ -197,6 +198,8 @@ class ControllerNode(Node):
                 self.get_logger().error(f"startup mode refused: {message}")
         if info.fault:
             self.get_logger().error(info.fault, throttle_duration_sec=1.0)
+        if info.event:  # GRASP's outcome: HOLD on contact, or opening again
+            self._log_result(info.mode == Mode.GRASP and self._controller.mode == Mode.HOLD, info.event)
         if info.ill_conditioned:
             self.get_logger().error(
                 "grasp map ill-conditioned (tips nearly collinear): manipulation off", throttle_duration_sec=1.0

@@ -139,8 +139,17 @@ PARAMS: dict[str, Param] = {
     "posture_kd": Param(0.005, "POSTURE: joint damping, every joint [N m s/rad]"),
     "posture_speed": Param(1.0, "POSTURE: peak joint speed of the ramp to a posture, > 0 [rad/s]"),
     "mode_torque_rate": Param(
-        2.0, "largest joint torque change per second after a change into or out of POSTURE or GRAVITY, > 0 [N m/s]"
+        2.0, "largest joint torque change per second after a change into or out of POSTURE, GRAVITY or GRASP [N m/s]"
     ),
+    "grasp_stiffness": Param(200.0, "GRASP: tip spring toward the closing point [N/m]"),
+    "grasp_damping": Param(1.0, "GRASP: tip damping [N s/m]"),
+    "grasp_speed": Param(0.05, "GRASP: speed of the closing points toward the tips' centroid (tip speed limit) [m/s]"),
+    "grasp_stop_speed": Param(0.005, "GRASP: a tip slower than this has stopped [m/s]"),
+    "grasp_contact_time": Param(0.2, "GRASP: every tip stopped, pressing, its pull saturated this long: HOLD [s]"),
+    "grasp_min_spread": Param(0.02, "GRASP: tips stopped closer than this (RMS from their centroid) hold nothing [m]"),
+    "grasp_min_torque": Param(0.05, "GRASP: a stopped finger presses on something only with this joint torque [N m]"),
+    "grasp_timeout": Param(5.0, "GRASP: no contact this long: POSTURE grasp_open_posture [s]"),
+    "grasp_open_posture": Param("open", "GRASP: the posture opened to on a timeout or when closed on nothing"),
     "model_tip_offsets": Param([0.0], "controller model: 12 values, fingertip frame in the distal link [m]"),
     "model_tip_points": Param([0.0], "controller model: 12 values, tip point in the fingertip frame [m]"),
     "model_link_masses": Param([0.0], "controller model: 20 values, 4 links + tip per finger [kg]"),
@@ -313,6 +322,15 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         posture_kd=float(values["posture_kd"]),
         posture_speed=float(values["posture_speed"]),
         mode_torque_rate=float(values["mode_torque_rate"]),
+        grasp_stiffness=float(values["grasp_stiffness"]),
+        grasp_damping=float(values["grasp_damping"]),
+        grasp_speed=float(values["grasp_speed"]),
+        grasp_stop_speed=float(values["grasp_stop_speed"]),
+        grasp_contact_time=float(values["grasp_contact_time"]),
+        grasp_min_spread=float(values["grasp_min_spread"]),
+        grasp_min_torque=float(values["grasp_min_torque"]),
+        grasp_timeout=float(values["grasp_timeout"]),
+        grasp_open_posture=str(values["grasp_open_posture"]),
     )
 
 

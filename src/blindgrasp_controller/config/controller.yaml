@@ -64,7 +64,16 @@ controller:
     posture_kp: 0.5                 # POSTURE joint stiffness [N m/rad]
     posture_kd: 0.005               # POSTURE joint damping [N m s/rad]
     posture_speed: 1.0              # POSTURE ramp's peak joint speed [rad/s]
-    mode_torque_rate: 2.0           # N m/s: torque rate limit after a change into or out of POSTURE/GRAVITY
+    mode_torque_rate: 2.0           # N m/s: torque rate limit after a change into or out of POSTURE/GRAVITY/GRASP
+    grasp_stiffness: 200.0          # GRASP: tip spring toward its closing point [N/m]
+    grasp_damping: 1.0              # GRASP: tip damping [N s/m]
+    grasp_speed: 0.05               # GRASP: closing points' speed toward the tips' centroid [m/s]
+    grasp_stop_speed: 0.005         # GRASP: a tip slower than this has stopped [m/s]
+    grasp_contact_time: 0.2         # GRASP: all tips stopped and pressing this long: HOLD [s]
+    grasp_min_spread: 0.02          # GRASP: tips stopped closer than this hold nothing [m]
+    grasp_min_torque: 0.05          # GRASP: a stopped finger presses on something only with this joint torque [N m]
+    grasp_timeout: 5.0              # GRASP: no contact this long: POSTURE grasp_open_posture [s]
+    grasp_open_posture: open        # GRASP: the posture opened to without contact
     joint_state_timeout: 0.05
     clock_wall_timeout: 5.0         # s, with use_sim_time: no joint state for this long (sim stalled or gone): zero effort, WARN
     watchdog_period: 0.01

@@ -60,3 +60,51 @@ def test_gravity_keeps_the_fingers_nearly_still_where_zero_effort_lets_them_fall
     assert largest_step <= 2.0 * 0.003 + 1e-9
     q_start, q, _, _ = closed_loop(Mode.OFF, "", 1.5, hold_time=10.0, coulomb_friction=0.0)
     assert np.max(np.abs(q - q_start)) > 0.5
+
+
+def test_grasp_closes_on_the_sphere_from_ready_and_holds_or_times_out_from_open():
+    from blindgrasp_sim.parameters import physics_settings, start_scenario
+    from blindgrasp_sim.physics import World
+
+    # The object stays on its fixture throughout (hold_time 30 s): this tests the closing and the
+    # contact detection, not the hand-over.
+    world = World(physics_settings({"coulomb_friction": 0.02}))
+    try:
+        world.reset(start_scenario({"scenario": "sphere", "hold_time": 30.0, "friction": 2.0}))
+        law = ProposedController(ControllerConfig())
+        q, qd, _ = world.joint_state()
+        tau, _ = law.step(world.time, q, qd)
+        events: list[str] = []
+
+        def run(seconds: float, until: Mode | None = None) -> None:
+            nonlocal tau
+            for _ in range(round(seconds / 0.003)):
+                world.step(tau)
+                q, qd, _ = world.joint_state()
+                tau, info = law.step(world.time, q, qd)
+                if info.event:
+                    events.append(info.event)
+                if until is not None and law.mode == until:
+                    return
+
+        assert law.set_mode(Mode.POSTURE, posture="ready")[0]
+        run(3.0)
+        assert world.object_state().contacts < 3  # opened away from the object
+        start = world.time
+        assert law.set_mode(Mode.GRASP)[0]
+        run(4.0, until=Mode.HOLD)
+        assert law.mode == Mode.HOLD, events
+        assert world.time - start < 3.0
+        assert world.object_state().contacts == 3
+        assert "contact after" in events[-1]
+        # From open the straight index finger cannot move its tip toward the centroid: a timeout.
+        law.config = law.config.with_(grasp_timeout=1.5)
+        assert law.set_mode(Mode.POSTURE, posture="open")[0]
+        run(3.5)
+        assert law.set_mode(Mode.GRASP)[0]
+        run(2.0, until=Mode.POSTURE)
+        assert law.mode == Mode.POSTURE
+        assert law.posture == "open"
+        assert "no contact within 1.5 s" in events[-1]
+    finally:
+        world.close()

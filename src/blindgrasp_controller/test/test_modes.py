@@ -224,3 +224,104 @@ def test_hold_after_posture_captures_a_new_grasp():
     _, info = controller.step(0.2, SPHERE_GRASP, ZERO)
     np.testing.assert_allclose(info.x_initial, info.x, atol=1e-12)
     assert controller.set_reference(0, [0.0, 0.0, 0.005], [0.0, 0.0, 0.0]).accepted
+
+
+def grasp_law(**changes: object) -> ProposedController:
+    return law(mode_torque_rate=1e9, **changes)
+
+
+def test_grasp_pulls_each_tip_toward_a_point_closing_at_grasp_speed_capped_at_the_squeeze():
+    stiffness, speed = 200.0, 0.05
+    controller = grasp_law(grasp_stiffness=stiffness, grasp_speed=speed, grasp_damping=0.0, posture_kd=0.0)
+    ok, message = controller.set_mode(Mode.GRASP)
+    assert ok, message
+    model = HandModel()
+    tips = model.fingertip_positions(SPHERE_GRASP)[[0, 1, 3]]
+    centroid = tips.mean(axis=0)
+    run(controller, 0.0, 0.099)  # the law's clock advances with the sample intervals
+    t = controller._time + DT
+    tau, info = controller.step(t, SPHERE_GRASP, ZERO)
+    assert info.mode == Mode.GRASP
+    way = centroid - tips
+    targets = tips + way / np.linalg.norm(way, axis=1, keepdims=True) * speed * t
+    np.testing.assert_allclose(info.tip_forces, stiffness * (targets - tips), atol=1e-9)
+    jac = model.jacobians(SPHERE_GRASP)
+    expected = model.gravity_torques(SPHERE_GRASP, GRAVITY)
+    for i, f in enumerate((0, 1, 3)):
+        expected[4 * f : 4 * f + 4] += jac[f].T @ info.tip_forces[i]
+    expected[8:12] = HandModel().gravity_torques(SPHERE_GRASP, GRAVITY)[8:12]  # the ring parked where it is
+    np.testing.assert_allclose(tau, np.clip(expected, -0.65, 0.65), atol=1e-9)
+    # Later the pull is capped at the paper's squeeze k_f |p_a - p_t| (80 N/m by default).
+    _, _, infos = run(controller, t, 0.5)
+    info = infos[-1]
+    np.testing.assert_allclose(np.linalg.norm(info.tip_forces, axis=1), 80.0 * np.linalg.norm(way, axis=1))
+
+
+def test_grasp_enters_hold_when_the_tips_stop_while_the_squeeze_holds():
+    controller = grasp_law(grasp_contact_time=0.2)
+    assert controller.set_mode(Mode.GRASP)[0]
+    events = []
+    t = 0.0
+    while controller.mode == Mode.GRASP and t < 3.0:
+        t += DT
+        _, info = controller.step(t, SPHERE_GRASP, ZERO)  # the hand stands still: an object stops it
+        events.append(info.event)
+    assert controller.mode == Mode.HOLD
+    event = next(e for e in events if e)
+    assert "contact after" in event
+    assert event.endswith("HOLD")
+    # The pull saturates once the closing point is k_f |d| / K ahead (about 0.02 m, 0.4 s), then 0.2 s.
+    assert 0.45 < t < 1.0
+    _, info = controller.step(t + DT, SPHERE_GRASP, ZERO)
+    assert info.mode == Mode.HOLD
+    assert info.rate_limited is False  # rate 1e9: caught up at once
+    np.testing.assert_allclose(info.x_initial, info.x, atol=1e-12)  # HOLD took the grasp afresh
+
+
+def test_grasp_without_contact_times_out_and_opens():
+    controller = grasp_law(grasp_timeout=0.3)
+    assert controller.set_mode(Mode.GRASP)[0]
+    t, events = 0.0, []
+    while controller.mode == Mode.GRASP and t < 3.0:
+        t += DT
+        qdot = np.full(16, 0.2)  # the fingers keep moving: no contact
+        _, info = controller.step(t, SPHERE_GRASP, qdot)
+        events.append(info.event)
+    assert controller.mode == Mode.POSTURE
+    assert controller.posture == "open"
+    assert t == pytest.approx(0.3, abs=2 * DT)
+    assert "no contact within 0.3 s" in next(e for e in events if e)
+
+
+def test_grasp_closed_on_nothing_or_with_a_finger_that_cannot_press_opens():
+    # Tips that stop closer together than grasp_min_spread hold nothing.
+    controller = grasp_law(grasp_min_spread=0.1)
+    assert controller.set_mode(Mode.GRASP)[0]
+    t = 0.0
+    while controller.mode == Mode.GRASP and t < 3.0:
+        t += DT
+        _, info = controller.step(t, SPHERE_GRASP, ZERO)
+    assert controller.mode == Mode.POSTURE
+    assert "closed on nothing" in info.event
+    # A finger whose pull cannot load its joints is not pressing on anything: no HOLD, a timeout.
+    controller = grasp_law(grasp_min_torque=10.0, grasp_timeout=1.0)
+    assert controller.set_mode(Mode.GRASP)[0]
+    t = 0.0
+    while controller.mode == Mode.GRASP and t < 3.0:
+        t += DT
+        _, info = controller.step(t, SPHERE_GRASP, ZERO)
+    assert controller.mode == Mode.POSTURE
+    assert "no contact within" in info.event
+
+
+def test_grasp_refusals():
+    controller = ProposedController(ControllerConfig())
+    ok, message = controller.set_mode(Mode.GRASP)
+    assert not ok
+    assert "no joint state" in message
+    controller = law(postures={"home": default_table()["home"]})
+    ok, message = controller.set_mode(Mode.GRASP)
+    assert not ok
+    assert "'open'" in message
+    with pytest.raises(ValueError, match="grasp_speed"):
+        ControllerConfig(grasp_speed=0.0)

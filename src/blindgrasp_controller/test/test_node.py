@@ -467,7 +467,7 @@ def test_the_pose_stream_stops_mid_track_and_the_controller_falls_back_without_a
     assert "task frame: object_pose unavailable" in proc.output()
 
 
-def test_posture_and_gravity_modes_over_the_service(ros_process, rclpy_node, spin, tmp_path):
+def test_posture_gravity_and_grasp_modes_over_the_service(ros_process, rclpy_node, spin, tmp_path):
     from blindgrasp_msgs.msg import ControllerState
     from blindgrasp_msgs.srv import SetControllerMode
 
@@ -476,6 +476,7 @@ def test_posture_and_gravity_modes_over_the_service(ros_process, rclpy_node, spi
     table = tmp_path / "my_postures.yaml"
     table.write_text(f"postures:\n  flat: {flat}\n")
     params = {**NODE_PARAMS, "posture_file": str(table), "posture_speed": 50.0, "mode_torque_rate": 20.0}
+    params["grasp_open_posture"] = "flat"  # GRASP needs a posture of this table to open to
     proc = ros_process("blindgrasp_controller", "controller", params=params)
     hand = HandStandIn(rclpy_node)
     client = rclpy_node.create_client(SetControllerMode, "set_mode")
@@ -491,7 +492,7 @@ def test_posture_and_gravity_modes_over_the_service(ros_process, rclpy_node, spi
     assert refused.mode == Mode.OFF
 
     values = defaults()
-    values.update(gain_profile="custom", kp=KP, ki=[0.0] * 6, kd=KD, posture_file=str(table))
+    values.update(gain_profile="custom", kp=KP, ki=[0.0] * 6, kd=KD, posture_file=str(table), grasp_open_posture="flat")
     config = config_from(values)
     model = make_controller("proposed", config).model
     gravity = model.gravity_torques(SPHERE_GRASP, config.gravity)
@@ -515,3 +516,14 @@ def test_posture_and_gravity_modes_over_the_service(ros_process, rclpy_node, spi
     assert any(s.torque_rate_limited for s in hand.states)  # the change was shaped by the rate limit
     assert hand.states[-1].mode == ControllerState.MODE_GRAVITY
     assert hand.states[-1].posture == ""
+
+    # GRASP on the still stand-in hand: the tips "stop on an object", the node goes to HOLD by itself.
+    reply = request(SetControllerMode.Request.MODE_GRASP)
+    assert reply.success, reply.message
+    assert reply.mode == ControllerState.MODE_GRASP
+    held = lambda: bool(hand.states) and hand.states[-1].mode == ControllerState.MODE_HOLD  # noqa: E731
+    assert spin(rclpy_node, held, timeout=15), proc.output()
+    events = [s.event for s in hand.states if s.event]
+    assert len(events) == 1
+    assert "contact after" in events[0]
+    assert events[0].endswith("HOLD")

@@ -7,6 +7,7 @@ uint8 MODE_HOLD = 1    # reference frozen at the virtual frame seen when hold wa
 uint8 MODE_TRACK = 2   # reference follows the last accepted SetReference request
 uint8 MODE_POSTURE = 3 # joint PD with gravity compensation to a named posture (field posture)
 uint8 MODE_GRAVITY = 4 # hand gravity compensation only
+uint8 MODE_GRASP = 5   # closing the used fingers on an object (HOLD follows by itself on contact)
 
 std_msgs/Header header             # stamp: time of the joint state the command was computed from
 string controller                  # "proposed" (Shaw-Cortez et al.) or "conventional" (Tahara et al. 2010)
@@ -16,6 +17,7 @@ uint8 mode                         # one of MODE_*
 uint64 cycle                       # control cycles since start
 string posture                     # MODE_POSTURE: the posture being approached; empty otherwise
 bool torque_rate_limited           # a mode change's torque rate limit shaped this cycle's command
+string event                       # a mode change the controller made by itself this cycle (GRASP's outcome); usually empty
 
 float64[6] x                       # virtual frame x = (p_a [m], gamma_a [rad])
 float64[6] x_dot                   # task-frame velocity dx/dt [m/s, rad/s]

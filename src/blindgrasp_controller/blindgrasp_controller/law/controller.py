@@ -52,10 +52,11 @@ class Mode(IntEnum):
     TRACK = 2
     POSTURE = 3  # joint PD with gravity compensation to a named posture, along a joint-space ramp
     GRAVITY = 4  # hand gravity compensation only: the fingers float and can be posed by hand
+    GRASP = 5  # close the used fingers on an object between them; HOLD by itself on contact
 
 
-# Modes that act in joint space (no virtual frame); a change into or out of one is rate limited.
-JOINT_MODES = (Mode.POSTURE, Mode.GRAVITY)
+# Modes without a virtual-frame reference; a change into or out of one is rate limited.
+JOINT_MODES = (Mode.POSTURE, Mode.GRAVITY, Mode.GRASP)
 MODE_NAMES = ", ".join(f"{m.value} ({m.name})" for m in Mode)
 
 
@@ -181,6 +182,19 @@ class ControllerConfig:
     # Largest torque change per second of any joint while a mode change into or out of a joint mode
     # settles (the limiter is off otherwise, so OFF/HOLD/TRACK are the paper's law unchanged).
     mode_torque_rate: float = 2.0  # [N m/s]
+    # GRASP: each used tip follows a point moving toward the tips' initial centroid at grasp_speed,
+    # through a tip spring-damper whose pull is capped at the paper's squeeze k_f |p_a - p_t|.
+    grasp_stiffness: float = 200.0  # [N/m]
+    grasp_damping: float = 1.0  # [N s/m]
+    grasp_speed: float = 0.05  # tip speed limit of the closing points [m/s]
+    grasp_stop_speed: float = 0.005  # a tip slower than this has stopped [m/s]
+    grasp_contact_time: float = 0.2  # every tip stopped with the squeeze saturated this long: contact [s]
+    grasp_min_spread: float = 0.02  # RMS tip distance from their centroid below which nothing is held [m]
+    # A stopped finger whose pull gives less joint torque than this presses on nothing: it is stretched
+    # along the pull (a straight finger) or at a joint limit, not stopped by an object.
+    grasp_min_torque: float = 0.05  # [N m]
+    grasp_timeout: float = 5.0  # no contact this long after GRASP: back to grasp_open_posture [s]
+    grasp_open_posture: str = "open"
 
     def __post_init__(self) -> None:
         fingers = tuple(self.fingers)
@@ -199,7 +213,12 @@ class ControllerConfig:
         object.__setattr__(self, "postures", {str(k): check_posture(str(k), v) for k, v in self.postures.items()})
         if np.any(self.posture_kp < 0.0) or np.any(self.posture_kd < 0.0):
             raise ValueError("posture_kp and posture_kd must be >= 0")
-        for name in ("posture_speed", "mode_torque_rate"):
+        if not (np.isfinite(self.grasp_damping) and self.grasp_damping >= 0.0):
+            raise ValueError(f"grasp_damping must be finite and >= 0, got {self.grasp_damping}")
+        for name in (
+            "posture_speed", "mode_torque_rate", "grasp_stiffness", "grasp_speed", "grasp_stop_speed",
+            "grasp_contact_time", "grasp_min_spread", "grasp_timeout", "grasp_min_torque",
+        ):  # fmt: skip
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -281,6 +300,7 @@ class StepInfo:
     tip_forces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # commanded at them (n, 3) [N]
     posture: str = ""  # POSTURE: the posture being approached
     rate_limited: bool = False  # a mode change's torque rate limit shaped this command
+    event: str = ""  # a mode change the controller made by itself this cycle (GRASP's outcome)
 
     @property
     def saturated(self) -> bool:
@@ -368,6 +388,7 @@ class VirtualFrameController:
         self._joint_ramp: QuinticRamp | None = None  # POSTURE's joint reference (16,)
         self._last_tau = np.zeros(NUM_JOINTS)  # the last command [N m]
         self._rate_limit = False  # a joint mode was entered or left and the torque has not caught up
+        self._grasp: _GraspState | None = None
 
     # ----------------------------------------------------------------------------- sensing inputs
     @property
@@ -419,6 +440,7 @@ class VirtualFrameController:
             self.mode = Mode.OFF
             self._ramp = None
             self._joint_ramp = None
+            self._grasp = None
             self.posture = ""
             self._rate_limit = False
             self._integral[:] = 0.0
@@ -434,6 +456,7 @@ class VirtualFrameController:
         if previous in JOINT_MODES:
             self._rate_limit = True
             self._joint_ramp = None
+            self._grasp = None
             self.posture = ""
         if mode == Mode.HOLD or fresh:
             assert self._last_q is not None
@@ -466,7 +489,20 @@ class VirtualFrameController:
 
     def _enter_joint_mode(self, mode: Mode, previous: Mode, posture: str) -> tuple[bool, str]:
         """POSTURE (to a named posture) or GRAVITY; the torque then changes at most mode_torque_rate."""
-        if mode == Mode.POSTURE:
+        if mode == Mode.GRASP:
+            if self._last_q is None:
+                return False, "no joint state received yet: cannot close the fingers"
+            if self.config.grasp_open_posture not in self.config.postures:
+                return False, f"GRASP needs the posture {self.config.grasp_open_posture!r} to open to on a timeout"
+            tips = self.model.fingertip_positions(self._last_q)[list(self._fidx)]
+            self._grasp = _GraspState(self._time, tips.copy(), tips.mean(axis=0))
+            self._joint_ramp = None
+            self.posture = ""
+            message = (
+                f"GRASP: closing {', '.join(self.config.fingers)} toward their centroid at "
+                f"{self.config.grasp_speed} m/s (timeout {self.config.grasp_timeout} s)"
+            )
+        elif mode == Mode.POSTURE:
             if posture not in self.config.postures:
                 known = ", ".join(sorted(self.config.postures)) or "none"
                 what = f"unknown posture {posture!r}" if posture else "POSTURE needs a posture name"
@@ -489,6 +525,8 @@ class VirtualFrameController:
             self._joint_ramp = None
             self.posture = ""
             message = "GRAVITY: hand gravity compensation only, the fingers float"
+        if mode != Mode.GRASP:
+            self._grasp = None
         if previous != mode:
             self._rate_limit = True
         self.mode = mode
@@ -780,6 +818,11 @@ class VirtualFrameController:
         if self.mode == Mode.POSTURE and self._joint_ramp is not None:
             r, rdot, _ = self._joint_ramp.evaluate(self._time)
             tau = tau + self.config.posture_kp * (r - q) + self.config.posture_kd * (rdot - qdot)
+        forces = np.zeros_like(frame.tips)
+        event = ""
+        if self.mode == Mode.GRASP and self._grasp is not None:
+            grasp_tau, forces, event = self._grasp_torques(kin, qdot, dt)
+            tau = tau + grasp_tau
         fault = ""
         if not np.all(np.isfinite(tau)):
             fault = "non-finite torque computed: zero effort commanded"
@@ -793,10 +836,61 @@ class VirtualFrameController:
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
             self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, saturated,
-            self._last_singular, tau, dt, fault, source, tips=frame.tips, tip_forces=np.zeros_like(frame.tips),
-            posture=self.posture, rate_limited=limited,
+            self._last_singular, tau, dt, fault, source, tips=frame.tips, tip_forces=forces,
+            posture=self.posture, rate_limited=limited, event=event,
         )  # fmt: skip
+        if event.endswith("HOLD"):
+            ok, message = self.set_mode(Mode.HOLD, reset_integrator=True)
+            info.event = event if ok else f"{event} refused: {message}"
+        elif event:
+            ok, message = self._enter_joint_mode(Mode.POSTURE, Mode.GRASP, self.config.grasp_open_posture)
+            info.event = f"{event} ({message})"
         return clipped, info
+
+    def _grasp_torques(self, kin: HandKinematics, qdot: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, str]:
+        """GRASP's joint torques (gravity aside), its tip forces (n, 3) and the outcome when one is reached."""
+        g, c = self._grasp, self.config
+        assert g is not None
+        f = list(self._fidx)
+        tips = kin.tip_points[f]
+        jac = kin.tip_jacobians()[f]  # (n, 3, 4)
+        u = self._used_joints
+        velocities = np.einsum("nij,nj->ni", jac, qdot[u].reshape(-1, 4))
+        # The closing points move from the tips' start toward the start centroid at grasp_speed and stop there.
+        way = g.centroid - g.start
+        length = np.linalg.norm(way, axis=1, keepdims=True)
+        travelled = np.minimum(c.grasp_speed * (self._time - g.since), length)
+        targets = g.start + way * np.divide(travelled, length, out=np.zeros_like(length), where=length > 0.0)
+        pull = c.grasp_stiffness * (targets - tips)
+        # Capped at the paper's squeeze k_f |p_a - p_t|, so HOLD takes over the force the grasp made.
+        centroid = tips.mean(axis=0)
+        cap = c.internal_force_gain * np.linalg.norm(centroid - tips, axis=1)
+        size = np.linalg.norm(pull, axis=1)
+        scale = np.minimum(1.0, np.divide(cap, size, out=np.ones_like(size), where=size > 0.0))
+        forces = pull * scale[:, None] - c.grasp_damping * velocities
+        tau = np.zeros(NUM_JOINTS)
+        finger_tau = np.einsum("nij,ni->nj", jac, forces)
+        tau[u] = finger_tau.reshape(-1)
+        tau[u] -= c.posture_kd[u] * qdot[u]  # also damps each finger's redundant joint
+        if self._unused_joints.size:
+            j = self._unused_joints
+            tau[j] += c.park_kp[j] * (c.park_position[j] - kin.q[j]) - c.park_kd[j] * qdot[j]
+        # Contact from joint measurements alone: every tip stopped while its pull is saturated (the
+        # closing point went on past it), for grasp_contact_time.
+        stopped = bool(np.all(np.linalg.norm(velocities, axis=1) < c.grasp_stop_speed) and np.all(scale < 1.0))
+        pressing = bool(np.all(np.linalg.norm(finger_tau, axis=1) >= c.grasp_min_torque))
+        g.stopped_for = g.stopped_for + dt if stopped and pressing else 0.0
+        elapsed = self._time - g.since
+        spread = float(np.sqrt(np.mean(np.sum((tips - centroid) ** 2, axis=1))))
+        event = ""
+        if g.stopped_for >= c.grasp_contact_time and spread >= c.grasp_min_spread:
+            squeeze = ", ".join(f"{v:.2f}" for v in np.linalg.norm(forces, axis=1))
+            event = f"GRASP: contact after {elapsed:.2f} s, squeeze {squeeze} N, tip spread {1e3 * spread:.1f} mm: HOLD"
+        elif g.stopped_for >= c.grasp_contact_time or (spread < c.grasp_min_spread and np.all(travelled >= length)):
+            event = f"GRASP: the tips closed on nothing (spread {1e3 * spread:.1f} mm): opening"
+        elif elapsed >= c.grasp_timeout:
+            event = f"GRASP: no contact within {c.grasp_timeout} s: opening"
+        return tau, forces, event
 
     def _limit_rate(self, tau: np.ndarray, dt: float, fault: bool) -> tuple[np.ndarray, bool]:
         """After a change into or out of a joint mode: each torque moves at most mode_torque_rate·dt per cycle.
@@ -945,6 +1039,16 @@ class ConventionalController(VirtualFrameController):
             )
             forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, damping)
         return TaskOutput(forces, np.concatenate([position_force, moment]), True)
+
+
+@dataclass
+class _GraspState:
+    """Where a GRASP started: its time, the tips and their centroid; how long every tip has been stopped."""
+
+    since: float
+    start: np.ndarray  # (n, 3)
+    centroid: np.ndarray  # (3,)
+    stopped_for: float = 0.0
 
 
 def _spread_ratio(points: np.ndarray, reference: np.ndarray) -> float:
