@@ -58,6 +58,12 @@ from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, World, get_scen
 from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS, sensor_models
 
 MODES = ("lockstep", "paced")
+# ControllerState.MODE_* by value, for the log.
+_MODE_NAMES = {
+    int(getattr(ControllerState, name)): name.removeprefix("MODE_")
+    for name in dir(ControllerState)
+    if name.startswith("MODE_") and name.isupper()
+}
 SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
 SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timers
 TICK = CONTROL_PERIOD_NS * 1e-9
@@ -423,9 +429,7 @@ class SimNode(Node):
         if msg.mode == ControllerState.MODE_OFF:
             self._grasp_armed = True
         elif self.waiting and self._grasp_armed:
-            self._begin(
-                f"the controller took the grasp ({'HOLD' if msg.mode == ControllerState.MODE_HOLD else 'TRACK'})"
-            )
+            self._begin(f"the controller left OFF ({_MODE_NAMES.get(int(msg.mode), f'mode {msg.mode}')})")
 
     def _begin(self, why: str) -> None:
         """End the wait: the physics runs from this tick on, the start-up hold lasts hold_time."""
