@@ -404,6 +404,18 @@ def _missing_ticks(t: FloatArray, tick: float) -> int:
     return int(np.sum(np.maximum(steps - 1, 0)))
 
 
+def _publishing_step(t: FloatArray, tick: float) -> float:
+    """A series' own step: the tick times its median stamp step in ticks, at least one tick.
+
+    The emulated CAN hand publishes the world's topics every third period (truth_every).
+    """
+    if t.size < 2:
+        return tick
+    dt = np.diff(t)
+    dt = dt[dt > 0]
+    return tick * max(1.0, float(np.round(np.median(dt) / tick))) if dt.size else tick
+
+
 def _unmatched(t: FloatArray, other: FloatArray, within: float) -> int:
     """Stamps of t with no stamp of other within ``within`` [s] (other sorted)."""
     if other.size == 0:
@@ -417,8 +429,9 @@ def recording_loss(data: TrialData, period: float = CONTROL_PERIOD) -> dict[str,
     """Messages missing in the bag (per topic), and separately the ticks the controller skipped.
 
     ``lost``: recording loss, relative to what was published. The simulator (or driver) publishes
-    joint_states, object_state, contact_state and /clock every tick: a stamp gap of n ticks is n − 1
-    lost. The controller numbers its states (ControllerState.cycle): a jump of k is k − 1 lost; it
+    joint_states, object_state, contact_state and /clock every tick (the emulated CAN hand the world's
+    topics every n ticks, judged by their own step): a stamp gap of n steps is n − 1 lost. The
+    controller numbers its states (ControllerState.cycle): a jump of k is k − 1 lost; it
     sends one effort command per cycle: fewer commands (distinct stamps) than cycles are lost ones.
     ``controller_skipped_cycles``: ticks the controller never answered (its cycle number did not
     advance over them), counted once; not a recording loss. None without cycle numbers (then
@@ -433,7 +446,9 @@ def recording_loss(data: TrialData, period: float = CONTROL_PERIOD) -> dict[str,
         ("clock", data.clock),
     ):
         if t is not None:
-            lost[name] = _missing_ticks(t, tick)
+            # joint_states and /clock define the tick; the world's topics may come every n ticks.
+            step = tick if name in ("joint_states", "clock") else _publishing_step(t, tick)
+            lost[name] = _missing_ticks(t, step)
     ctrl = data.controller if data.controller is not None and data.controller.source == "controller_state" else None
     skipped: int | None = None
     cycles: int | None = None

@@ -1,4 +1,4 @@
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -308,6 +308,21 @@ def test_skipped_controller_cycles_are_counted_once_and_not_as_recording_loss() 
     # The stamp gaps stay as they were: the skipped ticks show in both controller topics.
     assert m["recording"]["controller_state"]["missing_estimate"] == 11
     assert m["recording"]["effort_commands"]["missing_estimate"] == 11
+
+
+def test_world_topics_published_every_third_tick_are_not_counted_as_lost() -> None:
+    """The emulated CAN hand publishes object_state and contact_state every 3rd period (truth_every)."""
+    from blindgrasp_trials.metrics import recording_loss
+
+    data = _with_skips_and_losses()
+    assert data.object is not None
+    every_third = np.arange(data.object.t.size) % 3 == 0
+    every_third[300] = False  # and one of them lost in the recording
+    data.object = replace(data.object, **{f.name: getattr(data.object, f.name)[every_third] for f in fields(data.object)
+                                           if isinstance(getattr(data.object, f.name), np.ndarray)})  # fmt: skip
+    loss = recording_loss(data)
+    assert loss["lost"]["object_state"] == 1
+    assert loss["lost"]["joint_states"] == 2  # still judged on the tick
 
 
 def test_without_cycle_numbers_controller_gaps_count_as_lost() -> None:
