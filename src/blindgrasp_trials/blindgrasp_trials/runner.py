@@ -253,15 +253,22 @@ def _config_file(package: str, name: str) -> Path | None:
     return path if path.is_file() else None
 
 
-# The wall-clock CAN path (hub, emulated hand, driver, controller) runs at this nice value where the
-# runner may raise priority (root or CAP_SYS_NICE), as a lab PC runs a hand's driver and controller:
-# other work on the cores then delays its 3 ms cycle less. Without the permission: the default.
+# The wall-clock CAN path (hub, emulated hand, driver, controller) runs round-robin real-time at this
+# priority where the runner may (root or CAP_SYS_NICE), as a lab PC runs a hand's driver and
+# controller: the recorder and other work then wait for it, not it for them (the kernel's RT
+# throttling still leaves them 5 %). Measured on 2 cores, sphere over CAN: at nice -10 the controller
+# skipped 7-21 % of the cycles and 0 of 3 runs kept the tolerance; round-robin, 1-8 % and 2 of 3.
+# Else nice REAL_TIME_NICE, else the default.
+REAL_TIME_PRIORITY = 20
 REAL_TIME_NICE = -10
 
 
 def _raise_priority() -> None:  # runs in the child between fork and exec
-    with suppress(OSError):
-        os.nice(REAL_TIME_NICE)
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(REAL_TIME_PRIORITY))
+    except OSError:
+        with suppress(OSError):
+            os.nice(REAL_TIME_NICE)
 
 
 class RosProcess:

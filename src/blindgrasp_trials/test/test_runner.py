@@ -225,3 +225,32 @@ def test_a_trial_cut_short_by_a_crash_has_its_own_exit_code(tmp_path: Path, monk
         codes[name] = trial_main(["sphere", "--out", str(tmp_path / name), "--no-progress"])
     assert codes == {"cut_short": 4, "tolerance_not_kept": 3, "dropped": 3, "success": 0}
     assert "text" in capsys.readouterr().out
+
+
+def test_the_can_path_runs_real_time_where_the_runner_may(tmp_path: Path) -> None:
+    import os
+    import sys
+
+    from blindgrasp_trials.runner import REAL_TIME_NICE, REAL_TIME_PRIORITY, RosProcess
+
+    probe = "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, os.nice(0))"
+    proc = RosProcess("probe", [sys.executable, "-c", probe], dict(os.environ), tmp_path / "probe.log", real_time=True)
+    assert proc.proc.wait(timeout=30) == 0
+    policy, priority, nice = map(int, (tmp_path / "probe.log").read_text().split())
+    plain = RosProcess("plain", [sys.executable, "-c", probe], dict(os.environ), tmp_path / "plain.log")
+    assert plain.proc.wait(timeout=30) == 0
+    assert int((tmp_path / "plain.log").read_text().split()[0]) == os.SCHED_OTHER  # only the CAN path
+    proc.stop()
+    plain.stop()
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(REAL_TIME_PRIORITY))  # may this process?
+    except OSError:
+        permitted = False
+    else:
+        permitted = True
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    if permitted:
+        assert (policy, priority) == (os.SCHED_RR, REAL_TIME_PRIORITY)
+    else:
+        assert policy == os.SCHED_OTHER
+        assert nice in (0, REAL_TIME_NICE)  # nice where permitted, else the default
