@@ -293,23 +293,26 @@ def test_grasp_without_contact_times_out_and_opens():
     assert "no contact within 0.3 s" in next(e for e in events if e)
 
 
+def grasp_until_it_ends(controller, limit: float = 3.0):
+    """GRASP on a still hand until the controller leaves it (or `limit` s); the last step's info."""
+    assert controller.set_mode(Mode.GRASP)[0]
+    t = 0.0
+    info = None
+    while controller.mode == Mode.GRASP and t < limit:
+        t += DT
+        _, info = controller.step(t, SPHERE_GRASP, ZERO)
+    return info
+
+
 def test_grasp_closed_on_nothing_or_with_a_finger_that_cannot_press_opens():
     # Tips that stop closer together than grasp_min_spread hold nothing.
     controller = grasp_law(grasp_min_spread=0.1)
-    assert controller.set_mode(Mode.GRASP)[0]
-    t = 0.0
-    while controller.mode == Mode.GRASP and t < 3.0:
-        t += DT
-        _, info = controller.step(t, SPHERE_GRASP, ZERO)
+    info = grasp_until_it_ends(controller)
     assert controller.mode == Mode.POSTURE
     assert "closed on nothing" in info.event
     # A finger whose pull cannot load its joints is not pressing on anything: no HOLD, a timeout.
     controller = grasp_law(grasp_min_torque=10.0, grasp_timeout=1.0)
-    assert controller.set_mode(Mode.GRASP)[0]
-    t = 0.0
-    while controller.mode == Mode.GRASP and t < 3.0:
-        t += DT
-        _, info = controller.step(t, SPHERE_GRASP, ZERO)
+    info = grasp_until_it_ends(controller)
     assert controller.mode == Mode.POSTURE
     assert "no contact within" in info.event
 
