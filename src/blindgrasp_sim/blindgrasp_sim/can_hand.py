@@ -44,8 +44,11 @@ from blindgrasp_sim.parameters import SCENARIO_PARAMETERS, WORLD_PARAMETERS, phy
 from blindgrasp_sim.physics import World
 from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS
 
-# The simulator's clocking parameters: the emulated hand is clocked by its own 333 Hz stream.
-SIM_ONLY = ("mode", "lockstep_timeout", "paced_answer_window", "command_timeout", "start_paused")
+# The simulator's clocking parameters (the emulated hand is clocked by its own 333 Hz stream) and its
+# open start (the emulated hand always starts with the grasp formed).
+SIM_ONLY = (
+    "mode", "lockstep_timeout", "paced_answer_window", "command_timeout", "start_paused", "start", "pregrasp_distance",
+)  # fmt: skip
 CAN_PARAMETERS: dict[str, Param] = {
     "interface": Param("blindgrasp_loopback", "python-can interface of the hand's bus (never a network-multicast one)"),
     "channel": Param("/tmp/blindgrasp-can.sock", "CAN channel: the loopback hub's socket path, or vcan0"),

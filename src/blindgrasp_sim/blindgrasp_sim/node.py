@@ -52,10 +52,13 @@ from blindgrasp_sim.parameters import (
     physics_settings,
     positive_or_none,
     shape_overrides,
+    start_arguments,
     start_scenario,
 )
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, World, get_scenario
+from blindgrasp_sim.physics.pregrasp import GraspWatch
 from blindgrasp_sim.physics.sensors import SENSOR_PARAMETERS, sensor_models
+from blindgrasp_sim.physics.world import STARTS
 
 MODES = ("lockstep", "paced")
 # ControllerState.MODE_* by value, for the log.
@@ -103,6 +106,10 @@ def check_parameter(name: str, value: Any) -> str:
         return f"mode must be one of {MODES}, got {value!r}"
     if name == "scenario" and value not in SCENARIOS:
         return f"unknown scenario {value!r}; known: {', '.join(SCENARIOS)}"
+    if name == "start" and value not in STARTS:
+        return f"start must be one of {STARTS}, got {value!r}"
+    if name == "pregrasp_distance" and not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
+        return f"pregrasp_distance must be a finite number > 0 [m], got {value!r}"
     if name == "marker_period" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
         return f"marker_period must be a finite number >= 0 (0: no markers), got {value!r}"
     if name == "paced_answer_window" and not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
@@ -252,7 +259,7 @@ class SimNode(Node):
         # The start-up grasp is formed (seconds) before any topic or service is offered: a client
         # that sees the services can be served at once.
         scenario = start_scenario({name: self.get_parameter(name).value for name in SCENARIO_PARAMETERS})
-        plan = self.world.reset(scenario)
+        plan = self.world.reset(scenario, **self._start())
         for motion in self.world.unreachable_motions(plan):  # said at once, not found out in a trial
             self.get_logger().warning(f"the planned grasp cannot make every motion asked for: {motion}")
         self.commands = CommandHold(self.get_parameter("command_timeout").value)
@@ -268,6 +275,7 @@ class SimNode(Node):
         self.waiting = self.wait_for_grasp
         self._grasp_armed = True  # a controller seen in HOLD/TRACK must pass through OFF first (after a reset)
         self._controller_mode: int | None = None
+        self._grasp_watch = GraspWatch()  # the open start lets go when the controller reports its grasp
         self._state_stamp_ns = -1  # stamp of the newest controller_state
         self.lockstep_timeouts = 0
         self._next_wall = time.monotonic()
@@ -305,12 +313,13 @@ class SimNode(Node):
         self.create_service(SetBool, "pause", self._on_pause)
         self.create_service(StepSimulation, "step", self._on_step)
         self.create_service(Trigger, "start", self._on_start)
+        self.create_service(Trigger, "release_object", self._on_release)
         self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.get_logger().info(
             f"scenario {scenario.name}: {scenario.object.shape} {scenario.object.mass:.3f} kg, pinch tilt "
-            f"{plan.tilt:+.2f} rad, held {scenario.hold_time:.2f} s; mode {self.mode}"
+            f"{plan.tilt:+.2f} rad, {self._hold_text()}; mode {self.mode}"
             + (", paused" if self.paused else "")
             + (
                 "; the world stands still at the grasp until the controller takes it (set_mode HOLD) or `start`"
@@ -329,6 +338,22 @@ class SimNode(Node):
 
     def _declare_parameters(self) -> None:
         declare_parameters(self)
+
+    def _start(self) -> dict[str, Any]:
+        """World.reset's start arguments from the parameters (start, pregrasp_distance)."""
+        return start_arguments({name: self.get_parameter(name).value for name in ("start", "pregrasp_distance")})
+
+    def _hold_text(self) -> str:
+        hold = self.world.scenario.hold_time if self.world.scenario else 0.0
+        pre = self.world.pregrasp
+        if pre is None:
+            return f"held {hold:.2f} s"
+        backoff = ", ".join(f"{1e3 * b:.0f}" for b in pre.backoff)
+        return (
+            f"the hand open at the pre-grasp posture (tips {backoff} mm off their contacts; "
+            f"{[round(float(v), 4) for v in pre.q]}), the object in its fixture until a grasp is reported "
+            f"(HOLD after GRASP) or release_object, then held {hold:.2f} s more"
+        )
 
     def _check(self, param: Parameter) -> str:
         return check_parameter(param.name, param.value)
@@ -430,12 +455,50 @@ class SimNode(Node):
             self._grasp_armed = True
         elif self.waiting and self._grasp_armed:
             self._begin(f"the controller left OFF ({_MODE_NAMES.get(int(msg.mode), f'mode {msg.mode}')})")
+        if self._grasp_watch.update(int(msg.mode), msg.event):
+            self._let_go(f"the controller reported a grasp ({msg.event or 'HOLD after GRASP'})")
+
+    def _let_go(self, why: str) -> bool:
+        """The open start: the fixture lets go hold_time from now (soft ramp); False if not held or already asked."""
+        if self.world.start != "open" or not self.world.held or self.world.release_time is not None:
+            return False
+        at = self.world.release(None)
+        if at is None:
+            return False
+        ends = self.sim_time + at - self.world.time
+        self.get_logger().info(f"{why} at t = {self.sim_time:.3f} s: the fixture lets go at t = {ends:.3f} s")
+        return True
+
+    def _on_release(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.world.start != "open":
+            response.success = False
+            response.message = "release_object is for the open start (start: open); this one lets go by itself"
+        elif not self.world.held:
+            response.success = False
+            response.message = f"the object is not in its fixture (t = {self.sim_time:.3f} s)"
+        elif self.world.release_time is not None:
+            response.success = False
+            ends = self.sim_time + self.world.release_time - self.world.time
+            response.message = f"the fixture is letting go already (free at t = {ends:.3f} s)"
+        else:
+            self._let_go("release_object")
+            ends = self.sim_time + (self.world.release_time or self.world.time) - self.world.time
+            response.success = True
+            response.message = f"the fixture lets go at t = {ends:.3f} s" + (
+                " (the physics starts when the controller leaves OFF, or with `start`)" if self.waiting else ""
+            )
+        return response
 
     def _begin(self, why: str) -> None:
-        """End the wait: the physics runs from this tick on, the start-up hold lasts hold_time."""
+        """End the wait: the physics runs from this tick on, the start-up hold lasts hold_time (or until a grasp)."""
         self.waiting = False
-        hold = self.world.scenario.hold_time if self.world.scenario else 0.0
-        self.get_logger().info(f"{why} at t = {self.sim_time:.3f} s: the object is let go in {hold:.2f} s")
+        if self.world.release_time is None:
+            self.get_logger().info(
+                f"{why} at t = {self.sim_time:.3f} s: the object stays in its fixture until a grasp is reported"
+            )
+            return
+        remaining = max(0.0, self.world.release_time - self.world.time)
+        self.get_logger().info(f"{why} at t = {self.sim_time:.3f} s: the object is let go in {remaining:.2f} s")
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if not self.waiting:
@@ -463,7 +526,7 @@ class SimNode(Node):
                 **self._shape_overrides(),
             )
             next_ns = self.stamp_ns + CONTROL_PERIOD_NS
-            plan = self.world.reset(scenario)
+            plan = self.world.reset(scenario, **self._start())
         except (ValueError, RuntimeError) as exc:
             response.success = False
             response.message = str(exc)
@@ -475,6 +538,7 @@ class SimNode(Node):
         self.waiting = self.wait_for_grasp
         # A controller still in HOLD or TRACK holds the old grasp's x(0): it must pass through OFF.
         self._grasp_armed = self._controller_mode in (None, ControllerState.MODE_OFF)
+        self._grasp_watch.clear()
         self.publish_state()
         response.success = True
         response.message = (
@@ -482,7 +546,9 @@ class SimNode(Node):
             f"CoM offset {list(scenario.object.com_offset)} m, friction "
             f"{scenario.object.friction:.2f}, pinch tilt {plan.tilt:+.2f} rad, "
             + (
-                f"the world stands still until the controller takes the grasp "
+                self._hold_text()
+                if self.world.start == "open"
+                else f"the world stands still until the controller takes the grasp "
                 f"({'set_mode OFF, then HOLD' if not self._grasp_armed else 'set_mode HOLD'}) or `start`, then the "
                 f"object is held {scenario.hold_time:.3f} s more"
                 if self.waiting

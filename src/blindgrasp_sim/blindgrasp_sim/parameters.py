@@ -15,6 +15,8 @@ from blindgrasp_bringup.graph import SIM
 from blindgrasp_bringup.parameters import Param
 
 from blindgrasp_sim.physics import CONTROL_PERIOD_NS, SCENARIOS, PhysicsSettings, Scenario, get_scenario
+from blindgrasp_sim.physics.pregrasp import DEFAULT_DISTANCE
+from blindgrasp_sim.physics.world import STARTS
 
 # Reflected motor/gear inertia of the V4's joints [kg·m²]: not published; the smallest round value
 # for which the paper's hardware gains are sampled-data stable at 333 Hz on the demo grasps (README).
@@ -48,6 +50,15 @@ PARAMS: dict[str, Param] = {
     "object_shape": Param("", "sphere, cube, box/prism, cylinder (with object_size); '' keeps the scenario's"),
     "object_mesh": Param("", "an .obj/.stl collision and visual mesh; the primitive plans the grasp; '' none"),
     "reach": Param([0.0], "motions the grasp is planned to keep reachable, 6 values (Δr) each; [0.0]: the scenario's"),
+    "start": Param(
+        "grasp",
+        f"how a reset starts: {' | '.join(STARTS)}; grasp: the grasp formed, the object let go hold_time after the "
+        "physics starts; open: the hand open at the pre-grasp posture, the object in its fixture until the controller "
+        "reports a grasp (HOLD after GRASP) or release_object is called, then let go hold_time later",
+    ),
+    "pregrasp_distance": Param(
+        DEFAULT_DISTANCE, "start open: how far each tip backs off from its planned contact [m], as the joints allow"
+    ),
     "lockstep_timeout": Param(0.5, "wall seconds to wait for the tick's command before going on with the held one"),
     "paced_answer_window": Param(
         0.01,
@@ -163,3 +174,24 @@ def start_scenario(values: Mapping[str, Any]) -> Scenario:
         hold_time=non_negative_or_none(values.get("hold_time", -1.0)),
         **shape_overrides(values),
     )
+
+
+def start_arguments(values: Mapping[str, Any]) -> dict[str, Any]:
+    """World.reset's start and pregrasp_distance from the parameter values (the node's defaults for those left out)."""
+    return {
+        "start": str(values.get("start", PARAMS["start"].default)),
+        "pregrasp_distance": float(values.get("pregrasp_distance", PARAMS["pregrasp_distance"].default)),
+    }
+
+
+def pregrasp_posture(values: Mapping[str, Any]) -> Any:
+    """The open start's pre-grasp (physics.pregrasp.PreGrasp) for these parameter values, as the node computes it.
+
+    Plans the scenario's grasp in a world of its own (from the grasp cache when it was planned before):
+    a trial runner passes the posture to the controller before the simulator is up.
+    """
+    from blindgrasp_sim.physics import World  # noqa: PLC0415 - pybullet only when asked
+
+    with World(physics_settings(values)) as world:
+        world.reset(start_scenario(values), **{**start_arguments(values), "start": "open"})
+        return world.pregrasp

@@ -11,6 +11,8 @@ blindgrasp_sim:
     object_mesh: ""           # an .obj/.stl mesh for collision and visuals; "" none
     reach: [0.0]              # motions (6 values each, Δr) the grasp is planned to keep reachable; [0.0]: the scenario's
     hold_time: -1.0           # s the object is held after a reset; < 0 keeps the scenario's (0.5)
+    start: grasp              # grasp: formed grasp | open: the hand at the pre-grasp posture, the object in its fixture until a grasp is reported or release_object
+    pregrasp_distance: 0.03   # m each tip backs off from its planned contact in the open start (as far as the joints allow)
     lockstep_timeout: 0.5     # wall s to wait for the tick's command
     paced_answer_window: 0.01   # paced: wall s past a tick's wall time it still waits for the answer
     command_timeout: 0.05     # simulated s a good command is held, then zero

@@ -12,6 +12,7 @@ samples due then and the tactile reading, offered only to the task frame that us
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -19,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from blindgrasp_trials.metrics import MetricsConfig, compute_metrics
-from blindgrasp_trials.protocol import ProtocolState, run_protocol
-from blindgrasp_trials.runner import controller_parameters, sim_parameters
+from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolState, run_protocol
+from blindgrasp_trials.runner import controller_parameters, grasp_metadata, sim_parameters
 from blindgrasp_trials.suites import TrialSpec, WrenchPulse
 from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
 
@@ -72,19 +73,25 @@ class InProcessHand:
         """scenario: a blindgrasp_sim Scenario to run instead of the spec's (a study's variant of it)."""
         from blindgrasp_controller.law import make_controller  # noqa: PLC0415 - pybullet/law only when used
         from blindgrasp_controller.params import config_from, defaults, model_from  # noqa: PLC0415
-        from blindgrasp_sim.parameters import physics_settings, start_scenario  # noqa: PLC0415
+        from blindgrasp_sim.parameters import physics_settings, start_arguments, start_scenario  # noqa: PLC0415
         from blindgrasp_sim.physics import World  # noqa: PLC0415
+        from blindgrasp_sim.physics.pregrasp import GraspWatch  # noqa: PLC0415
 
         self.spec = spec
         self.sim_params = sim_parameters(spec)
         values = defaults()
         values.update(controller_parameters(spec))
         self.controller_params = values
-        self.law = make_controller(values["controller"], config_from(values), model_from(values))
-        self.torque_limit = float(values.get("torque_limit", 0.65))
         self.world = World(physics_settings(self.sim_params))
         self.scenario = scenario if scenario is not None else start_scenario(self.sim_params)
-        self.plan = self.world.reset(self.scenario)
+        self.plan = self.world.reset(self.scenario, **start_arguments(self.sim_params))
+        config = config_from(values)
+        if self.world.pregrasp is not None:  # the open start: the controller's table gets the pre-grasp
+            config = dataclasses.replace(config, postures={**config.postures, PREGRASP_POSTURE: self.world.pregrasp.q})
+        self.law = make_controller(values["controller"], config, model_from(values))
+        self.torque_limit = float(values.get("torque_limit", 0.65))
+        self.grasp_watch = GraspWatch()  # the simulator node's rule for the open start's fixture
+        self.last_event = ""
         self.sensors = SensorFeed(self.sim_params, self.law)
         self.task_frame_ticks: dict[str, int] = {}  # cycles per source of x actually used (after fallbacks)
         self._rows: dict[str, list[Any]] = {k: [] for k in ROW_KEYS}
@@ -102,6 +109,11 @@ class InProcessHand:
         effort, info = self.law.step(t, q, qd)
         self._effort = effort
         self.info = info
+        if info.event:
+            self.last_event = info.event
+        took = self.grasp_watch.update(int(info.mode), info.event)
+        if took and self.world.start == "open" and self.world.release_time is None:
+            self.world.release(None)  # the fixture lets go hold_time from now (a no-op once free)
         self.task_frame_ticks[info.task_frame] = self.task_frame_ticks.get(info.task_frame, 0) + 1
         o = self.world.object_state()
         contacts = self.world.contacts()
@@ -144,6 +156,19 @@ class InProcessHand:
         ok, message = self.law.set_mode(1, reset_integrator=True)
         if not ok:
             raise RuntimeError(f"the controller refused HOLD: {message}")
+
+    def posture(self, name: str) -> None:
+        ok, message = self.law.set_mode(3, posture=name)
+        if not ok:
+            raise RuntimeError(f"the controller refused POSTURE {name!r}: {message}")
+
+    def grasp(self) -> None:
+        ok, message = self.law.set_mode(5)
+        if not ok:
+            raise RuntimeError(f"the controller refused GRASP: {message}")
+
+    def controller_mode(self) -> tuple[int, str]:
+        return int(self.law.mode), self.last_event
 
     def step(self) -> bool:
         self._tick()
@@ -246,7 +271,13 @@ def run_inprocess(
     started = time.monotonic()
     hand = hand if hand is not None else InProcessHand(spec)
     try:
-        state = run_protocol(hand, spec, stop_after_drop=stop_after_drop, state=ProtocolState())
+        state = run_protocol(
+            hand,
+            spec,
+            stop_after_drop=stop_after_drop,
+            state=ProtocolState(),
+            grasp_timeout=float(hand.controller_params["grasp_timeout"]),
+        )
         metadata = {
             "spec": spec.to_dict(),
             "sim_parameters": hand.sim_params,
@@ -258,6 +289,7 @@ def run_inprocess(
             "wrenches_applied": state.wrenches_applied,
             "end_time": state.end_time,
             "runner": "in-process (blindgrasp_trials.inprocess)",
+            **grasp_metadata(state),
         }
         data = hand.trial_data(metadata)
         metrics = compute_metrics(data, MetricsConfig(torque_limit=hand.torque_limit))

@@ -6,7 +6,10 @@ and the in-process one (inprocess.InProcessHand: the simulator's World and the c
 in this process, for sweeps). :func:`run_protocol` is the sequence, defined once:
 
 1. pause the simulator and step it until the controller has answered a joint state;
-2. HOLD (x(0) := the current virtual frame, integrator reset);
+2. HOLD (x(0) := the current virtual frame, integrator reset); or, taking the grasp
+   (spec.take_grasp: the hand starts open at the pre-grasp posture, the object in its fixture),
+   POSTURE to the pre-grasp for PREGRASP_SETTLE, then GRASP, stepping until the controller
+   reports HOLD (it enters it by itself on contact; the simulator's fixture then lets go);
 3. step one tick at a time through the simulator's start-up hold until the object is released;
 4. set_reference (FRAME_INITIAL: r = x(0) + Δr, the trial's tolerance and ramp) one tick after the
    release, then TRACK;
@@ -28,6 +31,14 @@ from typing import Protocol
 from blindgrasp_trials.suites import TrialSpec, WrenchPulse
 
 DROP_GRACE = 0.5  # s of simulated time run after a drop before the trial stops
+PREGRASP_POSTURE = "pregrasp"  # the pre-grasp's name in the controller's posture table (the runner adds it)
+PREGRASP_SETTLE = 0.2  # s in POSTURE at the pre-grasp before GRASP is commanded
+GRASP_MARGIN = 2.0  # s past the controller's grasp_timeout the protocol waits for GRASP to end
+MODE_HOLD, MODE_POSTURE, MODE_GRASP = 1, 3, 5  # ControllerState.MODE_*
+
+
+class ProtocolError(RuntimeError):
+    """The sequence could not go on (GRASP opened again, the hold never ended)."""
 
 
 @dataclass
@@ -35,6 +46,9 @@ class ProtocolState:
     """What the protocol established so far (filled in as it goes; read after a crash too)."""
 
     release_time: float | None = None
+    grasp_command_time: float | None = None  # GRASP commanded (take_grasp)
+    grasp_hold_time: float | None = None  # the controller reported HOLD after GRASP
+    grasp_event: str = ""  # the controller's report of the grasp (its ControllerState.event)
     reference_time: float | None = None  # t0
     reference_goal: list[float] = field(default_factory=list)
     tolerance_in_force: list[float] = field(default_factory=list)
@@ -55,6 +69,15 @@ class TrialHand(Protocol):
 
     def hold(self) -> None:
         """Controller HOLD with the integrator reset; raises on refusal."""
+
+    def posture(self, name: str) -> None:
+        """Controller POSTURE to the named posture; raises on refusal."""
+
+    def grasp(self) -> None:
+        """Controller GRASP; raises on refusal."""
+
+    def controller_mode(self) -> tuple[int, str]:
+        """The controller's latest mode (ControllerState.MODE_*) and the latest non-empty event it reported."""
 
     def step(self) -> bool:
         """One lockstep tick; returns whether the object is still held by the start-up hold."""
@@ -88,17 +111,24 @@ def run_protocol(
     stop_after_drop: bool = True,
     state: ProtocolState | None = None,
     max_hold_ticks: int = 100_000,
+    grasp_timeout: float = 5.0,
 ) -> ProtocolState:
-    """Run the trial protocol (module docstring) on `hand`; returns (and fills) `state`."""
+    """Run the trial protocol (module docstring) on `hand`; returns (and fills) `state`.
+
+    grasp_timeout: the controller's (take_grasp), GRASP_MARGIN added.
+    """
     state = state if state is not None else ProtocolState()
     hand.pause()
     hand.wait_for_controller()
-    hand.hold()
+    if spec.take_grasp:
+        take_grasp(hand, state, grasp_timeout)
+    else:
+        hand.hold()
     for _ in range(max_hold_ticks):
         if not hand.step():
             break
     else:
-        raise RuntimeError("the simulator never released the object (start-up hold never ended)")
+        raise ProtocolError("the simulator never released the object (start-up hold never ended)")
     state.release_time = state.reference_time = t0 = hand.sim_time()
     goal, tolerance = hand.set_reference(spec)
     state.reference_goal, state.tolerance_in_force = list(goal), list(tolerance)
@@ -122,6 +152,33 @@ def run_protocol(
     hand.pause()
     state.end_time = hand.sim_time()
     return state
+
+
+def take_grasp(hand: TrialHand, state: ProtocolState, grasp_timeout: float = 5.0) -> None:
+    """POSTURE to the pre-grasp, settle, GRASP, step until the controller reports HOLD (state filled in).
+
+    ProtocolError when GRASP ends otherwise (it opened again: no contact, or closed on nothing).
+    """
+    hand.posture(PREGRASP_POSTURE)
+    settle_until = hand.sim_time() + PREGRASP_SETTLE
+    while hand.sim_time() < settle_until - 1e-9:
+        hand.step()
+    state.grasp_command_time = hand.sim_time()
+    hand.grasp()
+    give_up = state.grasp_command_time + grasp_timeout + GRASP_MARGIN
+    seen_grasp = False
+    while hand.sim_time() < give_up:
+        hand.step()
+        mode, event = hand.controller_mode()
+        if mode == MODE_GRASP:
+            seen_grasp = True
+        elif mode == MODE_HOLD and seen_grasp:
+            state.grasp_hold_time = hand.sim_time()
+            state.grasp_event = event
+            return
+        elif seen_grasp:
+            raise ProtocolError(f"GRASP did not take the object (mode {mode} now): {event or 'no event reported'}")
+    raise ProtocolError(f"GRASP did not end within {grasp_timeout + GRASP_MARGIN:.1f} s of simulated time")
 
 
 def pulses_within(pulses: Sequence[WrenchPulse], duration: float) -> list[WrenchPulse]:

@@ -62,6 +62,11 @@ class BagRecorder(Node):
         self.object_stamp = -1.0  # header stamp of the newest object_state [s]
         self.controller_stamp = -1.0  # header stamp of the newest controller_state [s]
         self.last_controller_stamp: float | None = None
+        # With watch_controller set, each controller_state is also read for its mode and event (the
+        # take-grasp sequence waits for HOLD); off by default, the hot path stays raw.
+        self.watch_controller = False
+        self.controller_mode = -1
+        self.controller_event = ""  # the latest non-empty ControllerState.event
         self._subs: list[object] = []
         if writer is not None:
             self.record_into(writer)
@@ -103,6 +108,11 @@ class BagRecorder(Node):
             def on_controller(data: bytes) -> None:
                 write(topic, time.time_ns(), data)
                 self.controller_stamp = header_stamp(data)
+                if self.watch_controller:
+                    msg = deserialize_message(data, ControllerState)
+                    self.controller_mode = int(msg.mode)
+                    if msg.event:
+                        self.controller_event = str(msg.event)
 
             return on_controller
 

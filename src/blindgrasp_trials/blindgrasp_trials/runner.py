@@ -43,7 +43,7 @@ import yaml
 from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_trials.analysis import analyse_bag, summary_text
 from blindgrasp_trials.bagfile import TrialBagWriter
-from blindgrasp_trials.protocol import ProtocolState, run_protocol
+from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolError, ProtocolState, run_protocol
 from blindgrasp_trials.suites import TrialSpec, WrenchPulse
 
 DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgrasp-trial-domains"))
@@ -128,6 +128,8 @@ def sim_parameters(spec: TrialSpec) -> dict[str, Any]:
         params["hold_time"] = spec.hold_time
     # The motions the simulator's grasp planner keeps reachable (6 values per motion).
     params["reach"] = [float(v) for motion in spec.reach_motions for v in motion]
+    if spec.take_grasp:
+        params["start"] = "open"  # the hand open at the pre-grasp, the object in its fixture until the grasp
     params.update(spec.sim_params)
     return params
 
@@ -170,12 +172,52 @@ def controller_parameters(spec: TrialSpec) -> dict[str, Any]:
         "use_sim_time": True,
         "clock_wall_timeout": 60.0,
     }
+    if spec.take_grasp:
+        # A GRASP that finds nothing opens back to where it started, clear of the object in its fixture.
+        params["grasp_open_posture"] = PREGRASP_POSTURE
     if spec.epsilon is not None:
         # The ε rule with the paper's simulation M̄, K1, K2 (the controller's custom_epsilon defaults).
         params["gain_profile"] = "custom_epsilon"
         params["epsilon"] = spec.epsilon
     params.update(spec.controller_params)
     return params
+
+
+def pregrasp_posture_file(sim_params: dict[str, Any], ctrl_params: dict[str, Any], out_dir: Path) -> dict[str, Any]:
+    """The take-grasp trial's posture table: the controller's own plus the simulator's pre-grasp posture.
+
+    Written to <out_dir>/postures.yaml and set as the controller's posture_file (ctrl_params is
+    changed); returns the pre-grasp as trial metadata (posture, tips' back-off).
+    """
+    from blindgrasp_controller.postures import table_from  # noqa: PLC0415 - only for take-grasp trials
+    from blindgrasp_sim.parameters import pregrasp_posture  # noqa: PLC0415
+
+    pre = pregrasp_posture(sim_params)
+    table = {name: [float(v) for v in q] for name, q in table_from(str(ctrl_params.get("posture_file", ""))).items()}
+    table[PREGRASP_POSTURE] = pre.as_posture()
+    path = out_dir / "postures.yaml"
+    path.write_text(
+        "# The controller's postures for this take-grasp trial: its table and the simulator's pre-grasp.\n"
+        + yaml.safe_dump({"postures": table}, default_flow_style=None, sort_keys=False)
+    )
+    ctrl_params["posture_file"] = str(path)
+    return {
+        "posture": PREGRASP_POSTURE,
+        "q": pre.as_posture(),
+        "backoff": [float(v) for v in pre.backoff],
+        "limit_margin": float(pre.limit_margin),
+    }
+
+
+def grasp_metadata(state: ProtocolState) -> dict[str, Any]:
+    """The take-grasp part of a trial's metadata (empty for a trial that started from the formed grasp)."""
+    if state.grasp_command_time is None:
+        return {}
+    return {
+        "grasp_command_time": state.grasp_command_time,
+        "grasp_hold_time": state.grasp_hold_time,
+        "grasp_event": state.grasp_event,
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -474,6 +516,23 @@ class RosHand:
         if not hold.success:
             raise TrialError(f"the controller refused HOLD: {hold.message}")
 
+    def posture(self, name: str) -> None:
+        S = self.S
+        self.recorder.watch_controller = True  # the take-grasp sequence reads the controller's mode
+        answer = S.call(S.set_mode, S.SetControllerMode.Request(mode=3, posture=name), f"POSTURE {name}", self.check)
+        if not answer.success:
+            raise TrialError(f"the controller refused POSTURE {name!r}: {answer.message}")
+
+    def grasp(self) -> None:
+        S = self.S
+        self.recorder.watch_controller = True
+        answer = S.call(S.set_mode, S.SetControllerMode.Request(mode=5), "GRASP", self.check)
+        if not answer.success:
+            raise TrialError(f"the controller refused GRASP: {answer.message}")
+
+    def controller_mode(self) -> tuple[int, str]:
+        return self.recorder.controller_mode, self.recorder.controller_event
+
     def step(self) -> bool:
         self._step(1, "step through the start-up hold")
         return self.recorder.object_held is not False
@@ -708,6 +767,9 @@ def _record(
     ctrl_params = controller_parameters(spec)
     if can:
         ctrl_params["use_sim_time"] = False  # the CAN path runs in wall time: no /clock
+    if spec.take_grasp and can:
+        raise TrialError("take_grasp needs the simulator node (the emulated CAN hand starts with the grasp formed)")
+    pregrasp = pregrasp_posture_file(sim_params, ctrl_params, out_dir) if spec.take_grasp else None
     metadata: dict[str, Any] = {
         "spec": spec.to_dict(),
         "hand": hand,
@@ -719,6 +781,8 @@ def _record(
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "runner": "blindgrasp_trials 0.1.0",
     }
+    if pregrasp is not None:
+        metadata["pregrasp"] = pregrasp
     # The session joins the domain first: a domain that already has other participants is not ours.
     # The bag is created only once the domain is known to be free.
     session = _Session(domain)
@@ -801,8 +865,16 @@ def _record(
         state = ProtocolState()
         track_start = time.monotonic()
         try:
-            run_protocol(trial_hand, spec, stop_after_drop=stop_after_drop, state=state)
+            run_protocol(
+                trial_hand,
+                spec,
+                stop_after_drop=stop_after_drop,
+                state=state,
+                grasp_timeout=float(ctrl_params.get("grasp_timeout", 5.0)),
+            )
             S.spin_until(lambda: False, 0.2, check)
+        except ProtocolError as exc:
+            raise TrialError(str(exc)) from None
         except ProcessCrashError as crash:  # the recording so far is the trial, judged as cut short
             if not state.tracking:
                 raise
@@ -817,6 +889,7 @@ def _record(
                     reference_goal=state.reference_goal,
                     tolerance_in_force=state.tolerance_in_force,
                     wrenches_applied=state.wrenches_applied,
+                    **grasp_metadata(state),
                 )
         track_wall = trial_hand.track_wall or time.monotonic() - track_start
         t0 = state.reference_time or 0.0

@@ -160,6 +160,9 @@ class TrialSpec:
     wrench_pulses: tuple[WrenchPulse, ...] = ()  # external disturbances during the manipulation
     # Motions (Δr, like reference) the simulator's grasp planner keeps reachable; () = the reference.
     reach: tuple[tuple[float, ...], ...] = ()
+    # The lab sequence instead of a formed grasp: the hand starts open at the pre-grasp posture with
+    # the object in its fixture; POSTURE, GRASP (HOLD by itself on contact), the fixture lets go.
+    take_grasp: bool = False
 
     def __post_init__(self) -> None:
         pulses = tuple(p if isinstance(p, WrenchPulse) else WrenchPulse(**p) for p in self.wrench_pulses)

@@ -26,12 +26,17 @@ from blindgrasp_sim.physics import planner
 from blindgrasp_sim.physics.grasp import GRASP_FINGERS, GraspPlan, euler_beta, solve_grasp
 from blindgrasp_sim.physics.kinematics import fingertip_positions
 from blindgrasp_sim.physics.objects import ObjectSpec
+from blindgrasp_sim.physics.pregrasp import DEFAULT_DISTANCE, PreGrasp, pregrasp
 from blindgrasp_sim.physics.scenarios import Scenario
 from blindgrasp_sim.physics.urdf import hand_urdf
 
 MAX_IK_RESIDUAL = 5e-4  # m a formed grasp's tip centre may miss its target
 MIN_MOTION_MARGIN = 0.1  # rad a grasp's joints should keep inside their limits along its reach motions
 MIN_LIMIT_MARGIN = 0.02  # rad inside the joint limits that a grasp posture should keep
+# How a reset starts: "grasp", the grasp formed (tips on the object) and the object handed over
+# hold_time later; "open", the hand open at the pre-grasp posture (pregrasp.py) and the object in
+# its fixture until release() (a grasp reported, or asked for), then handed over hold_time later.
+STARTS = ("grasp", "open")
 # Formed grasps by (object, grasp spec, tip radius, clearance): planning takes seconds, and a plan
 # depends on nothing else (not on gravity, friction or time step), so worlds share them.
 _PLANS: dict[tuple[object, ...], GraspPlan] = {}
@@ -136,6 +141,9 @@ class World:
         self.scenario: Scenario | None = None
         self.plan: GraspPlan | None = None
         self._constraint: int | None = None
+        self.start = "grasp"
+        self.pregrasp: PreGrasp | None = None  # the open start's posture (start "open" only)
+        self._release_at: float | None = None  # s when the hold ends; None: until release() is called
         self.tick = 0
         self.applied_effort = np.zeros(NUM_JOINTS)
         self._wrench: tuple[np.ndarray, np.ndarray] | None = None
@@ -323,17 +331,30 @@ class World:
         p.resetBaseVelocity(self.obj, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
         p.performCollisionDetection(physicsClientId=self.client)
 
-    def reset(self, scenario: Scenario) -> GraspPlan:
-        """Start a scenario: grasp formed, object fixed by a constraint until hold_time, time 0.
+    def reset(
+        self, scenario: Scenario, *, start: str = "grasp", pregrasp_distance: float = DEFAULT_DISTANCE
+    ) -> GraspPlan:
+        """Start a scenario at time 0, the object fixed by a constraint (its fixture).
 
-        RuntimeError if no grasp can be formed; the world is then unchanged.
+        start "grasp": the grasp formed, the object handed over at hold_time. start "open": the hand
+        at the plan's pre-grasp posture (tips backed off pregrasp_distance, pregrasp.py), the object
+        where the plan puts it, held until release(). RuntimeError if no grasp can be formed, ValueError
+        for a bad start or distance; the world is then unchanged.
         """
+        if start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {start!r}")
         plan = self.plan_grasp(scenario)
+        opened = pregrasp(plan, pregrasp_distance) if start == "open" else None
         if self._constraint is not None:
             p.removeConstraint(self._constraint, physicsClientId=self.client)
             self._constraint = None
         self.plan = plan
+        self.start = start
+        self.pregrasp = opened
         self._place(scenario, plan)
+        if opened is not None:
+            self.set_joint_positions(opened.q)
+            p.performCollisionDetection(physicsClientId=self.client)
         pos, orn = p.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
         self._constraint = p.createConstraint(
             self.obj, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos, [0, 0, 0, 1], orn,
@@ -347,16 +368,42 @@ class World:
         self._few_contacts_since = None
         self.dropped = False
         self.drop_time = -1.0
-        if scenario.hold_time <= 0.0:
-            self._release()
+        self._release_at = None
+        if start == "grasp":
+            self.release(0.0 if scenario.hold_time <= 0.0 else scenario.hold_time)
         self._update_contacts()
         return plan
+
+    @property
+    def release_time(self) -> float | None:
+        """When the start-up hold ends [s of world time]; None: not yet asked (the open start before release())."""
+        return self._release_at
+
+    def release(self, delay: float | None = None) -> float | None:
+        """Let the fixture go `delay` seconds from now (None: the scenario's hold_time), with the soft ramp.
+
+        The last release_time of the delay ramps the hold's force limit down (_ramp_hold). An earlier
+        release already asked for stands; returns when the hold ends (None if the object is not held).
+        """
+        if self._constraint is None:
+            return None
+        if delay is None:
+            delay = self.scenario.hold_time if self.scenario is not None else 0.0
+        if not (math.isfinite(delay) and delay >= 0.0):
+            raise ValueError(f"the release delay must be finite and >= 0 s, got {delay}")
+        at = self.time + delay
+        if self._release_at is None or at < self._release_at:
+            self._release_at = at
+        if self._release_at - self.time <= 1e-12:
+            self._release()
+        return self._release_at
 
     def _ramp_hold(self) -> None:
         # A soft hand-over: in the last release_time of the hold the constraint's force limit falls
         # linearly to zero, so the squeeze takes the object over without a jump at release.
-        assert self.scenario is not None
-        remaining = self.scenario.hold_time - self.time
+        if self._release_at is None:
+            return  # the open start's fixture: held until release() is called
+        remaining = self._release_at - self.time
         if remaining <= 1e-12:
             self._release()
         elif remaining < self.settings.release_time:
