@@ -322,7 +322,11 @@ class SimNode(Node):
             f"{plan.tilt:+.2f} rad, {self._hold_text()}; mode {self.mode}"
             + (", paused" if self.paused else "")
             + (
-                "; the world stands still at the grasp until the controller takes it (set_mode HOLD) or `start`"
+                (
+                    "; the world stands still until the controller leaves OFF (set_mode POSTURE) or `start`"
+                    if self.world.start == "open"
+                    else "; the world stands still at the grasp until the controller takes it (set_mode HOLD) or start"
+                )
                 if self.waiting
                 else ""
             )

@@ -122,6 +122,30 @@ def _row(label: str, values: Sequence[float | None]) -> str:
     return f"  {label:<28}" + "".join(cells)
 
 
+def _squeeze(forces: dict[str, float] | None) -> str:
+    if not forces:
+        return "-"
+    return ", ".join(f"{forces[f]:.2f}" for f in ("index", "middle", "thumb")) + f" N (sum {forces['total']:.2f} N)"
+
+
+def _grasp_lines(grasp: dict[str, Any]) -> list[str]:
+    """The take-grasp part of the summary: grasp time and squeeze."""
+    if grasp.get("grasp_time") is None:
+        return [f"  grasp: GRASP at {grasp['command_time']:.3f} s never reached HOLD"]
+    lines = [
+        f"  grasp: GRASP -> HOLD in {grasp['grasp_time']:.2f} s (at {grasp['hold_time']:.3f} s); squeeze at HOLD "
+        f"(contact normal force index, middle, thumb) {_squeeze(grasp['squeeze_at_hold'])}"
+    ]
+    if grasp.get("release_after_hold") is not None:
+        lines.append(
+            f"  fixture let go {grasp['release_after_hold']:.2f} s after HOLD; squeeze then "
+            f"{_squeeze(grasp['squeeze_at_release'])}"
+        )
+    if grasp.get("event"):
+        lines.append(f"  controller: {grasp['event']}")
+    return lines
+
+
 def summary_text(metrics: dict[str, Any]) -> str:
     """The one-screen summary printed after a trial or a report."""
     spec = metrics.get("trial") or {}
@@ -169,6 +193,9 @@ def summary_text(metrics: dict[str, Any]) -> str:
             f"  dropped: {f'YES at {drop:.2f} s' if metrics['dropped'] else 'no'}   "
             f"min contacts: {metrics.get('min_contacts')}"
         )
+    taken = metrics.get("grasp_taken")
+    if taken:
+        lines.extend(_grasp_lines(taken))
     tq = metrics.get("torque")
     if tq:
         lines.append(
@@ -211,6 +238,8 @@ def additions_text(spec: dict[str, Any]) -> str:
         )
     if ctrl.get("kd_scale") is not None:
         ours.append(f"kd_scale {ctrl['kd_scale']}")
+    if ctrl.get("attitude_frame", "palm") == "grasp":
+        ours.append("γ_a measured from the grasp's frame (attitude_frame grasp)")
     measures = []
     if ctrl.get("dither_enabled", spec.get("dither")):
         measures.append("dither")

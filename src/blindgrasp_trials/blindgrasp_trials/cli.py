@@ -156,6 +156,13 @@ def trial_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--object-file", type=Path, help="your own object as YAML (shape, size or its keys, mass, mu, ...)")
     p.add_argument(
+        "--take-grasp",
+        action="store_true",
+        help="the lab sequence: the hand starts open at the pre-grasp posture (from the planned grasp) with the "
+        "object in its fixture; POSTURE, GRASP (HOLD by itself on contact), the fixture lets go, then the reference "
+        "and TRACK; the summary reports the grasp time and the squeeze",
+    )
+    p.add_argument(
         "--hand",
         choices=("sim", "can"),
         default="sim",
@@ -217,6 +224,8 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
     name = args.name or f"{args.scenario}-{args.controller}" + ("" if args.mass is None else f"-{args.mass:g}kg")
     if args.task_frame is not None and args.name is None:
         name += f"-{args.task_frame}"
+    if args.take_grasp and args.name is None:
+        name += "-take-grasp"
     if user_object:
         name = args.name or f"{user_object['object_shape']}-{args.controller}"
     spec = TrialSpec(
@@ -234,6 +243,7 @@ def spec_from_args(args: argparse.Namespace) -> TrialSpec:
         hold_time=args.hold_time,
         friction=args.friction if args.friction is not None else user_object.get("friction"),
         label=name,
+        take_grasp=args.take_grasp,
         controller_params=_sensing_controller(args) | _assignments(args.controller_param, "--controller-param"),
         sim_params=_object_sim(user_object) | _sensing_sim(args) | _assignments(args.sim_param, "--sim-param"),
         **kwargs,
@@ -271,6 +281,11 @@ def trial_main(argv: Sequence[str] | None = None) -> int:
         spec = spec_from_args(args)
     except (ValueError, OSError) as exc:
         print(f"trial: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.take_grasp and args.hand != "sim":
+        print(
+            "trial: --take-grasp needs --hand sim (the emulated CAN hand starts with its grasp formed)", file=sys.stderr
+        )
         return EXIT_USAGE
     if args.fault and args.hand != "can":
         print("trial: --fault needs --hand can (faults are injected on the CAN path)", file=sys.stderr)

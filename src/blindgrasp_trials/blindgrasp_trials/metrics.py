@@ -325,6 +325,7 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
             result["torque"] = torque_metrics(data.joints.effort[sel], config.torque_limit, joints)
             result["torque"]["source"] = "joint_states.effort"
     result.setdefault("torque", None)
+    result["grasp_taken"] = grasp_metrics(data)
     result["recording"] = recording_gaps(data)
     result["recording_loss"] = recording_loss(data)
     crash = data.metadata.get("crashed")
@@ -338,6 +339,57 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
         result[judged]["settling_time"] is not None and not result.get("dropped") and not result["cut_short"]
     )
     result["outcome"] = trial_outcome(result)
+    return result
+
+
+MODE_HOLD, MODE_GRASP = 1, 5  # ControllerState.MODE_*
+
+
+def _forces_at(data: TrialData, t: float) -> dict[str, float] | None:
+    """Contact normal forces [N] of index, middle and thumb in the contact_state sample nearest t."""
+    c = data.contacts
+    if c is None or c.t.size == 0:
+        return None
+    i = int(np.argmin(np.abs(c.t - t)))
+    return {f: float(c.normal_force[i, FINGER_ORDER.index(f)]) for f in MANIPULATION_FINGERS}
+
+
+def grasp_metrics(data: TrialData) -> dict[str, Any] | None:
+    """A grasp taken in the recording (the controller in GRASP): how long it closed and how hard it squeezes.
+
+    grasp_time: from the first GRASP cycle to the first HOLD cycle after it (None: it never held);
+    squeeze: the contact normal forces (ground truth, contact_state) at HOLD and at the release of the
+    object's fixture (the last held sample), with the controller's own report (its event) when the
+    recording has it. None when the controller never was in GRASP.
+    """
+    ctrl = data.controller
+    if ctrl is None or not np.any(ctrl.mode == MODE_GRASP):
+        return None
+    t_cmd = float(ctrl.t[np.flatnonzero(ctrl.mode == MODE_GRASP)[0]])
+    holds = np.flatnonzero((ctrl.t > t_cmd) & (ctrl.mode == MODE_HOLD))
+    t_hold = float(ctrl.t[holds[0]]) if holds.size else None
+    result: dict[str, Any] = {
+        "command_time": t_cmd,
+        "hold_time": t_hold,
+        "grasp_time": None if t_hold is None else t_hold - t_cmd,
+        "event": str(data.metadata.get("grasp_event") or ""),
+        "squeeze_at_hold": None if t_hold is None else _forces_at(data, t_hold),
+        "release_time": None,
+        "release_after_hold": None,
+        "squeeze_at_release": None,
+    }
+    obj = data.object
+    if t_hold is not None and obj is not None and obj.t.size:
+        free = np.flatnonzero((obj.t >= t_hold) & ~obj.held)
+        if free.size:
+            t_free = float(obj.t[free[0]])
+            result["release_time"] = t_free
+            result["release_after_hold"] = t_free - t_hold
+            result["squeeze_at_release"] = _forces_at(data, float(obj.t[max(free[0] - 1, 0)]))
+    for key in ("squeeze_at_hold", "squeeze_at_release"):
+        forces = result[key]
+        if forces is not None:
+            result[key] = {**forces, "total": float(sum(forces.values()))}
     return result
 
 
