@@ -5,13 +5,15 @@ axis, fingertip offset, tip point and mass can be overridden, because the contro
 meant to differ from the real hand (the paper's robustness is to exactly this mismatch).
 
 All four fingers have four revolute joints, so the chains are evaluated together as arrays of
-shape (4 fingers, ...): one call costs a few dozen small NumPy operations, well inside 3 ms.
+shape (4 fingers, ...): one forward pass is about 20 small NumPy operations (~15 µs), every
+constant vector of a link mapped into the palm frame by one batched product.
 Frames: the palm frame of the vendor URDF (fingers along +z). Fingers in ``FINGERS`` order
 (index, middle, ring, thumb); joints in driver order (joint = 4 * finger + j).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -22,6 +24,7 @@ from allegro_description.joints import FINGERS, JOINTS_PER_FINGER, NUM_JOINTS
 from allegro_description.transforms import rpy_matrix
 
 NUM_FINGERS = len(FINGERS)
+_EYE3 = np.eye(3)
 STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # palm +z up [m/s²]
 LINKS_PER_FINGER = JOINTS_PER_FINGER + 1  # four moving links plus the fingertip
 
@@ -37,9 +40,15 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         x0, x1, x2 = a.tolist()
         y0, y1, y2 = b.tolist()
         return np.array([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    # The components (a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0) from rolled copies: 7 array
+    # operations instead of 9 and a stack.
+    return np.take(a, _NEXT, axis=-1) * np.take(b, _PREV, axis=-1) - np.take(a, _PREV, axis=-1) * np.take(
+        b, _NEXT, axis=-1
+    )
+
+
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
 
 
 def _skew_batch(v: np.ndarray) -> np.ndarray:
@@ -128,6 +137,21 @@ class HandModel:
         # Vectors in the distal link frame: the tip frame origin, the tip point, the tip mass centre.
         tip_com = self.tip_offsets + self.link_coms[:, JOINTS_PER_FINGER]
         self._distal = np.stack([self.tip_offsets, self.tip_offsets + self.tip_points, tip_com], axis=-1)
+        # The same constant vectors by the frame they are expressed in, so that one batched product
+        # with the five frames' rotations (palm, after joints 0..3) maps them all into the palm frame:
+        # frame k < 4: [joint k's origin, joint k's axis, link k-1's centre of mass, 0];
+        # frame 4 (distal): [tip frame, tip point, link 3's centre of mass, tip mass centre].
+        local = np.zeros((NUM_FINGERS, LINKS_PER_FINGER, 3, 4))
+        local[:, :JOINTS_PER_FINGER, :, 0:2] = self._pre
+        local[:, 1:, :, 2] = self.link_coms[:, :JOINTS_PER_FINGER]
+        local[:, JOINTS_PER_FINGER, :, 0:2] = self._distal[..., 0:2]
+        local[:, JOINTS_PER_FINGER, :, 3] = self._distal[..., 2]
+        self._local = local
+        # Gravity (gravity_torques_from): body k's weight is m_k g, so the moment about joint j of the
+        # bodies beyond it is (Σ_{k>=j} m_k c_k - M_j o_j) × g with M_j = Σ_{k>=j} m_k.
+        beyond = np.arange(LINKS_PER_FINGER)[None, :] >= np.arange(JOINTS_PER_FINGER)[:, None]  # (4, 5): k >= j
+        self._mass_beyond = self.link_masses[:, None, :] * beyond  # (4 fingers, 4 joints, 5 bodies)
+        self._mass_sum = self._mass_beyond.sum(axis=-1, keepdims=True)  # (4, 4, 1)
 
     def forward(self, q: np.ndarray) -> HandKinematics:
         """One forward pass of all four chains for joint angles q (16,) [rad]."""
@@ -136,23 +160,22 @@ class HandModel:
         s, c = np.sin(angles)[..., None, None], np.cos(angles)[..., None, None]
         # fixed · Rodrigues = fixed + sin q (fixed K) + (1 - cos q)(fixed K²), (4, 4, 3, 3)
         link_rot = self._fixed_rot + s * self._fk + (1.0 - c) * self._fk2
-        rot = np.broadcast_to(np.eye(3), (NUM_FINGERS, 3, 3))
-        pos = np.zeros((NUM_FINGERS, 3))
-        origins = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
-        axes = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 3))
+        # Orientation of the palm and of each link after its joint: (4 fingers, 5 frames, 3, 3).
+        frames = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3, 3))
+        frames[:, 0] = _EYE3
+        frames[:, 1] = link_rot[:, 0]
+        for j in range(1, JOINTS_PER_FINGER):
+            np.matmul(frames[:, j], link_rot[:, j], out=frames[:, j + 1])
+        mapped = frames @ self._local  # (4, 5, 3, 4): every constant vector in the palm frame
+        origins = np.cumsum(mapped[:, :JOINTS_PER_FINGER, :, 0], axis=1)
+        axes = mapped[:, :JOINTS_PER_FINGER, :, 1]
+        last = origins[:, JOINTS_PER_FINGER - 1]
         coms = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3))
-        for j in range(JOINTS_PER_FINGER):
-            both = rot @ self._pre[:, j]  # (4, 3, 2): joint offset and axis in the palm frame
-            pos = pos + both[..., 0]
-            origins[:, j] = pos
-            axes[:, j] = both[..., 1]
-            rot = rot @ link_rot[:, j]
-            coms[:, j] = pos + (rot @ self.link_coms[:, j, :, None])[..., 0]
-        distal = rot @ self._distal  # (4, 3, 3): tip frame, tip point, tip mass centre offsets
-        tip_frames = pos + distal[..., 0]
-        tip_points = pos + distal[..., 1]
-        coms[:, JOINTS_PER_FINGER] = pos + distal[..., 2]
-        return HandKinematics(q, origins, axes, tip_frames, rot, tip_points, coms)
+        np.add(origins, mapped[:, 1:, :, 2], out=coms[:, :JOINTS_PER_FINGER])
+        np.add(last, mapped[:, JOINTS_PER_FINGER, :, 3], out=coms[:, JOINTS_PER_FINGER])
+        tip_frames = last + mapped[:, JOINTS_PER_FINGER, :, 0]
+        tip_points = last + mapped[:, JOINTS_PER_FINGER, :, 1]
+        return HandKinematics(q, origins, axes, tip_frames, frames[:, JOINTS_PER_FINGER], tip_points, coms)
 
     def fingertip_positions(self, q: np.ndarray) -> np.ndarray:
         """(4, 3) tip points in the palm frame [m], fingers index, middle, ring, thumb."""
@@ -186,14 +209,16 @@ class HandModel:
         return self.gravity_torques_from(self.forward(q), g)
 
     def gravity_torques_from(self, kin: HandKinematics, g: np.ndarray) -> np.ndarray:
-        """Gravity torques from an existing forward pass (saves a pass in the control loop)."""
-        g = np.asarray(g, dtype=float)
-        weights = self.link_masses[..., None] * g  # (4, 5, 3) force of gravity on each body
-        # Moment about joint j of the bodies j..4 beyond it: Σ c_k × w_k - o_j × Σ w_k (suffix sums).
-        moments = np.cumsum(cross(kin.coms, weights)[:, ::-1], axis=1)[:, ::-1][:, :JOINTS_PER_FINGER]
-        forces = np.cumsum(weights[:, ::-1], axis=1)[:, ::-1][:, :JOINTS_PER_FINGER]
-        about_joint = moments - cross(kin.joint_origins, forces)
-        return -np.einsum("fja,fja->fj", kin.joint_axes, about_joint).reshape(NUM_JOINTS)
+        """Gravity torques from an existing forward pass (saves a pass in the control loop).
+
+        τ_j = -a_j · ((Σ_{k>=j} m_k c_k - M_j o_j) × g): the weights' moments about joint j
+        (the plain sum Σ_k c_k × m_k g - o_j × Σ_k m_k g, see the test) in three array products.
+        """
+        gx, gy, gz = np.asarray(g, dtype=float).tolist()
+        # (d × g) for a row d is d @ [g]×: the cross-product matrix of g applied from the right.
+        g_cross = np.array([[0.0, -gz, gy], [gz, 0.0, -gx], [-gy, gx, 0.0]])
+        lever = self._mass_beyond @ kin.coms - self._mass_sum * kin.joint_origins  # (4, 4, 3)
+        return -((lever @ g_cross) * kin.joint_axes).sum(axis=-1).reshape(NUM_JOINTS)
 
 
 def _override(value: np.ndarray | None, default: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -211,6 +236,7 @@ def _joint_vector(value: np.ndarray, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (NUM_JOINTS,):
         raise ValueError(f"{name} must have shape ({NUM_JOINTS},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # A finite sum has finite terms (a NaN or inf propagates); only a non-finite sum needs the look.
+    if not math.isfinite(float(arr.sum())) and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr

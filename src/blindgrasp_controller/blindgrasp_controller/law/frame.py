@@ -9,13 +9,14 @@ module adds its derivatives and the wrench maps.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from allegro_description import transforms
-from allegro_description.frame import tip_frame, virtual_frame
+from allegro_description.frame import virtual_frame
 from allegro_description.joints import FINGERS
 from blindgrasp_controller.hand_model import HandModel, cross, skew
 
@@ -34,18 +35,20 @@ def s_matrix(gamma: np.ndarray) -> np.ndarray:
 
 def s_solve(gamma: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """γ̇ = S(γ)⁻¹ ω in closed form (det S = cos β; the caller keeps cos β away from 0)."""
-    a, b = float(gamma[0]), float(gamma[1])
-    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
-    wx, wy, wz = omega.tolist()
+    return np.array(_s_solve(float(gamma[0]), float(gamma[1]), *np.asarray(omega, dtype=float).tolist()))
+
+
+def _s_solve(a: float, b: float, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
     rate_gamma = (ca * wz - sa * wy) / cb
-    return np.array([wx - sb * rate_gamma, ca * wy + sa * wz, rate_gamma])
+    return wx - sb * rate_gamma, ca * wy + sa * wz, rate_gamma
 
 
 def s_transpose_solve(gamma: np.ndarray, torque: np.ndarray) -> np.ndarray:
     """Y = S(γ)⁻ᵀ u in closed form: the moment whose Euler-angle generalised force is u."""
     a, b = float(gamma[0]), float(gamma[1])
-    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
-    u1, u2, u3 = torque.tolist()
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    u1, u2, u3 = np.asarray(torque, dtype=float).tolist()
     w = (u3 - sb * u1) / cb  # = -sa y2 + ca y3
     return np.array([u1, ca * u2 - sa * w, sa * u2 + ca * w])
 
@@ -65,6 +68,95 @@ def grasp_matrix(tips: np.ndarray, centroid: np.ndarray) -> np.ndarray:
         out[:3, 3 * i : 3 * i + 3] = np.eye(3)
         out[3:, 3 * i : 3 * i + 3] = skew(tips[i] - centroid)
     return out
+
+
+def grasp_gram(tips: np.ndarray, origin: np.ndarray) -> tuple[float, list[float], list[float]]:
+    """ĜĜᵀ = [[n I, -[s]×], [[s]×, M]] of grasp_matrix(tips, origin) in closed form: (n, s, M).
+
+    s = Σ r_i and M = Σ (|r_i|² I - r_i r_iᵀ) (row-major 3x3) over the lever arms r_i = p_ti - origin.
+    """
+    ox, oy, oz = np.asarray(origin, dtype=float).tolist()
+    sx = sy = sz = 0.0
+    mxx = myy = mzz = mxy = mxz = myz = 0.0
+    rows = np.asarray(tips, dtype=float).tolist()
+    for px, py, pz in rows:
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        sx, sy, sz = sx + rx, sy + ry, sz + rz
+        xx, yy, zz = rx * rx, ry * ry, rz * rz
+        mxx, myy, mzz = mxx + yy + zz, myy + xx + zz, mzz + xx + yy
+        mxy, mxz, myz = mxy - rx * ry, mxz - rx * rz, myz - ry * rz
+    return float(len(rows)), [sx, sy, sz], [mxx, mxy, mxz, mxy, myy, myz, mxz, myz, mzz]
+
+
+def grasp_gram_eigenvalues(tips: np.ndarray, origin: np.ndarray) -> tuple[float, float]:
+    """Smallest and largest eigenvalue of ĜĜᵀ (6x6) without forming Ĝ.
+
+    About the tips' centroid s = 0 and ĜĜᵀ = blockdiag(n I, M): n and M's closed-form eigenvalues
+    (the trigonometric solution of a symmetric 3x3); about another point, eigvalsh of the 6x6.
+    """
+    n, (sx, sy, sz), m = grasp_gram(tips, origin)
+    scale = n + m[0] + m[4] + m[8]
+    if abs(sx) + abs(sy) + abs(sz) > 1e-12 * scale:
+        a = np.zeros((6, 6))
+        a[0, 0] = a[1, 1] = a[2, 2] = n
+        lower = np.array([[0.0, -sz, sy], [sz, 0.0, -sx], [-sy, sx, 0.0]])
+        a[3:, :3], a[:3, 3:] = lower, lower.T
+        a[3:, 3:] = np.reshape(m, (3, 3))
+        eigen = np.linalg.eigvalsh(a)
+        return float(eigen[0]), float(eigen[-1])
+    low, high = symmetric3_eigenvalue_range(m)
+    return min(n, low), max(n, high)
+
+
+def symmetric3_eigenvalue_range(m: list[float]) -> tuple[float, float]:
+    """(λ_min, λ_max) of a symmetric 3x3 (row-major list), closed form (Smith 1961)."""
+    a00, a01, a02, _, a11, a12, _, _, a22 = m
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    mean = (a00 + a11 + a22) / 3.0
+    d0, d1, d2 = a00 - mean, a11 - mean, a22 - mean
+    p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off
+    if p2 <= 0.0 or off <= 1e-30 * p2:  # diagonal (or a multiple of I)
+        return min(a00, a11, a22), max(a00, a11, a22)
+    p = math.sqrt(p2 / 6.0)
+    # det((A - mean I) / p) / 2 = cos 3φ
+    b00, b11, b22, b01, b02, b12 = d0 / p, d1 / p, d2 / p, a01 / p, a02 / p, a12 / p
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = math.acos(max(-1.0, min(1.0, 0.5 * det))) / 3.0
+    high = mean + 2.0 * p * math.cos(phi)
+    low = mean + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return low, high
+
+
+def grasp_solve_forces(tips: np.ndarray, origin: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """Ĝᵀ(ĜĜᵀ)⁻¹ w (3n,): the least tip forces that apply the wrench w (6,) about origin, closed form.
+
+    With y = (ĜĜᵀ)⁻¹ w split as (y_f, y_m) (Schur complement on the n I block): M' y_m = w_m - s × w_f / n,
+    M' = M - (|s|² I - s sᵀ)/n, y_f = (w_f + s × y_m)/n; the tip forces are y_f + y_m × r_i.
+    """
+    n, (sx, sy, sz), m = grasp_gram(tips, origin)
+    fx, fy, fz, tx, ty, tz = np.asarray(wrench, dtype=float).tolist()
+    ss = (sx * sx + sy * sy + sz * sz) / n
+    a00, a01, a02 = m[0] - ss + sx * sx / n, m[1] + sx * sy / n, m[2] + sx * sz / n
+    a11, a12, a22 = m[4] - ss + sy * sy / n, m[5] + sy * sz / n, m[8] - ss + sz * sz / n
+    bx = tx - (sy * fz - sz * fy) / n
+    by = ty - (sz * fx - sx * fz) / n
+    bz = tz - (sx * fy - sy * fx) / n
+    # Symmetric 3x3 solve by the adjugate.
+    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    yx = (c00 * bx + c01 * by + c02 * bz) / det
+    yy = (c01 * bx + c11 * by + c12 * bz) / det
+    yz = (c02 * bx + c12 * by + c22 * bz) / det
+    px = (fx + sy * yz - sz * yy) / n
+    py = (fy + sz * yx - sx * yz) / n
+    pz = (fz + sx * yy - sy * yx) / n
+    ox, oy, oz = np.asarray(origin, dtype=float).tolist()
+    out = []
+    for qx, qy, qz in np.asarray(tips, dtype=float).tolist():
+        rx, ry, rz = qx - ox, qy - oy, qz - oz
+        out += (px + yy * rz - yz * ry, py + yz * rx - yx * rz, pz + yx * ry - yy * rx)
+    return np.array(out)
 
 
 def internal_force(tips: np.ndarray, centroid: np.ndarray, gain: float) -> np.ndarray:
@@ -131,8 +223,14 @@ class VirtualFrame:
 
     def velocity(self, tip_velocities: np.ndarray) -> np.ndarray:
         """ẋ = (ṗ_a, γ̇_a) (6,) for tip velocities (n, 3); γ̇ = S(γ)⁻¹ ω_a (caller checks cos β)."""
-        omega = self.angular_velocity(tip_velocities)
-        return np.concatenate([tip_velocities.mean(axis=0), s_solve(self.euler, omega)])
+        wx, wy, wz = self.angular_velocity(tip_velocities).tolist()
+        rows = tip_velocities.tolist()
+        vx, vy, vz = rows[0]
+        for ux, uy, uz in rows[1:]:
+            vx, vy, vz = vx + ux, vy + uy, vz + uz
+        n = len(rows)
+        alpha, beta, _ = self.euler.tolist()
+        return np.array([vx / n, vy / n, vz / n, *_s_solve(alpha, beta, wx, wy, wz)])
 
     def columns_vjp(self, weights: np.ndarray) -> np.ndarray:
         """Σ_l (∂ρ_l/∂p_t)ᵀ w_l (3n,) for column weights w = [w_x w_y w_z] (3, 3), without the matrices."""
@@ -188,10 +286,40 @@ class VirtualFrame:
 
 
 def compute_frame(tips: np.ndarray) -> VirtualFrame:
-    """Virtual frame of n >= 3 tip points (n, 3); orientation from tips 0, 1, 2 (allegro_description.frame)."""
-    f = tip_frame(tips)
+    """Virtual frame of n >= 3 tip points (n, 3); orientation from tips 0, 1, 2 (allegro_description.frame).
+
+    The same arithmetic as allegro_description.frame.tip_frame and transforms.euler_xyz_angles, in
+    plain floats (a fifth of their time on three points); test_frame checks the two agree.
+    """
+    tips = np.asarray(tips, dtype=float)
+    if tips.ndim != 2 or tips.shape[1] != 3 or tips.shape[0] < 3:
+        raise ValueError(f"tips must have shape (n >= 3, 3), got {tips.shape}")
+    rows = tips.tolist()
+    (p1x, p1y, p1z), (p2x, p2y, p2z), (p3x, p3y, p3z) = rows[0], rows[1], rows[2]
+    cx, cy, cz = p1x + p2x + p3x, p1y + p2y + p3y, p1z + p2z + p3z
+    for px, py, pz in rows[3:]:
+        cx, cy, cz = cx + px, cy + py, cz + pz
+    n = len(rows)
+    dx, dy, dz = p1x - p2x, p1y - p2y, p1z - p2z
+    ny = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ax, ay, az = p3x - p1x, p3y - p1y, p3z - p1z
+    bx, by, bz = p2x - p1x, p2y - p1y, p2z - p1z
+    zx, zy, zz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    nz = math.sqrt(zx * zx + zy * zy + zz * zz)
+    if ny < 1e-9 or nz < 1e-12:
+        raise ValueError("tip points are coincident or collinear: the virtual frame is undefined")
+    yx, yy, yz = dx / ny, dy / ny, dz / ny
+    ux, uy, uz = zx / nz, zy / nz, zz / nz
+    xx, xy, xz = yy * uz - yz * uy, yz * ux - yx * uz, yx * uy - yy * ux
+    euler = (math.atan2(-uy, uz), math.asin(max(-1.0, min(1.0, ux))), math.atan2(-yx, xx))
     return VirtualFrame(
-        np.asarray(tips, dtype=float), f.centroid, f.rotation, euler_xyz(f.rotation), f.dy_norm, f.cz, f.cz_norm
+        tips,
+        np.array([cx / n, cy / n, cz / n]),
+        np.array([[xx, yx, ux], [xy, yy, uy], [xz, yz, uz]]),
+        np.array(euler),
+        ny,
+        np.array([zx, zy, zz]),
+        nz,
     )
 
 

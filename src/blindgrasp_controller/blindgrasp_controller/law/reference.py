@@ -58,8 +58,15 @@ class QuinticRamp:
             zero = np.zeros_like(self.goal)
             return self.goal.copy(), zero, zero.copy()
         s = max(t - self.start, 0.0)
-        c = self._coeffs
-        pos = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-        vel = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
-        acc = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+        s2 = s * s
+        s3 = s2 * s
+        # Rows: the powers of s for r, ṙ and r̈; one product with the coefficients gives all three.
+        basis = np.array(
+            [
+                [1.0, s, s2, s3, s2 * s2, s3 * s2],
+                [0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s2 * s2],
+                [0.0, 0.0, 2.0, 6.0 * s, 12.0 * s2, 20.0 * s3],
+            ]
+        )
+        pos, vel, acc = basis @ self._coeffs
         return pos, vel, acc
