@@ -120,6 +120,60 @@ def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
         assert (out / name).stat().st_size > 10_000, name
 
 
+def test_a_take_grasp_trial_runs_the_lab_sequence_through_the_nodes(ros_env, tmp_path: Path) -> None:
+    """--take-grasp: the hand open at the pre-grasp, POSTURE, GRASP, HOLD by itself, the fixture lets go, TRACK."""
+    out = tmp_path / "trial"
+    reference = ["--reference", *map(str, DELTA), "--ramp", "0.5"]
+    cmd = [str(TRIAL), "sphere", "--take-grasp", *reference, "--duration", "2.5", "--out", str(out), "--no-progress"]
+    result = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600, check=False)
+    logs = "\n".join(p.read_text(errors="replace")[-3000:] for p in sorted(out.glob("*.log")))
+    # 0 or 3: it ran (2.5 s is short of the settling of a grasp just taken; no drop is asserted below).
+    assert result.returncode in (0, 3), result.stdout + result.stderr + logs
+    assert "grasp: GRASP -> HOLD in" in result.stdout
+    assert "the controller reported a grasp" in (out / "sim.log").read_text()
+    # The controller got the simulator's pre-grasp posture in its table.
+    postures = yaml.safe_load((out / "postures.yaml").read_text())["postures"]
+    assert {"home", "ready", "open", "pregrasp"} <= set(postures)
+    trial = json.loads((out / "trial.json").read_text())
+    np.testing.assert_allclose(postures["pregrasp"], trial["pregrasp"]["q"])
+    assert trial["sim_parameters"]["start"] == "open"
+
+    with AnyReader([out / "bag"]) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        modes = [
+            (_seconds(m.header.stamp), m.mode)
+            for m in (
+                reader.deserialize(raw, c.msgtype)
+                for c, _, raw in reader.messages(connections=[by_topic["/controller_state"]])
+            )
+        ]
+        held = [
+            (_seconds(m.header.stamp), m.held, m.dropped)
+            for m in (
+                reader.deserialize(raw, c.msgtype)
+                for c, _, raw in reader.messages(connections=[by_topic["/object_state"]])
+            )
+        ]
+    # OFF, POSTURE, GRASP, HOLD, TRACK in that order, each once.
+    sequence = [mode for i, (_, mode) in enumerate(modes) if i == 0 or mode != modes[i - 1][1]]
+    assert sequence == [0, 3, 5, 1, 2], sequence
+    metrics = json.loads((out / "metrics.json").read_text())
+    taken = metrics["grasp_taken"]
+    t_hold = next(t for t, mode in modes if mode == 1)
+    assert taken["hold_time"] == pytest.approx(t_hold)
+    assert 0.3 < taken["grasp_time"] < 2.0
+    # The fixture held the object until the grasp was reported, and let go hold_time (0.5 s) after it.
+    t_free = next(t for t, h, _ in held if not h)
+    assert t_free == pytest.approx(t_hold + 0.5, abs=0.01)
+    assert all(h for t, h, _ in held if t < t_hold)
+    assert taken["release_time"] == pytest.approx(t_free)
+    assert all(taken["squeeze_at_hold"][f] > 0.5 for f in ("index", "middle", "thumb"))
+    assert not any(d for _, _, d in held)
+    assert metrics["outcome"] in ("success", "tolerance_not_kept"), metrics["outcome"]
+    assert metrics["dropped"] is False
+    assert metrics["min_contacts"] == 3
+
+
 def _child_pid(parent: int, executable: str) -> int | None:
     """PID of the parent's child process whose command line runs ``executable``."""
     children = Path(f"/proc/{parent}/task/{parent}/children")
