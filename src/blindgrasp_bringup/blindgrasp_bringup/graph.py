@@ -175,6 +175,7 @@ DEMO_CONTROLLER: dict[str, Any] = {
     "null_space_stiffness": 0.05,
     "null_space_damping": 0.002,
     "nominal_object_mass": 0.1,
+    "attitude_frame": "grasp",
 }
 
 LAUNCHES: dict[str, Launch] = {

@@ -1,8 +1,8 @@
 """The controller's RViz markers: virtual frame, reference, tolerance box, measured object pose, tip forces.
 
 Built from one step's StepInfo (palm frame); the node publishes them on graph.CONTROLLER_MARKERS at
-``marker_period``. Orientation coordinates are the law's XYZ Euler angles, so a frame's axes are
-the columns of euler_xyz_matrix(x[3:]).
+``marker_period``. Orientation coordinates are the law's XYZ Euler angles measured from its
+attitude_base R_0, so a frame's axes are the columns of R_0 euler_xyz_matrix(x[3:]).
 """
 
 from __future__ import annotations
@@ -48,12 +48,13 @@ def controller_markers(
 ) -> MarkerArray:
     """The markers of one step; object_pose: the last measured (position, quaternion x y z w), if any."""
     build = MarkerBuilder(stamp)
+    base = np.asarray(info.attitude_base, dtype=float)
     x = np.asarray(info.x, dtype=float)
-    build.axes("virtual_frame", x[:3], euler_xyz_matrix(x[3:]), AXIS_LENGTH)
+    build.axes("virtual_frame", x[:3], base @ euler_xyz_matrix(x[3:]), AXIS_LENGTH)
     reference = np.asarray(info.reference, dtype=float)
-    build.axes("reference", reference[:3], euler_xyz_matrix(reference[3:]), AXIS_LENGTH, alpha=0.4)
+    build.axes("reference", reference[:3], base @ euler_xyz_matrix(reference[3:]), AXIS_LENGTH, alpha=0.4)
     goal = np.asarray(info.reference_goal, dtype=float)
-    build.axes("reference_goal", goal[:3], euler_xyz_matrix(goal[3:]), 0.5 * AXIS_LENGTH, alpha=0.25)
+    build.axes("reference_goal", goal[:3], base @ euler_xyz_matrix(goal[3:]), 0.5 * AXIS_LENGTH, alpha=0.25)
     color = IN_BAND if info.all_in_tolerance else OUT_OF_BAND
     build.box("tolerance", reference[:3], tolerance_box_size(np.asarray(info.tolerance)), color)
     if object_pose is not None:

@@ -103,6 +103,12 @@ PARAMS: dict[str, Param] = {
         "source of x: fingertips (the paper's blind law), contacts (tactile_contacts replace the tip points) or "
         "object_pose (a measured pose on object_pose, J_a = P^-1); changes in OFF and HOLD only, re-anchored",
     ),
+    "attitude_frame": Param(
+        "palm",
+        "what gamma_a is measured from: palm (the paper: XYZ Euler angles of R_pa) or grasp (of R_0^T R_pa, R_0 the "
+        "frame at x(0): gamma_a(0) = 0, far from the Euler singularity; rotations turn about the grasp's axes)",
+        False,
+    ),
     "object_pose_timeout": Param(0.2, "object_pose older than this: x follows the fingertips alone, WARN [s]"),
     "pose_correction_time": Param(
         0.3, "time constant of blending each object_pose sample into x [s]: averages the camera noise"
@@ -305,6 +311,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         null_space_stiffness=float(values["null_space_stiffness"]),
         null_space_damping=float(values["null_space_damping"]),
         task_frame=str(values["task_frame"]),
+        attitude_frame=str(values["attitude_frame"]),
         object_pose_timeout=float(values["object_pose_timeout"]),
         pose_correction_time=float(values["pose_correction_time"]),
         pose_learn_rolling=bool(values["pose_learn_rolling"]),

@@ -1,6 +1,8 @@
 # State of the manipulation controller, published once per control cycle (333 Hz).
-# Task-frame vectors are (p_a x, y, z [m], gamma_a alpha, beta, gamma [rad]): the grasp centroid and
-# the XYZ Euler angles of the virtual frame R_pa, both in the palm frame.
+# Task-frame vectors are (p_a x, y, z [m], gamma_a alpha, beta, gamma [rad]): the grasp centroid in the
+# palm frame and the XYZ Euler angles of R_0^T R_pa, R_pa the virtual frame's orientation in the palm
+# frame and R_0 = attitude_base (the identity under attitude_frame "palm", the paper's gamma_a; the
+# frame's orientation when x(0) was taken under "grasp", so that x(0) has gamma_a = 0).
 
 uint8 MODE_OFF = 0     # zero effort is commanded
 uint8 MODE_HOLD = 1    # reference frozen at the virtual frame seen when hold was entered
@@ -20,6 +22,7 @@ bool torque_rate_limited           # a mode change's torque rate limit shaped th
 string event                       # a mode change the controller made by itself this cycle (GRASP's outcome); usually empty
 
 float64[6] x                       # virtual frame x = (p_a [m], gamma_a [rad])
+geometry_msgs/Quaternion attitude_base  # R_0 in the palm frame: R_pa = R_0 Rx(alpha) Ry(beta) Rz(gamma)
 float64[6] x_dot                   # task-frame velocity dx/dt [m/s, rad/s]
 float64[6] x_initial               # x(0): virtual frame when the controller took the grasp [m, rad]
 float64[6] reference               # reference r(t) in force this cycle (ramped) [m, rad]

@@ -347,6 +347,7 @@ class _ControllerCollector:
             mode=((), np.uint8, 0),
             x_initial=six,
             cycle=((), np.int64, 0),
+            attitude_base=((4,), np.float64, np.nan),
         )
 
     def add(self, msg: Any) -> None:
@@ -356,6 +357,8 @@ class _ControllerCollector:
         cols["saturated"][i] = bool(msg.saturated)
         cols["mode"][i] = int(msg.mode)
         cols["cycle"][i] = int(msg.cycle)
+        base = getattr(msg, "attitude_base", None)  # bags of before the field: γ_a in the palm frame
+        cols["attitude_base"][i] = (0.0, 0.0, 0.0, 1.0) if base is None else (base.x, base.y, base.z, base.w)
 
     def series(self) -> ControllerSeries | None:
         return ControllerSeries(**self.columns.arrays()) if self.columns.n else None

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from allegro_description.transforms import matrix_quaternion
 from blindgrasp_trials.metrics import MetricsConfig, compute_metrics
 from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolState, run_protocol
 from blindgrasp_trials.runner import controller_parameters, grasp_metadata, sim_parameters
@@ -130,6 +131,7 @@ class InProcessHand:
         r["saturated"].append(info.saturated)
         r["mode"].append(int(info.mode))
         r["x_initial"].append(info.x_initial)
+        r["attitude_base"].append(matrix_quaternion(info.attitude_base))
         r["position"].append(o.position)
         r["quaternion"].append(o.orientation)
         r["held"].append(o.held)
@@ -215,6 +217,7 @@ class InProcessHand:
                 saturated=a["saturated"].astype(bool),
                 mode=a["mode"].astype(np.uint8),
                 x_initial=a["x_initial"],
+                attitude_base=a["attitude_base"],
                 cycle=np.arange(n, dtype=np.int64),
             ),
             joints=JointSeries(t=t, position=a["q"], velocity=a["qd"], effort=a["applied"]),
@@ -257,6 +260,7 @@ class InProcessHand:
 
 ROW_KEYS = (
     "t", "q", "qd", "applied", "effort", "x", "reference", "goal", "tolerance", "saturated", "mode", "x_initial",
+    "attitude_base",
     "position", "quaternion", "held", "dropped", "drop_time", "contacts", "in_contact", "normal_force", "slip_speed",
 )  # fmt: skip
 

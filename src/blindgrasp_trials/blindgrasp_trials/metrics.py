@@ -144,11 +144,13 @@ def object_frame_error(
     t0: float,
     x0: ArrayLike,
     goal: ArrayLike,
+    base: ArrayLike | None = None,
 ) -> FloatArray:
     """Error (N, 6) of the object-fixed frame that coincides with the virtual frame x0 at t0.
 
     The frame's origin is the object point that sat at the grasp centroid at t0; its orientation
-    is R_o(t) R_o(t0)ᵀ R(γ0), expressed in the same XYZ Euler angles as the controller's γ_a.
+    is R_o(t) R_o(t0)ᵀ R_0 R(γ0), expressed in the same XYZ Euler angles as the controller's γ_a
+    (of R_0ᵀ R, R_0 = base the controller's attitude_base; None: the palm frame).
     """
     t_obj = np.asarray(t_obj, dtype=float)
     p = np.asarray(position, dtype=float)
@@ -160,8 +162,9 @@ def object_frame_error(
     i0 = int(np.argmin(np.abs(t_obj - t0)))  # the object sample nearest to the instant of x0
     rel = rot @ rot[i0].T  # rotation of the object since t0, palm frame
     origin = p + rel @ (x0[:3] - p[i0])
-    frame = rel @ matrix_from_euler_xyz(x0[3:])
-    angles = euler_xyz_from_matrix(frame)
+    r0 = np.eye(3) if base is None else np.asarray(base, dtype=float)
+    frame = rel @ r0 @ matrix_from_euler_xyz(x0[3:])
+    angles = euler_xyz_from_matrix(r0.T @ frame)
     err = np.empty((t_obj.size, 6))
     err[:, :3] = origin - goal[:3]
     err[:, 3:] = wrap_angle(angles - goal[3:])
@@ -283,7 +286,12 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
         result["drop_time_after_reference"] = None if drop_time is None else drop_time - t0
         sel = obj.t >= t0
         if np.any(sel):
-            err_obj = object_frame_error(obj.t, obj.position, obj.quaternion, t0=ctrl.t[i0], x0=x0, goal=goal)[sel]
+            base = None
+            if ctrl.attitude_base is not None and np.all(np.isfinite(ctrl.attitude_base[i0])):
+                base = matrix_from_quaternion(ctrl.attitude_base[i0])
+            err_obj = object_frame_error(
+                obj.t, obj.position, obj.quaternion, t0=ctrl.t[i0], x0=x0, goal=goal, base=base
+            )[sel]
             t_obj = obj.t[sel] - t0
             if drop_time is not None:
                 # After the drop the object pose says nothing about manipulation: judge up to the drop.

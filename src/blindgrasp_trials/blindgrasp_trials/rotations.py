@@ -18,6 +18,7 @@ FloatArray = NDArray[np.float64]
 wrap_angle = transforms.wrap_angle
 matrix_from_euler_xyz = transforms.euler_xyz_matrix
 euler_xyz_from_matrix = transforms.euler_xyz_angles
+quaternion_from_matrix = transforms.matrix_quaternion
 
 
 def matrix_from_quaternion(q: ArrayLike) -> FloatArray:
@@ -38,22 +39,3 @@ def matrix_from_quaternion(q: ArrayLike) -> FloatArray:
     r[..., 2, 1] = 2 * (y * z + x * w)
     r[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return r
-
-
-def quaternion_from_matrix(r: ArrayLike) -> FloatArray:
-    """Quaternion (x, y, z, w), w ≥ 0, of one rotation matrix (3, 3) (Shepperd's method)."""
-    m = np.asarray(r, dtype=float)
-    trace = np.trace(m)
-    if trace > 0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = np.empty(4)
-        q[i] = 0.25 * s
-        q[j] = (m[j, i] + m[i, j]) / s
-        q[k] = (m[k, i] + m[i, k]) / s
-        q[3] = (m[k, j] - m[j, k]) / s
-    return q if q[3] >= 0 else -q

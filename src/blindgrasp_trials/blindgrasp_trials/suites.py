@@ -41,7 +41,9 @@ DEMO_SIM: dict[str, Any] = {"joint_armature": [JOINT_ARMATURE], "coulomb_frictio
 # same tip position is reachable 0.2 rad inside it); on the hand, joint friction holds that motion.
 # K_n = 0.05 N·m/rad moves no fingertip (the torque lies in the null space of Ĵᵀ); stiffer (0.2,
 # 0.5) lost the 0.20 kg prism in paper-sim.
-DEMO_CONTROLLER: dict[str, Any] = {k: graph.DEMO_CONTROLLER[k] for k in ("null_space_stiffness", "null_space_damping")}
+DEMO_CONTROLLER: dict[str, Any] = {
+    k: graph.DEMO_CONTROLLER[k] for k in ("null_space_stiffness", "null_space_damping", "attitude_frame")
+}
 DEMO_DITHER = bool(graph.DEMO_CONTROLLER["dither_enabled"])
 DEMO_MASS_ESTIMATE = float(graph.DEMO_CONTROLLER["nominal_object_mass"])  # kg
 # The demos' objects "have high friction coefficients to prevent slip" (the paper). Object
@@ -114,6 +116,7 @@ PAPER_LAW_CONTROLLER: dict[str, Any] = {
     "null_space_stiffness": 0.0,
     "null_space_damping": 0.0,
     "tolerance_gating": False,
+    "attitude_frame": "palm",
 }
 
 

@@ -44,6 +44,8 @@ class ControllerSeries:
     mode: NDArray[np.uint8]  # (N,)
     x_initial: FloatArray  # (N, 6)
     cycle: NDArray[np.int64] | None = None  # (N,) ControllerState.cycle; None when not recorded
+    # (N, 4) ControllerState.attitude_base (x, y, z, w): R_pa = R_0 R(γ_a); None: the palm (identity)
+    attitude_base: FloatArray | None = None
     source: str = "controller_state"  # or "joint_states" (recomputed: no controller topic was recorded)
 
     def __post_init__(self) -> None:

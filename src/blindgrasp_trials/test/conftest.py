@@ -72,6 +72,7 @@ def write_synthetic_bag(
                 torque_rate_limited=False,
                 event="",
                 x=np.array([0.0, 0.0, 0.1, 0.0, 0.0, yaw]),
+                attitude_base=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
                 x_dot=np.zeros(6),
                 x_initial=np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]),
                 reference=np.array(goal),

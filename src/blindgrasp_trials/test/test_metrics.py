@@ -386,3 +386,20 @@ def test_a_drop_before_the_controllers_next_state_gives_metrics_without_a_frame_
     assert not m["success"]
     assert "virtual_frame_object_gap_max" not in m
     assert m["object"]["in_tolerance_at_end"] is False
+
+
+def test_object_frame_error_measures_the_angles_from_the_controllers_attitude_base() -> None:
+    # attitude_frame grasp: x(0) has γ = 0 and R_0 is the frame's palm orientation; the object turning
+    # about the frame's own z axis by 0.3 rad is then the goal (0, 0, 0.3) exactly.
+    t = np.linspace(0.0, 1.0, 5)
+    base = matrix_from_euler_xyz([3.1, -1.17, 3.1])
+    turn = [base @ matrix_from_euler_xyz([0.0, 0.0, 0.3 * s]) @ base.T for s in t]
+    quats = np.array([quaternion_from_matrix(r) for r in turn])
+    pos = np.tile([0.0, 0.0, 0.1], (t.size, 1))
+    x0 = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.3])
+    err = object_frame_error(t, pos, quats, t0=0.0, x0=x0, goal=goal, base=base)
+    np.testing.assert_allclose(err[-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(err[0, 3:], [0.0, 0.0, -0.3], atol=1e-9)
+    # Read as palm-frame angles the same turn is no (0, 0, 0.3) step.
+    assert np.abs(object_frame_error(t, pos, quats, t0=0.0, x0=x0, goal=goal)[-1, 3:]).max() > 0.05

@@ -72,7 +72,7 @@ def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
             cs = T["blindgrasp_msgs/msg/ControllerState"](
                 header=header, controller="proposed", task_frame="fingertips", task_frame_requested="fingertips",
                 mode=2 if t >= t0 else 1, cycle=k + 1, posture="", torque_rate_limited=False, event="",
-                x=x, x_dot=np.zeros(6),
+                x=x, attitude_base=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0), x_dot=np.zeros(6),
                 x_initial=goal * 0, reference=goal, reference_goal=goal, error=x - goal, error_rate=np.zeros(6),
                 manipulation_wrench=np.zeros(6), integrator=np.zeros(6), tolerance=tol,
                 in_tolerance=np.abs(x - goal) <= tol, all_in_tolerance=bool(np.all(np.abs(x - goal) <= tol)),

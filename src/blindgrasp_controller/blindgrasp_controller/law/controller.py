@@ -8,6 +8,7 @@ integrator and the dither phase depend only on the stamps (deterministic in lock
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 from typing import NamedTuple
@@ -19,14 +20,20 @@ from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
 from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
+    GraspGram,
     VirtualFrame,
     compute_frame,
+    euler_xyz,
+    grasp_gram,
+    grasp_gram_eigenvalues,
     grasp_matrix,
+    grasp_solve_forces,
     internal_force,
     rotation_xyz,
     s_solve,
     s_transpose_solve,
     wrap_angle,
+    wrap_angles3,
 )
 from blindgrasp_controller.law.gains import PAPER_HARDWARE, PidGains
 from blindgrasp_controller.law.reach import check_motion
@@ -42,6 +49,8 @@ from blindgrasp_controller.postures import check_posture, default_table
 
 # Smaller non-zero request values are no motion or tolerance a hand can show: they are refused.
 MIN_MEANINGFUL_VALUE = 1e-9
+# What the orientation γ_a of x is measured from (ControllerConfig.attitude_frame).
+ATTITUDE_FRAMES = ("palm", "grasp")
 
 
 class Mode(IntEnum):
@@ -148,6 +157,11 @@ class ControllerConfig:
     # Source of x (task_frame.py): the paper's fingertip frame, tactile contact points, or a
     # measured object pose; with a stale or lost input x follows the fingertips without a jump.
     task_frame: str = TaskFrameSource.FINGERTIPS.value
+    # What γ_a is measured from: "palm" (the paper: XYZ Euler angles of R_pa in the palm frame) or
+    # "grasp" (ours: of R_0ᵀ R_pa, R_0 the frame's orientation when x(0) was taken, so γ_a(0) = 0,
+    # far from the ±π wrap and the β = ±π/2 singularity wherever the grasp puts the frame; a
+    # rotation command turns the frame about its own axes at the grasp). Then ω_a = R_0 S(γ) γ̇.
+    attitude_frame: str = "palm"
     object_pose_timeout: float = 0.2  # s without a pose sample: propagate on the fingertips alone
     pose_correction_time: float = 0.3  # s, time constant of blending each pose sample in
     # Learn how much farther the object turns than the fingertip frame (rolling) from the pose
@@ -249,6 +263,8 @@ class ControllerConfig:
             value = getattr(self, name)
             if value is not None and (not np.isfinite(value) or value < 0.0):
                 raise ValueError(f"{name} must be finite and >= 0 (or None), got {value}")
+        if self.attitude_frame not in ATTITUDE_FRAMES:
+            raise ValueError(f"attitude_frame must be one of {list(ATTITUDE_FRAMES)}, got {self.attitude_frame!r}")
         sources = [source.value for source in TaskFrameSource]
         if self.task_frame not in sources:
             raise ValueError(f"task_frame must be one of {sources}, got {self.task_frame!r}")
@@ -301,6 +317,7 @@ class StepInfo:
     posture: str = ""  # POSTURE: the posture being approached
     rate_limited: bool = False  # a mode change's torque rate limit shaped this command
     event: str = ""  # a mode change the controller made by itself this cycle (GRASP's outcome)
+    attitude_base: np.ndarray = field(default_factory=lambda: np.eye(3))  # R_0: γ_a = euler(R_0ᵀ R_pa)
 
     @property
     def saturated(self) -> bool:
@@ -318,12 +335,18 @@ class ReferenceResult:
     tolerance: np.ndarray
 
 
-@dataclass(frozen=True)
+def palm_moment(gamma: np.ndarray, u: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+    """The palm-frame moment Y = R_0 S(γ)⁻ᵀ u whose generalised force on γ_a is u (R_0 = base, None: I)."""
+    moment = s_transpose_solve(gamma, u)
+    return moment if base is None else base @ moment
+
+
+@dataclass(slots=True)
 class TaskCycle:
     """What a law's task torques are computed from in one cycle (VirtualFrameController._task_torques)."""
 
     frame: VirtualFrame
-    J_t: np.ndarray  # fingertip Jacobian of the used fingers (3n, 4n)
+    columns: np.ndarray  # (n, 4, 3): finger i's Ĵ_iᵀ, row j the tip velocity per unit rate of its joint j
     qdot_used: np.ndarray
     r: np.ndarray  # reference (6,)
     error: np.ndarray  # x - r, angles wrapped
@@ -332,10 +355,39 @@ class TaskCycle:
     gated: bool
     singular: bool
     x: np.ndarray
-    G: np.ndarray  # grasp matrix
+    origin: np.ndarray  # the point Ĝ's moments are taken about (3,)
     ill_conditioned: bool
     # K_d's rotational factor: (ℓ_c/ℓ_t)² under contacts (contact_damping_scale), else 1.
     rotational_damping: float = 1.0
+    gram: GraspGram | None = None  # ĜĜᵀ in closed form (frame.grasp_gram), computed once per cycle
+    attitude_base: np.ndarray | None = None  # R_0 (attitude_frame "grasp"); None: γ_a in the palm frame
+
+    def palm_moment(self, u: np.ndarray) -> np.ndarray:
+        """The palm-frame moment whose generalised force on γ_a is u (palm_moment)."""
+        return palm_moment(self.x[3:], u, self.attitude_base)
+
+    def palm_rotation(self, gamma: np.ndarray) -> np.ndarray:
+        """R_pa of orientation coordinates γ (R_0 R(γ) under attitude_frame "grasp")."""
+        rotation = rotation_xyz(gamma)
+        return rotation if self.attitude_base is None else self.attitude_base @ rotation
+
+    @property
+    def J_t(self) -> np.ndarray:
+        """Block-diagonal fingertip Jacobian of the used fingers (3n, 4n)."""
+        n = self.columns.shape[0]
+        out = np.zeros((3 * n, 4 * n))
+        for i in range(n):
+            out[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = self.columns[i].T
+        return out
+
+    @property
+    def G(self) -> np.ndarray:
+        """The grasp matrix Ĝ (6, 3n) about origin."""
+        return grasp_matrix(self.frame.tips, self.origin)
+
+    def grasp_forces(self, wrench: np.ndarray) -> np.ndarray:
+        """Ĝᵀ(ĜĜᵀ)⁻¹ w (3n,): the least tip forces that apply the wrench w (closed form, frame.py)."""
+        return grasp_solve_forces(self.frame.tips, self.origin, wrench, self.gram)
 
 
 class TaskOutput(NamedTuple):
@@ -371,10 +423,15 @@ class VirtualFrameController:
         self._last_q: np.ndarray | None = None
         self._posture: np.ndarray | None = None  # null-space posture of the used joints [rad]
         self._last_x: np.ndarray | None = None
+        self._last_rotation: np.ndarray | None = None  # R_pa (or the object frame's) of the last cycle, palm frame
+        self._base: np.ndarray | None = None  # R_0 under attitude_frame "grasp"; None: the palm (identity)
         self._last_singular = False
         self._last_saturated = False
         self._bound_for: ControllerConfig | None = None
         self._bound = np.full(6, np.inf)
+        self._fidx_array = np.array(self._fidx)
+        self._derived_for: ControllerConfig | None = None
+        self._derived = _Derived.of(self.config, self._used_joints, self._unused_joints)
         self._pose = ObjectPoseEstimator(
             self.config.object_pose_timeout, self.config.pose_correction_time, self.config.pose_learn_rolling
         )
@@ -391,6 +448,16 @@ class VirtualFrameController:
         self._grasp: _GraspState | None = None
 
     # ----------------------------------------------------------------------------- sensing inputs
+    @property
+    def attitude_base(self) -> np.ndarray:
+        """R_0 (3, 3): γ_a are the XYZ Euler angles of R_0ᵀ R_pa (identity under attitude_frame "palm")."""
+        return np.eye(3) if self._base is None else self._base.copy()
+
+    def palm_rotation(self, gamma: np.ndarray) -> np.ndarray:
+        """R_pa (palm frame) of orientation coordinates γ of x, e.g. of the reference."""
+        rotation = rotation_xyz(np.asarray(gamma, dtype=float))
+        return rotation if self._base is None else self._base @ rotation
+
     @property
     def pose_estimator(self) -> ObjectPoseEstimator:
         """The object-pose input (counts of accepted and refused samples)."""
@@ -461,6 +528,11 @@ class VirtualFrameController:
         if mode == Mode.HOLD or fresh:
             assert self._last_q is not None
             self._posture = self._last_q[self._used_joints].copy()
+        if fresh and self.config.attitude_frame == "grasp" and self._last_rotation is not None:
+            # A new grasp: γ_a is measured from the frame as it is now, so x(0) has γ_a = 0.
+            self._base = self._last_rotation.copy()
+            x = np.concatenate([x[:3], euler_xyz(self._base.T @ self._last_rotation)])
+            self._last_x = x
         if fresh:
             self._pose.reset()  # a new grasp: the object frame is tied to the hand afresh
             self.x_initial = x.copy()
@@ -599,6 +671,8 @@ class VirtualFrameController:
             goal = self.goal + delta
         else:
             goal = delta.copy()
+            if self._base is not None:  # the request's rotation is the palm frame's XYZ Euler angles
+                goal[3:] = euler_xyz(self._base.T @ rotation_xyz(delta[3:]))
         # A relative rotation is checked as given, before wrapping: 6.0 (a typo of 0.6) is no -0.28.
         if frame == Frame.ABSOLUTE:
             turn = np.abs(wrap_angle(goal[3:] - self.x_initial[3:]))
@@ -627,7 +701,13 @@ class VirtualFrameController:
         warning = ""
         if self.config.check_reach and self._last_q is not None and self._last_x is not None:
             reach = check_motion(
-                self.model, self._last_q, self.config.fingers[:3], self._last_x, goal, margin=self.config.reach_margin
+                self.model,
+                self._last_q,
+                self.config.fingers[:3],
+                self._last_x,
+                goal,
+                margin=self.config.reach_margin,
+                rotation_of=self.palm_rotation,
             )
             if not reach.reachable and not self.config.allow_unreachable:
                 return refuse(f"refused: not reachable from this grasp: {reach.reason}")
@@ -667,8 +747,15 @@ class VirtualFrameController:
         qdot = np.asarray(qdot, dtype=float)
         if q.shape != (NUM_JOINTS,) or qdot.shape != (NUM_JOINTS,):
             raise ValueError(f"q and qdot must have shape ({NUM_JOINTS},), got {q.shape} and {qdot.shape}")
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+        # A finite sum has finite terms: only a non-finite one needs the element-wise look.
+        if not math.isfinite(float(q.sum()) + float(qdot.sum())) and not (
+            np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))
+        ):
             raise ValueError("q or qdot contains NaN or inf")
+        if self._derived_for is not self.config:
+            self._derived = _Derived.of(self.config, self._used_joints, self._unused_joints)
+            self._derived_for = self.config
+        derived = self._derived
         kin = self.model.forward(q)
         dt = 0.0 if self._t_last is None else t - self._t_last
         if dt < 0.0 or dt > self.config.max_dt:
@@ -680,18 +767,15 @@ class VirtualFrameController:
         contact_points, contacts_fresh = (
             self._contact_points(t) if requested == TaskFrameSource.CONTACTS.value else (None, False)
         )
+        f = self._fidx_array
         if contact_points is None:
-            tips = kin.tip_points[list(self._fidx)]
-            jac = kin.tip_jacobians()[list(self._fidx)]
+            tips = kin.tip_points[f]
         else:  # p_c in place of p_t in the frame, Ĝ and Ĵ_h (the paper's tactile extension)
-            f = list(self._fidx)
             tips = kin.tip_frames[f] + np.einsum("nab,nb->na", kin.tip_rotations[f], contact_points)
-            lever = tips[:, None, :] - kin.joint_origins[f]
-            jac = np.transpose(cross(kin.joint_axes[f], lever), (0, 2, 1))
+        # Ĵ_iᵀ of each used finger (n, 4, 3): row j = a_j × (p - o_j); Ĵ_h is their block diagonal,
+        # applied finger by finger (a batched product) rather than as a (3n, 4n) matrix.
+        columns = cross(kin.joint_axes[f], tips[:, None, :] - kin.joint_origins[f])
         frame = compute_frame(tips)
-        J_t = np.zeros((3 * n, 4 * n))
-        for i in range(n):
-            J_t[3 * i : 3 * i + 3, 4 * i : 4 * i + 4] = jac[i]
         qdot_used = qdot[self._used_joints]
         x = frame.x
         origin = frame.centroid  # the point Ĝ's moments are taken about
@@ -703,21 +787,31 @@ class VirtualFrameController:
             self._pose.correction_time = self.config.pose_correction_time
             self._pose.learn_rolling = self.config.pose_learn_rolling
             estimate = self._pose.update(t, frame.centroid, frame.rotation, dt)
+        rotation = frame.rotation
         if estimate is not None:
-            x, origin = estimate.x, estimate.position
+            x, origin, rotation = estimate.x, estimate.position, estimate.rotation
             source = TaskFrameSource.OBJECT_POSE.value if estimate.fresh else TaskFrameSource.FINGERTIPS.value
-        singular = bool(np.cos(x[4]) < self.config.min_cos_beta)
+        base = self._base
+        if base is None and self.config.attitude_frame == "grasp":
+            base = self._base = rotation.copy()  # until x(0) is taken: the first frame seen
+        if base is not None:
+            x = np.concatenate([x[:3], euler_xyz(base.T @ rotation)])
+        singular = math.cos(float(x[4])) < self.config.min_cos_beta
         if singular:
             x_dot = np.zeros(6)
         else:
-            tip_velocities = (J_t @ qdot_used).reshape(n, 3)
-            if estimate is None:
+            tip_velocities = np.matmul(qdot_used.reshape(n, 1, 4), columns).reshape(n, 3)
+            if estimate is None and base is None:
                 x_dot = frame.velocity(tip_velocities)
+            elif estimate is None:
+                omega = frame.angular_velocity(tip_velocities)
+                x_dot = np.concatenate([tip_velocities.mean(axis=0), s_solve(x[3:], base.T @ omega)])
             else:  # the tracked frame moves with the fingertip frame, turning (1 + b) times as fast
                 omega = frame.angular_velocity(tip_velocities)
                 linear = tip_velocities.mean(axis=0) + cross(omega, origin - frame.centroid)
                 ratio = max(1.0 + estimate.rolling, MIN_RATE_RATIO)  # K_d damps the fingers whatever b is
-                x_dot = np.concatenate([linear, s_solve(x[3:], ratio * omega)])
+                omega = ratio * omega if base is None else base.T @ (ratio * omega)
+                x_dot = np.concatenate([linear, s_solve(x[3:], omega)])
         # The object frame starts on the fingertip frame and falls back onto it continuously: only a
         # change of the requested source or of the points used makes x jump.
         key = (requested, "contacts" if contact_points is not None else "tips")
@@ -725,6 +819,7 @@ class VirtualFrameController:
             self._reanchor(x - self._last_x)
         self._frame_key = key
         self._last_q, self._last_x, self._last_singular = q, x, singular
+        self._last_rotation = rotation
         zero6 = np.zeros(6)
         if self.mode in JOINT_MODES:
             return self._joint_step(kin, q, qdot, dt, frame=frame, x=x, x_dot=x_dot, source=source)
@@ -734,77 +829,84 @@ class VirtualFrameController:
                 Mode.OFF, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
                 self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, 0, singular,
                 np.zeros(NUM_JOINTS), dt, task_frame=source, tips=frame.tips, tip_forces=np.zeros_like(frame.tips),
+                attitude_base=self.attitude_base,
             )  # fmt: skip
             self._last_saturated = False
             return np.zeros(NUM_JOINTS), info
         r, rdot, _ = self._ramp.evaluate(self._time)
         error = x - r
-        error[3:] = wrap_angle(error[3:])
+        error[3:] = wrap_angles3(error[3:])
         error_rate = x_dot - rdot
         # Per axis: a tolerance of 0 means "no band on this axis" (the paper gives bands on r_z and
         # r_ψ only), so it neither blocks nor triggers the gating; at least one band is needed.
         banded = self.tolerance > 0.0
-        in_tol = ~banded | (np.abs(error) <= self.tolerance)
-        all_in = bool(np.all(in_tol) and np.any(banded))
+        if banded.any():
+            size = np.abs(error)
+            in_tol = ~banded | (size <= self.tolerance)
+            all_in = bool(in_tol.all())
+        else:  # no band: every axis counts as in, and nothing gates
+            in_tol, all_in = np.ones(6, dtype=bool), False
         # Hysteresis (ours; fraction 1 = the paper): the gate closes once every banded axis is within
         # gating_fraction of its band and opens again only when one leaves the band itself, so a
         # noisy measurement of x (object_pose) does not leave the object resting on the band's edge.
-        deep = bool(np.all(~banded | (np.abs(error) <= self.config.gating_fraction * self.tolerance)))
-        latch = self._gate_latched and all_in
-        gated = bool(self.config.tolerance_gating and (deep or latch) and all_in and self._ramp.done(self._time))
+        gated = False
+        if self.config.tolerance_gating and all_in and self._ramp.done(self._time):
+            deep = bool(np.all(~banded | (size <= self.config.gating_fraction * self.tolerance)))
+            gated = deep or self._gate_latched
         self._gate_latched = gated
         rotational_damping = 1.0
         if contact_points is not None and self.config.contact_damping_scale:
-            rotational_damping = _spread_ratio(frame.tips, kin.tip_points[list(self._fidx)]) ** 2
-        G = grasp_matrix(frame.tips, origin)
-        eigen = np.linalg.eigvalsh(G @ G.T)
-        ill = bool(eigen[0] <= 0.0 or eigen[-1] / eigen[0] > self.config.max_grasp_condition)
+            rotational_damping = _spread_ratio(frame.tips, kin.tip_points[f]) ** 2
+        # cond(ĜĜᵀ) in closed form (frame.grasp_gram_eigenvalues): no Ĝ, and no eigvalsh about the centroid.
+        gram = grasp_gram(frame.tips, origin)
+        low, high = grasp_gram_eigenvalues(frame.tips, origin, gram)
+        ill = bool(low <= 0.0 or high / low > self.config.max_grasp_condition)
         task = self._task_torques(
             TaskCycle(
-                frame=frame, J_t=J_t, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
-                dt=dt, gated=gated, singular=singular, x=x, G=G, ill_conditioned=ill,
-                rotational_damping=rotational_damping,
+                frame=frame, columns=columns, qdot_used=qdot_used, r=r, error=error, error_rate=error_rate,
+                dt=dt, gated=gated, singular=singular, x=x, origin=origin, ill_conditioned=ill,
+                rotational_damping=rotational_damping, gram=gram, attitude_base=self._base,
             )
         )  # fmt: skip
         wrench, frozen = task.wrench, task.frozen
-        task_tau = J_t.T @ task.forces
+        task_tau = np.matmul(columns, task.forces.reshape(n, 3, 1)).reshape(4 * n)  # Ĵ_hᵀ f, finger by finger
         if task.joint_torques is not None:
             task_tau = task_tau + task.joint_torques
         if self._posture is not None and (
             self.config.null_space_stiffness > 0.0 or self.config.null_space_damping > 0.0
         ):
-            task_tau = task_tau + self._null_space_torques(J_t, q[self._used_joints], qdot_used)
+            task_tau = task_tau + self._null_space_torques(columns, q[self._used_joints], qdot_used)
         tau = np.zeros(NUM_JOINTS)
         tau[self._used_joints] = task_tau
         if self.config.hand_gravity_compensation:
             tau += self.model.gravity_torques_from(kin, self.config.gravity)
         if self._unused_joints.size:
-            u = self._unused_joints
-            tau[u] += self.config.park_kp[u] * (self.config.park_position[u] - q[u]) - self.config.park_kd[u] * qdot[u]
+            # On all 16 joints with the used joints' gains zero: the same sums (x + 0 = x), fewer operations.
+            tau += derived.park_kp * (derived.park_position - q) - derived.park_kd * qdot
         dither = self.config.dither_enabled and not gated
         if requested == TaskFrameSource.OBJECT_POSE.value and not self.config.pose_dither:
             dither = False  # also through a fallback to the fingertips: no torque step on a stale stream
         if dither:
-            phase = np.sin(2.0 * np.pi * self.config.dither_frequency * self._time)
-            u = self._used_joints
-            tau[u] += self.config.dither_amplitude[u] * phase + self.config.dither_offset[u]
+            phase = math.sin(2.0 * np.pi * self.config.dither_frequency * self._time)
+            tau += derived.dither_amplitude * phase + derived.dither_offset  # zero off the used joints
         limit = self.config.torque_limit
         fault = ""
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(float(tau.sum())) and not np.all(np.isfinite(tau)):
             # A numerical failure must never reach the motors: command zero and drop the integral.
             fault = "non-finite torque computed: zero effort commanded, integrator reset"
             tau = np.zeros(NUM_JOINTS)
             self._integral[:] = 0.0
-        clipped = np.clip(tau, -limit, limit)
-        saturated = int(np.count_nonzero(np.abs(tau) > limit))
+        clipped = np.minimum(np.maximum(tau, derived.negative_limit), limit)  # np.clip, without its overhead
+        saturated = int(np.count_nonzero(clipped != tau))  # |τ| > limit
         self._last_saturated = saturated > 0
         clipped, limited = self._limit_rate(clipped, dt, bool(fault))
         reference = r.copy()
-        reference[3:] = wrap_angle(reference[3:])
+        reference[3:] = wrap_angles3(reference[3:])
         info = StepInfo(
             self.mode, x, x_dot, self.x_initial.copy(), reference, self.goal.copy(), error, error_rate, wrench,
             self._integral.copy(), self.tolerance.copy(), in_tol, all_in, frozen, dither, saturated, singular, tau, dt,
             fault, source, ill, frame.tips, task.forces.reshape(-1, 3), rate_limited=limited,
+            attitude_base=self.attitude_base,
         )  # fmt: skip
         return clipped, info
 
@@ -837,7 +939,7 @@ class VirtualFrameController:
             self.mode, x, x_dot, self.x_initial.copy(), zero6, self.goal.copy(), zero6, zero6, zero6,
             self._integral.copy(), self.tolerance.copy(), np.zeros(6, bool), False, True, False, saturated,
             self._last_singular, tau, dt, fault, source, tips=frame.tips, tip_forces=forces,
-            posture=self.posture, rate_limited=limited, event=event,
+            posture=self.posture, rate_limited=limited, event=event, attitude_base=self.attitude_base,
         )  # fmt: skip
         if event.endswith("HOLD"):
             ok, message = self.set_mode(Mode.HOLD, reset_integrator=True)
@@ -912,7 +1014,7 @@ class VirtualFrameController:
         self._last_tau = tau.copy()
         return tau, limited
 
-    def _null_space_torques(self, J_t: np.ndarray, q_used: np.ndarray, qdot_used: np.ndarray) -> np.ndarray:
+    def _null_space_torques(self, columns: np.ndarray, q_used: np.ndarray, qdot_used: np.ndarray) -> np.ndarray:
         """Σ_i (I - Ĵ_iᵀ (Ĵ_i Ĵ_iᵀ)⁻¹ Ĵ_i)(K_n (q_i* - q_i) - D_n q̇_i): no tip force, only posture."""
         assert self._posture is not None
         wanted = (
@@ -920,8 +1022,8 @@ class VirtualFrameController:
         )
         out = np.empty_like(wanted)
         for i in range(len(self._fidx)):
-            rows, cols = slice(3 * i, 3 * i + 3), slice(4 * i, 4 * i + 4)
-            J = J_t[rows, cols]
+            cols = slice(4 * i, 4 * i + 4)
+            J = columns[i].T
             w = wanted[cols]
             # lstsq: a finger at a kinematic singularity (rank-deficient Ĵ) still gets a projector.
             out[cols] = w - J.T @ np.linalg.lstsq(J @ J.T, J @ w, rcond=1e-12)[0]
@@ -949,14 +1051,14 @@ class ProposedController(VirtualFrameController):
         wrench = np.zeros(6)
         if not c.singular:
             wrench[:3] = u_m[:3]
-            wrench[3:] = s_transpose_solve(c.x[3:], u_m[3:])
+            wrench[3:] = c.palm_moment(u_m[3:])
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
         forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
         if c.ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
             return TaskOutput(forces, np.zeros(6), True)
-        forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, wrench)
+        forces = forces + c.grasp_forces(wrench)
         return TaskOutput(forces, u_m, frozen)
 
     def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
@@ -971,7 +1073,7 @@ class ProposedController(VirtualFrameController):
             new[grow] = self._integral[grow]
         bound = self._integral_bound()
         clamped = bool((np.abs(new) > bound).any())
-        self._integral = np.clip(new, -bound, bound)
+        self._integral = np.minimum(np.maximum(new, -bound), bound) if clamped else new  # np.clip(new, -b, b)
         return blocked or clamped
 
     def _integral_bound(self) -> np.ndarray:
@@ -1009,7 +1111,8 @@ class ConventionalController(VirtualFrameController):
         """K_o [N m]."""
         if self.config.attitude_gain is not None:
             return float(self.config.attitude_gain)
-        return float(np.mean(self.config.gains.kp[3:]) / 2.0)
+        kp = self.config.gains.kp[3:].tolist()
+        return (kp[0] + kp[1] + kp[2]) / 3.0 / 2.0
 
     @property
     def joint_damping(self) -> float | None:
@@ -1020,7 +1123,7 @@ class ConventionalController(VirtualFrameController):
         n = c.frame.tips.shape[0]
         kp = self.config.gains.kp[:3]
         position_force = -kp * (c.frame.centroid - c.r[:3])  # net force of the n position springs
-        desired = rotation_xyz(c.r[3:])
+        desired = c.palm_rotation(c.r[3:])
         k_o = self.attitude_gain
         attitude = k_o * c.frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
         forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
@@ -1034,11 +1137,35 @@ class ConventionalController(VirtualFrameController):
         # and P⁻ᵀ, so the comparison differs in the integral and the springs, not in the damping.
         if not (c.singular or c.ill_conditioned):
             kd = self.config.gains.kd * np.repeat([1.0, c.rotational_damping], 3)
-            damping = np.concatenate(
-                [-kd[:3] * c.error_rate[:3], s_transpose_solve(c.x[3:], -kd[3:] * c.error_rate[3:])]
-            )
-            forces = forces + c.G.T @ np.linalg.solve(c.G @ c.G.T, damping)
+            damping = np.concatenate([-kd[:3] * c.error_rate[:3], c.palm_moment(-kd[3:] * c.error_rate[3:])])
+            forces = forces + c.grasp_forces(damping)
         return TaskOutput(forces, np.concatenate([position_force, moment]), True)
+
+
+@dataclass(frozen=True)
+class _Derived:
+    """Per-config arrays of the step on all 16 joints (zero where a term does not act): cached per config."""
+
+    park_kp: np.ndarray  # park gains and position on the unused joints, 0 on the used ones
+    park_kd: np.ndarray
+    park_position: np.ndarray
+    dither_amplitude: np.ndarray  # the dither on the used joints, 0 on the others
+    dither_offset: np.ndarray
+    negative_limit: np.ndarray  # -torque_limit
+
+    @classmethod
+    def of(cls, config: ControllerConfig, used: np.ndarray, unused: np.ndarray) -> _Derived:
+        """The arrays of config for the used and unused joints."""
+
+        def only(values: np.ndarray, joints: np.ndarray) -> np.ndarray:
+            out = np.zeros(NUM_JOINTS)
+            out[joints] = values[joints]
+            return out
+
+        return cls(
+            only(config.park_kp, unused), only(config.park_kd, unused), only(config.park_position, unused),
+            only(config.dither_amplitude, used), only(config.dither_offset, used), -config.torque_limit,
+        )  # fmt: skip
 
 
 @dataclass

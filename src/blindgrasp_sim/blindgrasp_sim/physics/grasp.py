@@ -23,7 +23,7 @@ from allegro_description.frame import virtual_frame, virtual_frame_pose
 from allegro_description.geometry import LINK_WIDTH
 from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
-from allegro_description.transforms import euler_xyz_angles, euler_xyz_matrix
+from allegro_description.transforms import euler_xyz_matrix
 from blindgrasp_sim.physics.kinematics import (
     finger_jacobian,
     finger_limits,
@@ -379,7 +379,10 @@ def motion_margin(
     """Smallest joint-limit margin [rad] of the grasp fingers while the virtual frame makes each motion.
 
     The tip triangle moves rigidly with the frame (what the controller asks of the joints), from
-    the posture q along the straight line to x(0) + headroom·Δr, the fingers following by IK. With
+    the posture q along the straight line to x(0) + headroom·Δr, the fingers following by IK. The
+    rotation part of Δr is XYZ Euler angles from the frame at x(0) (the controller's attitude_frame
+    "grasp": R = R_0 R(sΔγ)); for turns about the frame's z axis and translations alone, as in the
+    paper's motions, that is the same motion as the palm-frame Euler angles γ_0 + sΔγ. With
     obj = (spec, centre, rotation) the object moves with the frame too, and a finger link box
     reaching it (a link's centre line nearer than half the box diagonal) blocks the motion there:
     the object would roll onto the link. A motion blocked or out of reach (a tip missing its
@@ -389,7 +392,6 @@ def motion_margin(
     idx = {f: list(FINGER_JOINTS[f]) for f in GRASP_FINGERS}
     tips0 = np.array([fingertip_position(f, q[idx[f]]) for f in GRASP_FINGERS])
     centre0, R0 = virtual_frame_pose(tips0)
-    gamma0 = euler_xyz_angles(R0)
     local = (tips0 - centre0) @ R0  # tips in the frame
     worst = np.inf
     for delta in reach:
@@ -397,7 +399,7 @@ def motion_margin(
         qs = {f: q[idx[f]].copy() for f in GRASP_FINGERS}
         for k in range(1, REACH_STEPS + 1):
             s = k / REACH_STEPS
-            R = euler_xyz_matrix(gamma0 + s * d[3:])
+            R = R0 @ euler_xyz_matrix(s * d[3:])
             centre = centre0 + s * d[:3]
             targets = centre + local @ R.T
             for i, f in enumerate(GRASP_FINGERS):

@@ -42,7 +42,7 @@ COARSE_STEP = 0.02
 FINE_STEP = 0.01
 SCORED_PER_ROUND = 8  # candidates per round whose reach motions are checked (the expensive part)
 MAX_TIP_RESIDUAL = 5e-4  # m, as World.MAX_IK_RESIDUAL
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: reach motions turn about the frame's axes at x(0)
 
 
 def score(plan: GraspPlan) -> tuple[int, float, float]:
