@@ -24,7 +24,6 @@ from allegro_description.joints import FINGERS, JOINTS_PER_FINGER, NUM_JOINTS
 from allegro_description.transforms import rpy_matrix
 
 NUM_FINGERS = len(FINGERS)
-_EYE3 = np.eye(3)
 STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # palm +z up [m/s²]
 LINKS_PER_FINGER = JOINTS_PER_FINGER + 1  # four moving links plus the fingertip
 
@@ -40,15 +39,15 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         x0, x1, x2 = a.tolist()
         y0, y1, y2 = b.tolist()
         return np.array([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
-    # The components (a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0) from rolled copies: 7 array
-    # operations instead of 9 and a stack.
-    return np.take(a, _NEXT, axis=-1) * np.take(b, _PREV, axis=-1) - np.take(a, _PREV, axis=-1) * np.take(
-        b, _NEXT, axis=-1
-    )
+    # (a × b)_i = Σ_jk ε_ijk a_j b_k: the outer product times the Levi-Civita symbol, two array
+    # operations instead of nine and a stack, and the same numbers (each sum is a_j b_k - a_k b_j).
+    outer = a[..., :, None] * b[..., None, :]
+    return (outer.reshape(*outer.shape[:-2], 9) @ _LEVI_CIVITA).reshape(outer.shape[:-1])
 
 
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
+_LEVI_CIVITA = np.zeros((9, 3))  # row 3j + k: ε_ijk for i = 0, 1, 2
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[3 * _j + _k, _i], _LEVI_CIVITA[3 * _k + _j, _i] = 1.0, -1.0
 
 
 def _skew_batch(v: np.ndarray) -> np.ndarray:
@@ -132,6 +131,14 @@ class HandModel:
         # Joint j's rotation is fixed_j · Rodrigues(axis_j, q_j): pre-multiply the constant parts once.
         self._fk = self._fixed_rot @ k
         self._fk2 = self._fixed_rot @ (k @ k)
+        # Rows [fixed, fixed K, fixed K²] of each joint (4, 4, 3, 9): (1, sin q, 1 - cos q) times it is
+        # fixed · Rodrigues(axis, q), one batched product for all 16 joints.
+        self._rodrigues = np.stack(
+            [m.reshape(NUM_FINGERS, JOINTS_PER_FINGER, 9) for m in (self._fixed_rot, self._fk, self._fk2)], axis=2
+        )
+        self._frames0 = np.zeros((NUM_FINGERS, LINKS_PER_FINGER, 3, 3))
+        self._frames0[:, 0] = np.eye(3)  # the palm frame of each chain
+        self._prefix = np.tril(np.ones((JOINTS_PER_FINGER, JOINTS_PER_FINGER)))  # prefix sums as a product
         # Vectors expressed in the frame before joint j's fixed rotation: its origin and its axis.
         self._pre = np.stack([self.joint_xyz, np.einsum("fjab,fjb->fja", self._fixed_rot, self.joint_axes)], axis=-1)
         # Vectors in the distal link frame: the tip frame origin, the tip point, the tip mass centre.
@@ -157,17 +164,19 @@ class HandModel:
         """One forward pass of all four chains for joint angles q (16,) [rad]."""
         q = _joint_vector(q, "q")
         angles = q.reshape(NUM_FINGERS, JOINTS_PER_FINGER)
-        s, c = np.sin(angles)[..., None, None], np.cos(angles)[..., None, None]
         # fixed · Rodrigues = fixed + sin q (fixed K) + (1 - cos q)(fixed K²), (4, 4, 3, 3)
-        link_rot = self._fixed_rot + s * self._fk + (1.0 - c) * self._fk2
+        weights = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 1, 3))
+        weights[..., 0, 0] = 1.0
+        np.sin(angles, out=weights[..., 0, 1])
+        np.subtract(1.0, np.cos(angles), out=weights[..., 0, 2])
+        link_rot = (weights @ self._rodrigues).reshape(NUM_FINGERS, JOINTS_PER_FINGER, 3, 3)
         # Orientation of the palm and of each link after its joint: (4 fingers, 5 frames, 3, 3).
-        frames = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3, 3))
-        frames[:, 0] = _EYE3
+        frames = self._frames0.copy()
         frames[:, 1] = link_rot[:, 0]
         for j in range(1, JOINTS_PER_FINGER):
             np.matmul(frames[:, j], link_rot[:, j], out=frames[:, j + 1])
         mapped = frames @ self._local  # (4, 5, 3, 4): every constant vector in the palm frame
-        origins = np.cumsum(mapped[:, :JOINTS_PER_FINGER, :, 0], axis=1)
+        origins = self._prefix @ mapped[:, :JOINTS_PER_FINGER, :, 0]  # Σ_{k<=j} of the joint offsets
         axes = mapped[:, :JOINTS_PER_FINGER, :, 1]
         last = origins[:, JOINTS_PER_FINGER - 1]
         coms = np.empty((NUM_FINGERS, LINKS_PER_FINGER, 3))

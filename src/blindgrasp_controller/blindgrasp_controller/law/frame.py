@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,6 +25,15 @@ from blindgrasp_controller.hand_model import HandModel, cross, skew
 wrap_angle = transforms.wrap_angle
 euler_xyz = transforms.euler_xyz_angles
 rotation_xyz = transforms.euler_xyz_matrix
+
+
+_TWO_PI = 2.0 * np.pi
+
+
+def wrap_angles3(values: np.ndarray) -> list[float]:
+    """wrap_angle of three angles in plain floats (Python's % is np.mod's floored remainder)."""
+    a, b, c = values.tolist()
+    return [np.pi - (np.pi - a) % _TWO_PI, np.pi - (np.pi - b) % _TWO_PI, np.pi - (np.pi - c) % _TWO_PI]
 
 
 def s_matrix(gamma: np.ndarray) -> np.ndarray:
@@ -70,31 +80,38 @@ def grasp_matrix(tips: np.ndarray, centroid: np.ndarray) -> np.ndarray:
     return out
 
 
-def grasp_gram(tips: np.ndarray, origin: np.ndarray) -> tuple[float, list[float], list[float]]:
-    """ĜĜᵀ = [[n I, -[s]×], [[s]×, M]] of grasp_matrix(tips, origin) in closed form: (n, s, M).
+class GraspGram(NamedTuple):
+    """ĜĜᵀ = [[n I, -[s]×], [[s]×, M]] of grasp_matrix(tips, origin) in closed form."""
 
-    s = Σ r_i and M = Σ (|r_i|² I - r_i r_iᵀ) (row-major 3x3) over the lever arms r_i = p_ti - origin.
-    """
+    n: float  # number of tips
+    s: list[float]  # Σ r_i over the lever arms r_i = p_ti - origin
+    m: list[float]  # Σ (|r_i|² I - r_i r_iᵀ), row-major 3x3
+    levers: list[tuple[float, float, float]]  # r_i
+
+
+def grasp_gram(tips: np.ndarray, origin: np.ndarray) -> GraspGram:
+    """ĜĜᵀ of grasp_matrix(tips, origin) in closed form (plain floats: no Ĝ, no 6x6 product)."""
     ox, oy, oz = np.asarray(origin, dtype=float).tolist()
     sx = sy = sz = 0.0
     mxx = myy = mzz = mxy = mxz = myz = 0.0
-    rows = np.asarray(tips, dtype=float).tolist()
-    for px, py, pz in rows:
+    levers = []
+    for px, py, pz in np.asarray(tips, dtype=float).tolist():
         rx, ry, rz = px - ox, py - oy, pz - oz
+        levers.append((rx, ry, rz))
         sx, sy, sz = sx + rx, sy + ry, sz + rz
         xx, yy, zz = rx * rx, ry * ry, rz * rz
         mxx, myy, mzz = mxx + yy + zz, myy + xx + zz, mzz + xx + yy
         mxy, mxz, myz = mxy - rx * ry, mxz - rx * rz, myz - ry * rz
-    return float(len(rows)), [sx, sy, sz], [mxx, mxy, mxz, mxy, myy, myz, mxz, myz, mzz]
+    return GraspGram(float(len(levers)), [sx, sy, sz], [mxx, mxy, mxz, mxy, myy, myz, mxz, myz, mzz], levers)
 
 
-def grasp_gram_eigenvalues(tips: np.ndarray, origin: np.ndarray) -> tuple[float, float]:
+def grasp_gram_eigenvalues(tips: np.ndarray, origin: np.ndarray, gram: GraspGram | None = None) -> tuple[float, float]:
     """Smallest and largest eigenvalue of ĜĜᵀ (6x6) without forming Ĝ.
 
     About the tips' centroid s = 0 and ĜĜᵀ = blockdiag(n I, M): n and M's closed-form eigenvalues
     (the trigonometric solution of a symmetric 3x3); about another point, eigvalsh of the 6x6.
     """
-    n, (sx, sy, sz), m = grasp_gram(tips, origin)
+    n, (sx, sy, sz), m, _ = gram if gram is not None else grasp_gram(tips, origin)
     scale = n + m[0] + m[4] + m[8]
     if abs(sx) + abs(sy) + abs(sz) > 1e-12 * scale:
         a = np.zeros((6, 6))
@@ -127,13 +144,15 @@ def symmetric3_eigenvalue_range(m: list[float]) -> tuple[float, float]:
     return low, high
 
 
-def grasp_solve_forces(tips: np.ndarray, origin: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+def grasp_solve_forces(
+    tips: np.ndarray, origin: np.ndarray, wrench: np.ndarray, gram: GraspGram | None = None
+) -> np.ndarray:
     """Ĝᵀ(ĜĜᵀ)⁻¹ w (3n,): the least tip forces that apply the wrench w (6,) about origin, closed form.
 
     With y = (ĜĜᵀ)⁻¹ w split as (y_f, y_m) (Schur complement on the n I block): M' y_m = w_m - s × w_f / n,
     M' = M - (|s|² I - s sᵀ)/n, y_f = (w_f + s × y_m)/n; the tip forces are y_f + y_m × r_i.
     """
-    n, (sx, sy, sz), m = grasp_gram(tips, origin)
+    n, (sx, sy, sz), m, levers = gram if gram is not None else grasp_gram(tips, origin)
     fx, fy, fz, tx, ty, tz = np.asarray(wrench, dtype=float).tolist()
     ss = (sx * sx + sy * sy + sz * sz) / n
     a00, a01, a02 = m[0] - ss + sx * sx / n, m[1] + sx * sy / n, m[2] + sx * sz / n
@@ -151,10 +170,8 @@ def grasp_solve_forces(tips: np.ndarray, origin: np.ndarray, wrench: np.ndarray)
     px = (fx + sy * yz - sz * yy) / n
     py = (fy + sz * yx - sx * yz) / n
     pz = (fz + sx * yy - sy * yx) / n
-    ox, oy, oz = np.asarray(origin, dtype=float).tolist()
     out = []
-    for qx, qy, qz in np.asarray(tips, dtype=float).tolist():
-        rx, ry, rz = qx - ox, qy - oy, qz - oz
+    for rx, ry, rz in levers:
         out += (px + yy * rz - yz * ry, py + yz * rx - yx * rz, pz + yx * ry - yy * rx)
     return np.array(out)
 
