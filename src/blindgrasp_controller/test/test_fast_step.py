@@ -125,7 +125,8 @@ def test_nearly_collinear_tips_keep_their_small_eigenvalue():
             assert low == pytest.approx(eigen[0], rel=1e-5)
             assert high / low == pytest.approx(eigen[-1] / eigen[0], rel=1e-5)
         else:  # both far past max_grasp_condition (1e6)
-            assert high / low > 1e10 and eigen[-1] / eigen[0] > 1e10
+            assert high / low > 1e10
+            assert eigen[-1] / eigen[0] > 1e10
 
 
 def test_symmetric3_eigenvalue_range():
