@@ -398,3 +398,28 @@ def test_the_world_waits_for_the_controllers_grasp_and_one_node_answers_by_its_n
     started = call(rclpy_node, spin, start, Trigger.Request())  # or the start service, by hand
     assert started.success, started.message
     assert spin(rclpy_node, lambda: bool(objects) and not objects[-1].held, timeout=60), sim.output()
+
+
+def test_the_open_start_holds_the_object_until_release_object(ros_process, rclpy_node, spin):
+    """start:=open: the hand at the pre-grasp, the object in its fixture through the physics until released."""
+    from std_srvs.srv import Trigger
+
+    from blindgrasp_msgs.msg import ObjectState
+
+    params = {"scenario": "sphere", "start": "open", "hold_time": 0.2, "lockstep_timeout": 5.0}
+    sim = ros_process("blindgrasp_sim", "sim", params=params)
+    hand = ControllerStandIn(rclpy_node)
+    hand.mode = hand.ControllerState.MODE_POSTURE  # leaves OFF: the physics runs, the fixture still holds
+    objects: list = []
+    rclpy_node.create_subscription(ObjectState, "object_state", objects.append, 10)
+    assert spin(rclpy_node, lambda: len(hand.states) >= 200, timeout=90), sim.output()
+    assert "pre-grasp posture" in sim.output()
+    assert objects[-1].held, "0.6 s past hold_time and no grasp reported: still in the fixture"
+    release = rclpy_node.create_client(Trigger, "release_object")
+    answer = call(rclpy_node, spin, release, Trigger.Request())
+    assert answer.success, answer.message
+    again = call(rclpy_node, spin, release, Trigger.Request())
+    assert not again.success
+    assert "letting go already" in again.message
+    assert spin(rclpy_node, lambda: not objects[-1].held, timeout=60), sim.output()
+    assert not call(rclpy_node, spin, release, Trigger.Request()).success  # nothing left to let go
