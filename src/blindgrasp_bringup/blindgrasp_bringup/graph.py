@@ -177,6 +177,17 @@ DEMO_CONTROLLER: dict[str, Any] = {
     "nominal_object_mass": 0.1,
     "attitude_frame": "grasp",
 }
+# Ours, on top of the demos' settings for every other entry point (trial, sweep, the bring-ups; the
+# paper-demos suite keeps the paper's hardware gains): the rotational K_p doubled and K_i halved.
+# With the paper's gains the joints' static friction holds the frame while the ramp runs, the
+# integral winds up, and the frame breaks away past the band and sticks there (sphere and cube turns
+# 0.09-0.12 rad beyond a 0.3 rad goal); measured in process over 8 commands on the sphere and the
+# cube: 7 of 16 in tolerance at 6 s with the paper's gains, 16 of 16 with these.
+BEST_KNOWN_GAIN_SCALES: dict[str, Any] = {
+    "kp_scale": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
+    "ki_scale": [1.0, 1.0, 1.0, 0.5, 0.5, 0.5],
+}
+BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **BEST_KNOWN_GAIN_SCALES}
 
 LAUNCHES: dict[str, Launch] = {
     launch.file: launch
@@ -190,7 +201,7 @@ LAUNCHES: dict[str, Launch] = {
                 LaunchedNode(DRIVER, {"channel": _CHANNEL, "autostart": True}, ("use_sim", False)),
                 LaunchedNode(
                     CONTROLLER,
-                    {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": _USE_SIM, **DEMO_CONTROLLER},
+                    {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": _USE_SIM, **BEST_KNOWN_CONTROLLER},
                 ),
             ),
             viewers=display_viewers(_USE_SIM, ("rviz", True)),
@@ -214,7 +225,8 @@ LAUNCHES: dict[str, Launch] = {
                     delay=_DRIVER_DELAY,
                 ),
                 LaunchedNode(
-                    CONTROLLER, {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": False, **DEMO_CONTROLLER}
+                    CONTROLLER,
+                    {"controller": _LAW, "gain_profile": _GAINS, "use_sim_time": False, **BEST_KNOWN_CONTROLLER},
                 ),
             ),
             (Process("allegro_can_driver", "loopback_hub", ("--hub", _HUB, "--log", _CAN_LOG)),),

@@ -236,8 +236,9 @@ def additions_text(spec: dict[str, Any]) -> str:
         ours.append(
             f"null-space posture K_n {ctrl['null_space_stiffness']} N·m/rad, D_n {ctrl.get('null_space_damping', 0)}"
         )
-    if ctrl.get("kd_scale") is not None:
-        ours.append(f"kd_scale {ctrl['kd_scale']}")
+    for scale in ("kp_scale", "ki_scale", "kd_scale"):
+        if ctrl.get(scale) is not None:
+            ours.append(f"{scale} {ctrl[scale]}")
     if ctrl.get("attitude_frame", "palm") == "grasp":
         ours.append("γ_a measured from the grasp's frame (attitude_frame grasp)")
     measures = []

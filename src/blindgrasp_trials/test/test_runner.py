@@ -6,7 +6,7 @@ import yaml
 
 from blindgrasp_trials import runner
 from blindgrasp_trials.cli import spec_from_args, trial_parser
-from blindgrasp_trials.suites import DEMO_CONTROLLER, DEMO_SIM, TrialSpec, get_suite
+from blindgrasp_trials.suites import BEST_KNOWN_CONTROLLER, DEMO_CONTROLLER, DEMO_SIM, TrialSpec, get_suite
 
 
 def test_parameters_follow_the_spec() -> None:
@@ -67,7 +67,8 @@ def test_command_line_to_spec(tmp_path: Path) -> None:
     assert spec.reference == (0.0, 0.0, 0.04, 0.0, 0.0, 0.0)
     assert not spec.dither
     # The best-known configuration under what the command line sets.
-    assert spec.controller_params == {"kd_scale": [1, 1, 1, 0.1, 0.1, 0.1], **DEMO_CONTROLLER}
+    assert spec.controller_params == {**BEST_KNOWN_CONTROLLER, "kd_scale": [1, 1, 1, 0.1, 0.1, 0.1]}
+    assert DEMO_CONTROLLER.items() <= BEST_KNOWN_CONTROLLER.items()
     assert spec.sim_params == {"tip_friction": 1.5, **DEMO_SIM}
     # --epsilon implies the ε rule.
     assert spec_from_args(trial_parser().parse_args(["paper-prism", "--epsilon", "0.02"])).gain_profile == (
