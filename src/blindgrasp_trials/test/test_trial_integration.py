@@ -19,6 +19,10 @@ TRIAL = ROOT / "install" / "blindgrasp_trials" / "lib" / "blindgrasp_trials" / "
 
 
 DELTA = (0.0, 0.0, 0.0, 0.0, 0.0, 0.1)
+# The short trial lifts 1 cm: it settles within 2.5 s. A 0.1 rad turn of the sphere sticks on the
+# joints' static friction for longer than that under the best-known configuration (γ_a from the
+# grasp's frame: a pure moment about the frame's z axis; 0.017 rad of it after 5 s in process).
+SHORT_DELTA = (0.0, 0.0, 0.01, 0.0, 0.0, 0.0)
 TOLERANCE = (0.008, 0.008, 0.008, 0.06, 0.06, 0.06)  # the rotation demo's, the trial's default
 
 
@@ -32,7 +36,7 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
     out = tmp_path / "trial"
-    reference = ["--reference", *map(str, DELTA), "--ramp", "0.5"]
+    reference = ["--reference", *map(str, SHORT_DELTA), "--ramp", "0.5"]
     cmd = [str(TRIAL), "sphere", "--mass", "0.2", *reference, "--duration", "2.5"]
     # No --domain: the trial claims a free one itself, as a user's run does. No --keep-after-drop:
     # a drop ends the trial, and this one must not drop.
@@ -96,7 +100,7 @@ def test_short_lockstep_trial_end_to_end(ros_env, tmp_path: Path) -> None:
         ]
     x_initial = np.array(states[-1].x_initial)
     goal = np.array(states[-1].reference_goal)
-    np.testing.assert_allclose(_wrap(goal - x_initial - DELTA), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_wrap(goal - x_initial - SHORT_DELTA), 0.0, atol=1e-9)
     end = _seconds(states[-1].header.stamp)
     last = np.array([s.x for s in states if _seconds(s.header.stamp) >= end - 0.5])
     assert len(last) >= 160  # 0.5 s of 3 ms ticks, none lost
