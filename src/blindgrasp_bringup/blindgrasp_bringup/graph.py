@@ -130,6 +130,11 @@ _CHANNEL = Arg("channel", "can0", "SocketCAN channel of the hand")
 _LAW = Arg("controller", "proposed", "control law: proposed | conventional")
 _GAINS = Arg("gain_profile", "paper_hardware", "gain profile of the controller")
 _SIM_MODE = Arg("sim_mode", "paced", "simulator clocking: paced (wall time) | lockstep")
+_SIM_START = Arg(
+    "sim_start",
+    "grasp",
+    "simulated hand at start: grasp (formed on the object) | open (pre-grasp, object in its fixture)",
+)
 _MODE = Arg("mode", "lockstep", "simulator clocking: lockstep | paced")
 _DITHER = Arg("dither_enabled", "true", "static-friction dither (the paper's hardware runs)", bool)
 _USE_SIM_TIME = Arg("use_sim_time", "false", "true with the simulator", bool)
@@ -182,12 +187,15 @@ DEMO_CONTROLLER: dict[str, Any] = {
 # With the paper's gains the joints' static friction holds the frame while the ramp runs, the
 # integral winds up, and the frame breaks away past the band and sticks there (sphere and cube turns
 # 0.09-0.12 rad beyond a 0.3 rad goal); measured in process over 8 commands on the sphere and the
-# cube: 7 of 16 in tolerance at 6 s with the paper's gains, 16 of 16 with these.
-BEST_KNOWN_GAIN_SCALES: dict[str, Any] = {
+# cube: 7 of 16 in tolerance at 6 s with the paper's gains, 16 of 16 with these. And the gate closes
+# at 0.7 of the band: with the paper's 1.0 the integrator stops as the error crosses the band's edge
+# and the frame rests there (a grasp taken on the cube: pitch -0.05999 of 0.06), in and out of it.
+BEST_KNOWN_ADDITIONS: dict[str, Any] = {
     "kp_scale": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
     "ki_scale": [1.0, 1.0, 1.0, 0.5, 0.5, 0.5],
+    "gating_fraction": 0.7,
 }
-BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **BEST_KNOWN_GAIN_SCALES}
+BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **BEST_KNOWN_ADDITIONS}
 
 LAUNCHES: dict[str, Launch] = {
     launch.file: launch
@@ -195,9 +203,11 @@ LAUNCHES: dict[str, Launch] = {
         Launch(
             "blindgrasp_bringup",
             "bringup_launch.py",
-            (_USE_SIM, _SCENARIO, _SIM_MODE, _CHANNEL, _LAW, _GAINS, _RVIZ, NAMESPACE),
+            (_USE_SIM, _SCENARIO, _SIM_MODE, _SIM_START, _CHANNEL, _LAW, _GAINS, _RVIZ, NAMESPACE),
             (
-                LaunchedNode(SIM, {"scenario": _SCENARIO, "mode": _SIM_MODE, **DEMO_SIM}, ("use_sim", True)),
+                LaunchedNode(
+                    SIM, {"scenario": _SCENARIO, "mode": _SIM_MODE, "start": _SIM_START, **DEMO_SIM}, ("use_sim", True)
+                ),
                 LaunchedNode(DRIVER, {"channel": _CHANNEL, "autostart": True}, ("use_sim", False)),
                 LaunchedNode(
                     CONTROLLER,

@@ -96,3 +96,69 @@ def test_a_person_types_the_readme_sequence_and_the_sphere_is_held_and_turned(ro
     finally:
         for proc in reversed(procs):
             proc.stop()  # the fixture stops them too; here first, so that the logs are complete
+
+
+def test_a_person_takes_the_grasp_from_the_open_hand_and_turns_the_cube(ros_process, rclpy_node, spin, tmp_path):
+    """sim_start:=open: GRAVITY (the fingers float at the pre-grasp), GRASP, HOLD by itself, the fixture lets go."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from blindgrasp_msgs.msg import ControllerState, ObjectState
+    from blindgrasp_msgs.srv import SetControllerMode, SetReference
+
+    given = {"use_sim": "true", "sim_start": "open", "scenario": "cube"}
+    procs = start_launch("bringup_launch.py", given, ros_process, tmp_path)
+    logs = lambda: "\n".join(p.output()[-3000:] for p in procs)  # noqa: E731
+    try:
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        states: list[ControllerState] = []
+        objects: list[ObjectState] = []
+        rclpy_node.create_subscription(ControllerState, "controller_state", states.append, qos)
+        rclpy_node.create_subscription(ObjectState, "object_state", objects.append, qos)
+        set_mode = rclpy_node.create_client(SetControllerMode, "set_mode")
+        set_reference = rclpy_node.create_client(SetReference, "set_reference")
+
+        def call(client: Any, request: Any) -> Any:
+            assert spin(rclpy_node, client.service_is_ready, timeout=60), logs()
+            future = client.call_async(request)
+            assert spin(rclpy_node, future.done, timeout=20), logs()
+            return future.result()
+
+        def stamp(msg: Any) -> float:
+            return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+        assert spin(rclpy_node, lambda: len(objects) > 10 and len(states) > 10, timeout=90), logs()
+        spin(rclpy_node, lambda: False, timeout=3.0)
+        gravity = call(set_mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_GRAVITY))
+        assert gravity.success, gravity.message
+        spin(rclpy_node, lambda: False, timeout=2.0)
+        assert objects[-1].held, "the fixture holds the object until the grasp is taken"
+        grasp = call(set_mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_GRASP))
+        assert grasp.success, grasp.message
+        took = lambda: bool(states) and states[-1].mode == ControllerState.MODE_HOLD  # noqa: E731
+        assert spin(rclpy_node, took, timeout=120), logs()
+        events = [s.event for s in states if s.event]
+        assert any("HOLD" in e for e in events), events
+        t_hold = stamp(states[-1])
+        # The fixture lets go hold_time (0.5 s) after HOLD: the squeeze carries the cube.
+        assert spin(rclpy_node, lambda: bool(objects) and not objects[-1].held, timeout=60), logs()
+        spin(rclpy_node, lambda: bool(states) and stamp(states[-1]) >= t_hold + 1.5, timeout=60)
+        assert not any(o.dropped for o in objects), logs()
+
+        request = SetReference.Request(frame=SetReference.Request.FRAME_INITIAL, duration=3.0)
+        request.translation = [0.0, 0.0, 0.0]
+        request.rotation = [0.0, 0.0, 0.3]
+        request.tolerance = TOLERANCE
+        reference = call(set_reference, request)
+        assert reference.accepted, reference.message
+        track = call(set_mode, SetControllerMode.Request(mode=SetControllerMode.Request.MODE_TRACK))
+        assert track.success, track.message
+        end = stamp(states[-1]) + 10.0
+        assert spin(rclpy_node, lambda: bool(states) and stamp(states[-1]) >= end, timeout=240), logs()
+        assert not any(o.dropped for o in objects), logs()
+        last = [s for s in states if stamp(s) >= end - 1.0 and s.mode == ControllerState.MODE_TRACK]
+        assert last, "no TRACK states in the last second"
+        errors = np.array([s.error for s in last])
+        assert np.all(np.abs(errors) <= np.array(TOLERANCE)), f"max |e| in the last second {np.abs(errors).max(axis=0)}"
+    finally:
+        for proc in reversed(procs):
+            proc.stop()

@@ -239,6 +239,8 @@ def additions_text(spec: dict[str, Any]) -> str:
     for scale in ("kp_scale", "ki_scale", "kd_scale"):
         if ctrl.get(scale) is not None:
             ours.append(f"{scale} {ctrl[scale]}")
+    if float(ctrl.get("gating_fraction", 1.0)) < 1.0:
+        ours.append(f"the gate closes at {ctrl['gating_fraction']} of the band")
     if ctrl.get("attitude_frame", "palm") == "grasp":
         ours.append("γ_a measured from the grasp's frame (attitude_frame grasp)")
     measures = []

@@ -108,7 +108,7 @@ class WrenchPulse:
 # The best-known configuration (README "Results"; one definition in blindgrasp_bringup.graph, which
 # the simulated bring-up runs too): the default of `trial` and `sweep`. What it adds to the paper's
 # law is listed in every trial summary (analysis.additions_text).
-BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **graph.BEST_KNOWN_GAIN_SCALES}
+BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **graph.BEST_KNOWN_ADDITIONS}
 BEST_KNOWN_SIM: dict[str, Any] = dict(DEMO_SIM)
 # `--paper-law`: the paper's plain law on the same simulated hand: no null-space posture (ours), no
 # dither, no weight feed-forward, no tolerance gating of the integrator (the paper's simulation).
