@@ -53,6 +53,15 @@ MIN_MEANINGFUL_VALUE = 1e-9
 ATTITUDE_FRAMES = ("palm", "grasp")
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    out = np.array(array, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
+PALM_BASE = _read_only(np.eye(3))  # R_0 under "palm"; shared by every StepInfo
+
+
 class Mode(IntEnum):
     """Controller modes (values match blindgrasp_msgs ControllerState.MODE_*)."""
 
@@ -317,7 +326,7 @@ class StepInfo:
     posture: str = ""  # POSTURE: the posture being approached
     rate_limited: bool = False  # a mode change's torque rate limit shaped this command
     event: str = ""  # a mode change the controller made by itself this cycle (GRASP's outcome)
-    attitude_base: np.ndarray = field(default_factory=lambda: np.eye(3))  # R_0: γ_a = euler(R_0ᵀ R_pa)
+    attitude_base: np.ndarray = field(default_factory=lambda: PALM_BASE)  # R_0: γ_a = euler(R_0ᵀ R_pa)
 
     @property
     def saturated(self) -> bool:
@@ -450,8 +459,8 @@ class VirtualFrameController:
     # ----------------------------------------------------------------------------- sensing inputs
     @property
     def attitude_base(self) -> np.ndarray:
-        """R_0 (3, 3): γ_a are the XYZ Euler angles of R_0ᵀ R_pa (identity under attitude_frame "palm")."""
-        return np.eye(3) if self._base is None else self._base.copy()
+        """R_0 (3, 3), read-only: γ_a are the XYZ Euler angles of R_0ᵀ R_pa (identity under attitude_frame "palm")."""
+        return PALM_BASE if self._base is None else self._base
 
     def palm_rotation(self, gamma: np.ndarray) -> np.ndarray:
         """R_pa (palm frame) of orientation coordinates γ of x, e.g. of the reference."""
@@ -530,7 +539,7 @@ class VirtualFrameController:
             self._posture = self._last_q[self._used_joints].copy()
         if fresh and self.config.attitude_frame == "grasp" and self._last_rotation is not None:
             # A new grasp: γ_a is measured from the frame as it is now, so x(0) has γ_a = 0.
-            self._base = self._last_rotation.copy()
+            self._base = _read_only(self._last_rotation)
             x = np.concatenate([x[:3], euler_xyz(self._base.T @ self._last_rotation)])
             self._last_x = x
         if fresh:
@@ -793,7 +802,7 @@ class VirtualFrameController:
             source = TaskFrameSource.OBJECT_POSE.value if estimate.fresh else TaskFrameSource.FINGERTIPS.value
         base = self._base
         if base is None and self.config.attitude_frame == "grasp":
-            base = self._base = rotation.copy()  # until x(0) is taken: the first frame seen
+            base = self._base = _read_only(rotation)  # until x(0) is taken: the first frame seen
         if base is not None:
             x = np.concatenate([x[:3], euler_xyz(base.T @ rotation)])
         singular = math.cos(float(x[4])) < self.config.min_cos_beta
