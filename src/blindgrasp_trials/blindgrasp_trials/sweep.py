@@ -180,10 +180,11 @@ def judge(metrics: dict[str, Any]) -> dict[str, Any]:
 def run_one(point: dict[str, Any], law: str, config: SweepConfig, out: str) -> dict[str, Any]:
     """One in-process trial -> <out>/trials/<id>.json (runs in a Dask worker)."""
     from blindgrasp_trials.inprocess import run_inprocess  # noqa: PLC0415
+    from blindgrasp_trials.provenance import commit  # noqa: PLC0415
 
     spec = spec_for(point, law, config)
     path = Path(out) / "trials" / f"{spec.name}.json"
-    result: dict[str, Any] = {"id": spec.name, "point": point, "law": law, "spec": spec.to_dict()}
+    result: dict[str, Any] = {"id": spec.name, "point": point, "law": law, "spec": spec.to_dict(), "commit": commit()}
     started = time.monotonic()
     try:
         metrics = run_inprocess(spec)

@@ -18,6 +18,14 @@ def _rate(rows: Sequence[dict[str, Any]], key: str) -> str:
     return f"{100.0 * k / len(ran):.0f} % ({k}/{len(ran)})"
 
 
+def _commits_text(rows: Sequence[dict[str, Any]]) -> str:
+    """The commit(s) the trials ran at (a resumed sweep may span several), else the one writing this."""
+    ran = sorted({str(r["commit"]) for r in rows if r.get("commit")})
+    if not ran:
+        return f"commit {commit()} (the summary's; the trials recorded none)"
+    return f"trials run at commit {ran[0]}" if len(ran) == 1 else f"trials run at commits {', '.join(ran)}"
+
+
 def write_summary(
     out: Path, rows: list[dict[str, Any]], ros: list[dict[str, Any]], config: Any, info: dict[str, Any]
 ) -> dict[str, Any]:
@@ -34,7 +42,7 @@ def write_summary(
         f"{len(rows)} in-process trials ({sampled}"
         f", each with {' and '.join(laws)}), {config.duration:g} s after the command, ramp {config.ramp:g} s; "
         f"{'the paper’s plain law' if config.paper_law else 'the best-known configuration'}. "
-        f"Wall time {wall:.0f} s on {info.get('workers')} Dask workers; commit {commit()}.",
+        f"Wall time {wall:.0f} s on {info.get('workers')} Dask workers; {_commits_text(rows)}.",
         "",
         f"Success: {SUCCESS}. *Reachable*: the planned grasp makes the commanded motion to its end "
         "(grasp.motion_margin ≥ 0); the object's own in-tolerance at the end is reported beside.",

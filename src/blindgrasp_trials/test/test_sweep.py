@@ -306,6 +306,11 @@ def test_tiny_sweep_runs_resumes_and_summarises(tmp_path: Path, monkeypatch: pyt
     assert "| proposed | 2 |" in summary
     assert "| conventional | 2 |" in summary
     assert "### mass" in summary
+    # Each trial records the commit it ran at; the summary names that one, not the summary's own.
+    from blindgrasp_trials.provenance import commit
+
+    assert {r["commit"] for r in results} == {commit()}
+    assert f"trials run at commit {commit()}" in summary
     assert first["rates"].keys() == second["rates"].keys()
     assert list(out.glob("heatmap-*.png")) == []  # one axis varies (mass): no pair of axes to map
 
