@@ -64,6 +64,10 @@ PARAMS: dict[str, Param] = {
     "ki_scale": Param(_ONES6, "per-axis factor on the selected profile's K_i"),
     "kd_scale": Param(_ONES6, "per-axis factor on the selected profile's K_d (e.g. 0.1 for pybullet at 333 Hz)"),
     "internal_force_gain": Param(80.0, "k_f of the squeeze u_f [N/m]"),
+    "squeeze_friction": Param(
+        0.0,
+        "proposed law: k_f grows so each tip's force stays in a friction cone of this mu about the squeeze; 0 = fixed",
+    ),
     "fingers": Param(["index", "middle", "thumb"], "fingers in contact; the first three define the frame", False),
     "startup_mode": Param(
         "OFF", "mode taken on the first valid joint state: OFF, HOLD or TRACK (any case; YAML's false = OFF)", False
@@ -312,6 +316,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         null_space_damping=float(values["null_space_damping"]),
         task_frame=str(values["task_frame"]),
         attitude_frame=str(values["attitude_frame"]),
+        squeeze_friction=float(values["squeeze_friction"]),
         object_pose_timeout=float(values["object_pose_timeout"]),
         pose_correction_time=float(values["pose_correction_time"]),
         pose_learn_rolling=bool(values["pose_learn_rolling"]),

@@ -47,6 +47,7 @@ controller:
     null_space_stiffness: 0.0       # K_n [N m/rad], null-space posture of the redundant joints (ours); 0 = the paper's law
     null_space_damping: 0.0         # D_n [N m s/rad]
     task_frame: fingertips          # fingertips | contacts (tactile_contacts) | object_pose (vision/mocap)
+    squeeze_friction: 0.0           # > 0: k_f grows to keep each tip's force in a cone of this mu (ours); 0 = the paper
     attitude_frame: palm            # palm (the paper's gamma_a) | grasp (measured from the frame at x(0): gamma_a(0) = 0)
     object_pose_timeout: 0.2        # s; older: x follows the fingertips alone (no jump), WARN
     pose_correction_time: 0.3       # s, blending of each pose sample (averages the camera noise)

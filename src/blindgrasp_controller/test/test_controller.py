@@ -587,3 +587,25 @@ def test_step_info_reports_the_tip_points_and_the_forces_the_torques_apply(contr
     _, off = controller_cls(bare()).step(0.0, SPHERE_GRASP, np.zeros(16))
     assert off.tips.shape == (3, 3)
     np.testing.assert_array_equal(off.tip_forces, 0.0)  # OFF commands nothing
+
+
+def test_the_friction_aware_squeeze_keeps_every_tip_inside_its_cone():
+    from blindgrasp_controller.law.controller import squeeze_factor
+
+    tips = HandModel().fingertip_positions(SPHERE_GRASP)[USED]
+    centroid = tips.mean(axis=0)
+    k_f, mu = 80.0, 0.5
+    squeeze = k_f * (centroid - tips)
+    assert squeeze_factor(tips, centroid, np.zeros(9), k_f, mu) == 1.0  # the squeeze alone is inside every cone
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        manipulation = rng.normal(scale=3.0, size=9)
+        s = squeeze_factor(tips, centroid, manipulation, k_f, mu)
+        assert s >= 1.0
+        total = (s * squeeze).reshape(-1, 3) + manipulation.reshape(-1, 3)
+        n = (centroid - tips) / np.linalg.norm(centroid - tips, axis=1)[:, None]
+        normal = np.einsum("ij,ij->i", total, n)
+        tangential = np.linalg.norm(total - normal[:, None] * n, axis=1)
+        assert np.all(tangential <= mu * normal + 1e-9)
+        if s > 1.0:  # and no more than needed: one tip sits on its cone's edge
+            assert np.min(mu * normal - tangential) == pytest.approx(0.0, abs=1e-9)

@@ -187,6 +187,10 @@ class ControllerConfig:
     # damping, past the 333 Hz loop's stability bound: the demo 4 sphere oscillated, saturated,
     # dropped. True: the rotational K_d × (ℓ_c/ℓ_t)², the joint-space damping of the fingertip frame.
     contact_damping_scale: bool = True
+    # Proposed law (ours): the squeeze k_f grows when a tip's manipulation force would leave a friction
+    # cone of this μ̂ about the squeeze direction (0: a fixed k_f, the paper). A fixed k_f that holds
+    # a 0.3 kg prism (120) makes a 0.2 kg sphere's turns stick.
+    squeeze_friction: float = 0.0
     contact_timeout: float = 0.05  # s without a finger's contact: held where last seen, reported as fingertips
     # Above this cond(ĜĜᵀ) (tips nearly collinear, σ_min(Ĝ) of ~2 mm) the manipulation and weight
     # terms are switched off: Ĝ† would turn a fixed moment into forces growing as 1/offset.
@@ -253,6 +257,7 @@ class ControllerConfig:
             raise ValueError("park gains must be >= 0")
         for name in (
             "internal_force_gain",
+            "squeeze_friction",
             "nominal_object_mass",
             "dither_frequency",
             "ramp_duration",
@@ -342,6 +347,23 @@ class ReferenceResult:
     message: str
     reference_goal: np.ndarray
     tolerance: np.ndarray
+
+
+def squeeze_factor(tips: np.ndarray, centroid: np.ndarray, forces: np.ndarray, k_f: float, mu: float) -> float:
+    """S >= 1 so that the squeeze s k_f (p_a - p_t) keeps every tip's force inside a friction cone of μ̂ = mu.
+
+    Blind: the contact normal is taken along the squeeze (tip toward the centroid). With f_m the
+    manipulation force at a tip, its part along n adds to the squeeze, the rest is tangential:
+    |f_t| <= μ̂ (s k_f d + f_m·n) for every tip, d = |p_a - p_t|.
+    """
+    lever = centroid[None, :] - tips
+    d = np.sqrt(np.einsum("ij,ij->i", lever, lever))
+    n = lever / d[:, None]
+    f = forces.reshape(-1, 3)
+    along = np.einsum("ij,ij->i", f, n)
+    tangential = np.sqrt(np.maximum(np.einsum("ij,ij->i", f, f) - along * along, 0.0))
+    need = (tangential / mu - along) / (k_f * d)
+    return max(1.0, float(need.max()))
 
 
 def palm_moment(gamma: np.ndarray, u: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
@@ -1064,10 +1086,13 @@ class ProposedController(VirtualFrameController):
         if self.config.nominal_object_mass > 0.0:
             # ŵ_e = m̂_o g is the weight on the object; the fingers must apply -ŵ_e (push against it).
             wrench[:3] -= self.config.nominal_object_mass * self.config.gravity
-        forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
+        k_f = self.config.internal_force_gain
         if c.ill_conditioned:  # Ĝ† would blow a fixed wrench up into huge tip forces: squeeze only
-            return TaskOutput(forces, np.zeros(6), True)
-        forces = forces + c.grasp_forces(wrench)
+            return TaskOutput(internal_force(c.frame.tips, c.frame.centroid, k_f), np.zeros(6), True)
+        manipulation = c.grasp_forces(wrench)
+        if self.config.squeeze_friction > 0.0:
+            k_f *= squeeze_factor(c.frame.tips, c.frame.centroid, manipulation, k_f, self.config.squeeze_friction)
+        forces = internal_force(c.frame.tips, c.frame.centroid, k_f) + manipulation
         return TaskOutput(forces, u_m, frozen)
 
     def _integrate(self, error: np.ndarray, dt: float, hold: bool) -> bool:
