@@ -21,21 +21,12 @@ from dataclasses import fields
 import numpy as np
 
 from allegro_description.frame import virtual_frame_pose
+from allegro_description.transforms import matrix_quaternion
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.law import Frame, Mode, StepInfo, make_controller
 from blindgrasp_controller.params import config_from, defaults
 
 DT = 0.003
-
-
-def _quaternion(r: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) of a rotation matrix (Shepperd, w > 0 branch is enough near identity-ish turns)."""
-    w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2.0, r[2, 1] - r[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2.0, r[0, 2] - r[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2.0, r[1, 0] - r[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
 
 
 CASES = [
@@ -96,7 +87,7 @@ def _run(kind: str, task_frame: str, extra: dict, seed: int) -> list[tuple]:
             turn = 0.1 * math.sin(0.9 * t)
             c, s = math.cos(turn), math.sin(turn)
             rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            controller.offer_object_pose(t - 0.004, p_a + np.array([0.003, 0.0, 0.001]), _quaternion(r_a @ rz))
+            controller.offer_object_pose(t - 0.004, p_a + np.array([0.003, 0.0, 0.001]), matrix_quaternion(r_a @ rz))
         action = script.get(k)
         if action is not None:
             if action[0] == "mode":
