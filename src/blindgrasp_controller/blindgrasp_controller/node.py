@@ -35,7 +35,6 @@ from visualization_msgs.msg import MarkerArray
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS, NamedValuesError, in_driver_order
 from allegro_description.timing import CONTROL_PERIOD
-from allegro_description.transforms import matrix_quaternion
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.law.task_frame import contact_arrays
 from blindgrasp_controller.markers import controller_markers
@@ -85,7 +84,7 @@ def state_message(
     state.x = info.x
     if controller.config.attitude_frame != "palm":  # the message's default quaternion is the identity
         base = state.attitude_base
-        base.x, base.y, base.z, base.w = matrix_quaternion(info.attitude_base).tolist()
+        base.x, base.y, base.z, base.w = controller.attitude_quaternion.tolist()
     state.x_dot = info.x_dot
     state.x_initial = info.x_initial
     state.reference = info.reference

@@ -527,3 +527,22 @@ def test_posture_gravity_and_grasp_modes_over_the_service(ros_process, rclpy_nod
     assert len(events) == 1
     assert "contact after" in events[0]
     assert events[0].endswith("HOLD")
+
+
+def test_the_state_message_carries_the_attitude_base():
+    from sensor_msgs.msg import JointState
+
+    from allegro_description.transforms import quaternion_matrix
+    from blindgrasp_controller.node import state_message
+
+    msg = JointState(name=list(JOINT_NAMES), position=list(SPHERE_GRASP), velocity=[0.0] * 16, effort=[0.0] * 16)
+    for attitude in ("palm", "grasp"):
+        values = defaults()
+        values["attitude_frame"] = attitude
+        controller = make_controller("proposed", config_from(values))
+        controller.step(0.0, SPHERE_GRASP, np.zeros(16))
+        assert controller.set_mode(Mode.HOLD)[0]
+        _, info = controller.step(0.003, SPHERE_GRASP, np.zeros(16))
+        q = state_message(controller, 2, msg, info, period=0.003, compute=1e-4).attitude_base
+        np.testing.assert_allclose(quaternion_matrix([q.x, q.y, q.z, q.w]), info.attitude_base, atol=1e-12)
+        assert (attitude == "palm") == bool(np.allclose(info.attitude_base, np.eye(3)))

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from allegro_description.transforms import matrix_quaternion
 from blindgrasp_trials.metrics import MetricsConfig, compute_metrics
 from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolState, run_protocol
 from blindgrasp_trials.runner import controller_parameters, grasp_metadata, sim_parameters
@@ -131,7 +130,7 @@ class InProcessHand:
         r["saturated"].append(info.saturated)
         r["mode"].append(int(info.mode))
         r["x_initial"].append(info.x_initial)
-        r["attitude_base"].append(matrix_quaternion(info.attitude_base))
+        r["attitude_base"].append(self.law.attitude_quaternion)
         r["position"].append(o.position)
         r["quaternion"].append(o.orientation)
         r["held"].append(o.held)

@@ -18,6 +18,7 @@ import numpy as np
 from allegro_description.geometry import TORQUE_LIMIT
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
+from allegro_description.transforms import matrix_quaternion
 from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
     GraspGram,
@@ -60,6 +61,7 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 
 PALM_BASE = _read_only(np.eye(3))  # R_0 under "palm"; shared by every StepInfo
+PALM_QUATERNION = _read_only(np.array([0.0, 0.0, 0.0, 1.0]))
 
 
 class Mode(IntEnum):
@@ -456,6 +458,7 @@ class VirtualFrameController:
         self._last_x: np.ndarray | None = None
         self._last_rotation: np.ndarray | None = None  # R_pa (or the object frame's) of the last cycle, palm frame
         self._base: np.ndarray | None = None  # R_0 under attitude_frame "grasp"; None: the palm (identity)
+        self._base_quaternion = PALM_QUATERNION
         self._last_singular = False
         self._last_saturated = False
         self._bound_for: ControllerConfig | None = None
@@ -479,6 +482,16 @@ class VirtualFrameController:
         self._grasp: _GraspState | None = None
 
     # ----------------------------------------------------------------------------- sensing inputs
+    @property
+    def attitude_quaternion(self) -> np.ndarray:
+        """R_0 as a quaternion (x, y, z, w), computed when R_0 is taken, not per cycle."""
+        return self._base_quaternion
+
+    def _set_base(self, rotation: np.ndarray) -> np.ndarray:
+        self._base = _read_only(rotation)
+        self._base_quaternion = _read_only(matrix_quaternion(self._base))
+        return self._base
+
     @property
     def attitude_base(self) -> np.ndarray:
         """R_0 (3, 3), read-only: γ_a are the XYZ Euler angles of R_0ᵀ R_pa (identity under attitude_frame "palm")."""
@@ -561,7 +574,7 @@ class VirtualFrameController:
             self._posture = self._last_q[self._used_joints].copy()
         if fresh and self.config.attitude_frame == "grasp" and self._last_rotation is not None:
             # A new grasp: γ_a is measured from the frame as it is now, so x(0) has γ_a = 0.
-            self._base = _read_only(self._last_rotation)
+            self._set_base(self._last_rotation)
             x = np.concatenate([x[:3], euler_xyz(self._base.T @ self._last_rotation)])
             self._last_x = x
         if fresh:
@@ -824,7 +837,7 @@ class VirtualFrameController:
             source = TaskFrameSource.OBJECT_POSE.value if estimate.fresh else TaskFrameSource.FINGERTIPS.value
         base = self._base
         if base is None and self.config.attitude_frame == "grasp":
-            base = self._base = _read_only(rotation)  # until x(0) is taken: the first frame seen
+            base = self._set_base(rotation)  # until x(0) is taken: the first frame seen
         if base is not None:
             x = np.concatenate([x[:3], euler_xyz(base.T @ rotation)])
         singular = math.cos(float(x[4])) < self.config.min_cos_beta
