@@ -1,10 +1,11 @@
 """``./blindgrasp bench driver``: per-cycle processing time and frame-to-torque latency on the virtual bus.
 
-One process: the emulated hand, the driver's session and a passive sniffer share a python-can
-virtual bus. Per cycle the session reads the four position frames, sends four torque frames, and
-the host side then builds the joint_states message and converts the next command (what the node
-does). The sniffer sees every frame with its send time, so the latency from the last position frame
-of a cycle to the fourth torque frame is measured on the bus itself.
+By default one process: the emulated hand, the driver's session and a passive sniffer share a
+python-can virtual bus (on SocketCAN the emulated hand runs in a process of its own). Per cycle the
+session reads the four position frames, sends four torque frames, and the host side then builds the
+joint_states message and converts the next command (what the node does). The sniffer sees every
+frame with its send time, so the latency from the last position frame of a cycle to the fourth
+torque frame is measured on the bus itself.
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ import argparse
 import gc
 import json
 import math
+import signal
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -55,6 +59,42 @@ def frame_to_torque_latencies(frames: list[tuple[float, int]]) -> list[float]:
     return latencies
 
 
+class _HandProcess:
+    """The emulated hand in a process of its own, as on a lab PC (``emulator --channel vcan0``).
+
+    On SocketCAN the driver's frame timing is judged by kernel timestamps: an emulator thread in the
+    bench's process would share the GIL with the session and the sniffer, and a set's four frames
+    could leave further apart than a period (the session then drops it as incomplete).
+    """
+
+    def __init__(self, interface: str, channel: str, ready_timeout: float = 90.0) -> None:
+        cmd = [sys.executable, "-m", "allegro_can_driver.emulator", "--interface", interface, "--channel", channel]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + ready_timeout
+        lines: list[str] = []
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()  # EOF ("") when the emulator exits
+            if not line:
+                break
+            lines.append(line.rstrip())
+            if line.startswith("emulated Allegro V4"):
+                return
+        self.stop()
+        raise RuntimeError(f"the emulator did not start on {interface}:{channel}: {' | '.join(lines)}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+
+
 def _pct(values: list[float] | np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else math.nan
 
@@ -69,13 +109,16 @@ def run(
     commanded torque is zero, so the bench is safe on a real hand).
     """
     channel = channel or f"bench-{uuid.uuid4().hex[:8]}"
-    hand_bus = None if real_hand else open_bus(interface, channel)
+    # The virtual bus lives in this process only: its emulated hand is a thread here.
+    in_process = not real_hand and interface == "virtual"
+    hand_bus = open_bus(interface, channel) if in_process else None
     drv_bus = open_bus(interface, channel)
     sniff_bus = open_bus(interface, channel)  # a SocketCAN socket sees the other local sockets' frames
     frames: list[tuple[float, int]] = []
     stop = threading.Event()
     sniffer = threading.Thread(target=_sniff, args=(sniff_bus, frames, stop), daemon=True)
     hand = None if hand_bus is None else EmulatedHand(hand_bus)
+    hand_process: _HandProcess | None = None
     amplitude = 0.0 if real_hand else 0.05
     session = HandSession(drv_bus, SessionConfig())
     names = list(JOINT_NAMES)
@@ -83,6 +126,8 @@ def run(
     try:
         if hand is not None:
             hand.start()
+        elif not real_hand:
+            hand_process = _HandProcess(interface, channel)
         sniffer.start()
         session.start()
         gc.freeze()
@@ -106,6 +151,8 @@ def run(
         sniffer.join(timeout=1.0)
         if hand is not None:
             hand.stop()
+        if hand_process is not None:
+            hand_process.stop()
         for bus in (drv_bus, hand_bus, sniff_bus):
             if bus is not None:
                 bus.shutdown()

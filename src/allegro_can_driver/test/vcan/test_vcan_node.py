@@ -28,8 +28,9 @@ def test_bench_on_socketcan_reports_every_figure(vcan):
     figures = run(200, "socketcan", vcan)
     # The bench stops at 200 sets or after 7 s: under software emulation on a busy host fewer sets fit,
     # so the figures are checked for consistency, not for how many there were.
+    print(figures)
     cycles = figures["cycles"]
-    assert 0 < cycles <= 200
+    assert 0 < cycles <= 200, figures
     assert 0 <= figures["skipped_torque_sets"] < cycles
     assert figures["torque_frames_sent"] == 4 * (cycles - figures["skipped_torque_sets"]) + 4
     for key in ("processing", "latency"):
