@@ -190,10 +190,15 @@ DEMO_CONTROLLER: dict[str, Any] = {
 # cube: 7 of 16 in tolerance at 6 s with the paper's gains, 16 of 16 with these. And the gate closes
 # at 0.7 of the band: with the paper's 1.0 the integrator stops as the error crosses the band's edge
 # and the frame rests there (a grasp taken on the cube: pitch -0.05999 of 0.06), in and out of it.
+# The rotational integral wound up through that friction is dropped where the error first crosses
+# zero (crossing_reset): without it the sphere's yaw +0.3 overshot to +0.07 and the wound-up
+# integral held it there for 10 s (15 s trial: 0.060 at the end, out of a 0.06 band; with it
+# -0.011, in from 5.6 s); the 16 commands above end nearer the goal (yaw +0.3: 0.048 -> -0.004).
 BEST_KNOWN_ADDITIONS: dict[str, Any] = {
     "kp_scale": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
     "ki_scale": [1.0, 1.0, 1.0, 0.5, 0.5, 0.5],
     "gating_fraction": 0.7,
+    "crossing_reset": [0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
 }
 BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **BEST_KNOWN_ADDITIONS}
 

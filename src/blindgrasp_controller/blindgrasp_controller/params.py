@@ -85,6 +85,10 @@ PARAMS: dict[str, Param] = {
         1.0, "the gate closes when every banded axis is within this fraction of its band, opens outside it (1 = paper)"
     ),
     "integral_limit": Param([5.0, 5.0, 5.0, 0.3, 0.3, 0.3], "anti-windup bound on abs(K_i int e) [N x3, N m x3]"),
+    "crossing_reset": Param(
+        [0.0] * 6,
+        "fraction of an axis's int e dropped when its error first crosses zero pushed on by it (static friction)",
+    ),
     "freeze_integrator_on_saturation": Param(True, "do not grow the integral while a joint torque is clipped"),
     "torque_limit": Param(0.65, f"per-joint torque limit applied last, (0, {MAX_MOTOR_TORQUE}] [N m]"),
     "torque_limits": Param([0.0], "optional 16 per-joint limits [N m] (overrides torque_limit when 16 given)"),
@@ -290,6 +294,7 @@ def config_from(values: Mapping[str, Any]) -> ControllerConfig:
         fingers=fingers,
         internal_force_gain=float(values["internal_force_gain"]),
         integral_limit=_vector(values, "integral_limit", 6),
+        crossing_reset=_vector(values, "crossing_reset", 6),
         freeze_integrator_on_saturation=bool(values["freeze_integrator_on_saturation"]),
         tolerance=_vector(values, "tolerance", 6),
         tolerance_gating=bool(values["tolerance_gating"]),

@@ -241,6 +241,8 @@ def additions_text(spec: dict[str, Any]) -> str:
             ours.append(f"{scale} {ctrl[scale]}")
     if float(ctrl.get("gating_fraction", 1.0)) < 1.0:
         ours.append(f"the gate closes at {ctrl['gating_fraction']} of the band")
+    if any(float(v) > 0.0 for v in ctrl.get("crossing_reset") or ()):
+        ours.append(f"the integral dropped at the first zero crossing (crossing_reset {ctrl['crossing_reset']})")
     if ctrl.get("attitude_frame", "palm") == "grasp":
         ours.append("γ_a measured from the grasp's frame (attitude_frame grasp)")
     measures = []

@@ -89,6 +89,7 @@ def test_trial_defaults_to_the_best_known_configuration_and_says_what_it_adds() 
     assert "null-space posture K_n 0.05" in text
     assert "dither" in text
     assert "static joint friction 0.02" in text
+    assert "crossing_reset [0.0, 0.0, 0.0, 1.0, 1.0, 1.0]" in text
     plain = _spec("cube", "--paper-law")
     assert plain.controller_params["null_space_stiffness"] == 0.0
     assert plain.controller_params["tolerance_gating"] is False

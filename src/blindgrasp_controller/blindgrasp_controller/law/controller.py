@@ -201,6 +201,13 @@ class ControllerConfig:
     # goal (reach.py), keeping reach_margin inside the joint limits; allow_unreachable: accept anyway.
     check_reach: bool = False  # the node's parameter defaults to True
     gating_fraction: float = 1.0  # the gate closes inside this fraction of the band (1 = the paper)
+    # Anti-windup for static friction (ours; zeros = the paper): the fraction of an axis's ∫e dropped
+    # when its error first crosses zero after a reference change while the integral pushes on past
+    # the goal. Driving a turn through the joints' and contacts' friction winds the integral up
+    # (the paper names this wind-up); past the goal that friction turns round but the integral does
+    # not, and held the sphere 0.07 rad beyond the goal for ~10 s. An axis takes part once its
+    # |e| has left its band (axes without a band are left alone), once per reference.
+    crossing_reset: np.ndarray = field(default_factory=lambda: np.zeros(6))
     reach_margin: float = 0.01  # rad
     allow_unreachable: bool = False
     # POSTURE and GRAVITY (joint space, all 16 joints, the torque limit still last).
@@ -230,7 +237,7 @@ class ControllerConfig:
         if len(fingers) < 3 or len(set(fingers)) != len(fingers) or any(f not in FINGERS for f in fingers):
             raise ValueError(f"fingers must be >= 3 distinct names of {FINGERS}, got {fingers}")
         object.__setattr__(self, "fingers", fingers)
-        for name, size in (("integral_limit", 6), ("tolerance", 6), ("gravity", 3)):
+        for name, size in (("integral_limit", 6), ("tolerance", 6), ("gravity", 3), ("crossing_reset", 6)):
             object.__setattr__(self, name, _vec(getattr(self, name), size, name))
         for name in (
             "dither_amplitude", "dither_offset", "torque_limit", "park_position", "park_kp", "park_kd",
@@ -255,6 +262,8 @@ class ControllerConfig:
             raise ValueError("torque_limit must be > 0")
         if np.any(self.tolerance < 0.0) or np.any(self.integral_limit < 0.0):
             raise ValueError("tolerance and integral_limit must be >= 0")
+        if np.any(self.crossing_reset < 0.0) or np.any(self.crossing_reset > 1.0):
+            raise ValueError(f"crossing_reset must be 6 fractions in [0, 1], got {self.crossing_reset}")
         if np.any(self.park_kp < 0.0) or np.any(self.park_kd < 0.0):
             raise ValueError("park gains must be >= 0")
         for name in (
@@ -475,6 +484,10 @@ class VirtualFrameController:
         self._frame_key: tuple[str, str] | None = None  # (requested source, points used) of the last cycle
         self.reanchored = 0  # reference shifts on a change of the task frame's source
         self._gate_latched = False
+        # crossing_reset, per axis: 0 waiting for |e| to leave the band, 1 out (a crossing resets), 2 done
+        self._crossing = np.full(6, 2, dtype=np.int8)
+        self._crossing_error = np.zeros(6)  # e of the last cycle, for the sign change
+        self._crossing_pending = False  # an axis still waits for its crossing
         self.posture = ""  # name of the POSTURE target
         self._joint_ramp: QuinticRamp | None = None  # POSTURE's joint reference (16,)
         self._last_tau = np.zeros(NUM_JOINTS)  # the last command [N m]
@@ -777,6 +790,10 @@ class VirtualFrameController:
         if np.array_equal(goal, r) and not np.any(rdot) and not np.any(rddot):
             duration = 0.0  # already there and at rest: nothing to ramp
         self._ramp = QuinticRamp(self._time, duration, r, goal, v0=rdot, a0=rddot)
+        if self.config.crossing_reset.any():
+            self._crossing[:] = np.where(self.config.crossing_reset > 0.0, 0, 2)
+            self._crossing_error = np.zeros(6)
+            self._crossing_pending = True
 
     # ----------------------------------------------------------------------------- step
     def step(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, StepInfo]:
@@ -893,6 +910,8 @@ class VirtualFrameController:
         # Hysteresis (ours; fraction 1 = the paper): the gate closes once every banded axis is within
         # gating_fraction of its band and opens again only when one leaves the band itself, so a
         # noisy measurement of x (object_pose) does not leave the object resting on the band's edge.
+        if self._crossing_pending:
+            self._reset_on_crossing(error)
         gated = False
         if self.config.tolerance_gating and all_in and self._ramp.done(self._time):
             deep = bool(np.all(~banded | (size <= self.config.gating_fraction * self.tolerance)))
@@ -1122,6 +1141,21 @@ class ProposedController(VirtualFrameController):
         clamped = bool((np.abs(new) > bound).any())
         self._integral = np.minimum(np.maximum(new, -bound), bound) if clamped else new  # np.clip(new, -b, b)
         return blocked or clamped
+
+    def _reset_on_crossing(self, error: np.ndarray) -> None:
+        """crossing_reset: drop part of ∫e on an axis whose error changed sign while ∫e pushes past the goal."""
+        banded = self.tolerance > 0.0
+        waiting = self._crossing < 2
+        self._crossing[(self._crossing == 0) & banded & (np.abs(error) > self.tolerance)] = 1
+        out = self._crossing == 1
+        # After the crossing -K_i ∫e has e's sign: it drives the error on, away from the goal.
+        crossed = out & (self._crossing_error * error < 0.0) & (self._integral * error < 0.0)
+        if crossed.any():
+            self._integral[crossed] *= 1.0 - self.config.crossing_reset[crossed]
+            self._crossing[crossed] = 2
+        self._crossing[waiting & ~banded] = 2
+        self._crossing_error = error.copy()
+        self._crossing_pending = bool((self._crossing < 2).any())
 
     def _integral_bound(self) -> np.ndarray:
         """|∫e| bound per axis from |K_i ∫e| <= integral_limit (inf where K_i = 0); cached per config."""
