@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from blindgrasp_controller.grasps import SPHERE_GRASP
-from blindgrasp_controller.law import ControllerConfig, Frame, Mode, PidGains, ProposedController
+from blindgrasp_controller.law import (
+    ControllerConfig,
+    ConventionalController,
+    Frame,
+    Mode,
+    PidGains,
+    ProposedController,
+)
 
 DT = 0.003
 BARE = {"internal_force_gain": 0.0, "hand_gravity_compensation": False, "park_kp": 0.0, "park_kd": 0.0}
@@ -125,3 +132,17 @@ def test_a_new_reference_arms_the_reset_again():
 def test_crossing_reset_must_be_six_fractions(bad):
     with pytest.raises(ValueError, match="crossing_reset"):
         ControllerConfig(crossing_reset=np.array(bad, dtype=float))
+
+
+def test_the_baseline_takes_the_same_configuration_and_has_no_integral_to_reset():
+    """The best-known configuration sets crossing_reset for both laws (the sweep runs it on the baseline)."""
+    config = ControllerConfig(crossing_reset=np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0]), tolerance=np.full(6, 0.02))
+    law = ConventionalController(config)
+    law.step(0.0, SPHERE_GRASP, np.zeros(16))
+    assert law.set_mode(Mode.TRACK)[0]
+    law.set_reference(Frame.INITIAL, [0.0, 0.0, 0.0], [0.0, 0.0, TURN], duration=0.001)
+    for k, q in enumerate([SPHERE_GRASP] * 5 + [BEYOND] * 5, start=1):
+        tau, info = law.step(k * DT, q, np.zeros(16))
+        assert np.all(np.isfinite(tau))
+    assert info.error[5] == pytest.approx(0.05, abs=1e-9)
+    np.testing.assert_array_equal(info.integrator, np.zeros(6))

@@ -1077,6 +1077,21 @@ class VirtualFrameController:
         self._last_tau = tau.copy()
         return tau, limited
 
+    def _reset_on_crossing(self, error: np.ndarray) -> None:
+        """crossing_reset: drop part of ∫e on an axis whose error changed sign while ∫e pushes past the goal."""
+        banded = self.tolerance > 0.0
+        waiting = self._crossing < 2
+        self._crossing[(self._crossing == 0) & banded & (np.abs(error) > self.tolerance)] = 1
+        out = self._crossing == 1
+        # After the crossing -K_i ∫e has e's sign: it drives the error on, away from the goal.
+        crossed = out & (self._crossing_error * error < 0.0) & (self._integral * error < 0.0)
+        if crossed.any():
+            self._integral[crossed] *= 1.0 - self.config.crossing_reset[crossed]
+            self._crossing[crossed] = 2
+        self._crossing[waiting & ~banded] = 2
+        self._crossing_error = error.copy()
+        self._crossing_pending = bool((self._crossing < 2).any())
+
     def _null_space_torques(self, columns: np.ndarray, q_used: np.ndarray, qdot_used: np.ndarray) -> np.ndarray:
         """Σ_i (I - Ĵ_iᵀ (Ĵ_i Ĵ_iᵀ)⁻¹ Ĵ_i)(K_n (q_i* - q_i) - D_n q̇_i): no tip force, only posture."""
         assert self._posture is not None
@@ -1141,21 +1156,6 @@ class ProposedController(VirtualFrameController):
         clamped = bool((np.abs(new) > bound).any())
         self._integral = np.minimum(np.maximum(new, -bound), bound) if clamped else new  # np.clip(new, -b, b)
         return blocked or clamped
-
-    def _reset_on_crossing(self, error: np.ndarray) -> None:
-        """crossing_reset: drop part of ∫e on an axis whose error changed sign while ∫e pushes past the goal."""
-        banded = self.tolerance > 0.0
-        waiting = self._crossing < 2
-        self._crossing[(self._crossing == 0) & banded & (np.abs(error) > self.tolerance)] = 1
-        out = self._crossing == 1
-        # After the crossing -K_i ∫e has e's sign: it drives the error on, away from the goal.
-        crossed = out & (self._crossing_error * error < 0.0) & (self._integral * error < 0.0)
-        if crossed.any():
-            self._integral[crossed] *= 1.0 - self.config.crossing_reset[crossed]
-            self._crossing[crossed] = 2
-        self._crossing[waiting & ~banded] = 2
-        self._crossing_error = error.copy()
-        self._crossing_pending = bool((self._crossing < 2).any())
 
     def _integral_bound(self) -> np.ndarray:
         """|∫e| bound per axis from |K_i ∫e| <= integral_limit (inf where K_i = 0); cached per config."""
