@@ -100,6 +100,42 @@ def grasp_frame(tilt: float) -> np.ndarray:
     return np.column_stack([u, v, np.cross(u, v)])
 
 
+# How far a box may reach past the contacts toward the parked ring finger (palm -y, G's -v) and
+# still leave the tips room to close: the paper's prism, grasped 0.05 m off its centre, reaches
+# 0.05 m; grasped at its centre (0.10 m) no tilt reaches its faces (17-28 mm short).
+RING_SIDE_EXTENT = 0.05  # [m]
+
+
+def box_grasp(half_extents: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(object_rpy, grasp_point) of a box: pinched across its thinnest side, its longest along v.
+
+    The thumb closes on the index-middle pair along G's u, and index and middle sit side by side
+    along v. Across a long side the hand cannot close (a 0.2 m prism pinched end to end is 110 mm
+    out of reach); along v the fingers spread over the long side, as a person holds a bar, and a
+    long side reaching past RING_SIDE_EXTENT toward the ring finger is grasped off its centre (it
+    sticks out toward palm +y instead). Equal sides (a cube) keep the identity and the centre.
+    """
+    h = np.asarray(half_extents, dtype=float)
+    if np.allclose(h, h[0]):
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    order = np.argsort(h, kind="stable")  # thinnest, middle, longest
+    r = np.zeros((3, 3))
+    r[0, order[0]] = 1.0  # the thinnest object axis along u
+    r[1, order[2]] = 1.0  # the longest along +v
+    r[2, order[1]] = 1.0
+    if np.linalg.det(r) < 0.0:
+        r[2, order[1]] = -1.0  # a rotation, not a mirror
+    point = np.zeros(3)
+    point[order[2]] = -max(0.0, float(h[order[2]]) - RING_SIDE_EXTENT)  # contacts toward -v: the box reaches +v
+    # URDF rpy of r (r = Rz(yaw) Ry(pitch) Rx(roll)); at pitch ±π/2 roll is folded into yaw.
+    pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
+    if abs(r[2, 0]) > 1.0 - 1e-9:
+        rpy = (0.0, pitch, float(np.arctan2(-r[0, 1], r[1, 1])))
+    else:
+        rpy = (float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0])))
+    return rpy, (float(point[0]), float(point[1]), float(point[2]))
+
+
 def contact_targets(obj: ObjectSpec, spec: GraspSpec, tilt: float, tip_radius: float) -> tuple[np.ndarray, ...]:
     """Object rotation and, relative to the object centre (palm axes), surface points and normals.
 

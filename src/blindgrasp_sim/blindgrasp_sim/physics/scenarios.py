@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from blindgrasp_sim.physics.grasp import GraspSpec
+from blindgrasp_sim.physics.grasp import GraspSpec, box_grasp
 from blindgrasp_sim.physics.objects import ObjectSpec
 
 
@@ -61,6 +61,9 @@ class Scenario:
         if com_offset is not None:
             changes["com_offset"] = tuple(com_offset)
         obj = self.object.with_changes(**changes) if changes else self.object
+        if obj.shape == "prism" and shape is not None and shape != self.object.shape:
+            rpy, point = box_grasp(obj.half_extents)  # the new box's own way round
+            grasp = replace(grasp, object_rpy=rpy, grasp_point=point)
         hold = self.hold_time if hold_time is None else hold_time
         if not (math.isfinite(hold) and hold >= 0.0):
             raise ValueError(f"hold_time must be finite and >= 0, got {hold}")
