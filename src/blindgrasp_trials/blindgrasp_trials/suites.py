@@ -384,8 +384,12 @@ def _with_frame(spec: TrialSpec, frame: str) -> TrialSpec:
 
 
 def sensing_trials() -> tuple[TrialSpec, ...]:
-    """The four demos and a 0.3 kg sphere turn of 0.4 rad under every task frame; other objects' turns."""
-    demos = demo_trials()
+    """The four demos and a 0.3 kg sphere turn of 0.4 rad under every task frame; other objects' turns.
+
+    In the best-known configuration (the paper-demos suite keeps the paper's gains): what a user's
+    `trial --task-frame ...` runs.
+    """
+    demos = tuple(replace(spec, controller_params=dict(BEST_KNOWN_CONTROLLER)) for spec in demo_trials())
     heavy = replace(
         demos[0],
         name="sphere-0.30kg-rotate0.4",
@@ -407,7 +411,8 @@ def _sensing() -> Suite:
     trials = sensing_trials()
     return Suite(
         "sensing",
-        "The paper's four demos and a 0.3 kg sphere turn of 0.4 rad under each task frame: fingertips (blind), "
+        "The paper's four demos and a 0.3 kg sphere turn of 0.4 rad under each task frame, in the best-known "
+        "configuration: fingertips (blind), "
         "tactile contacts, a camera's object pose (30 Hz, 30 ms late, 1 mm / 0.01 rad noise); other objects' "
         "turns (cylinder, cube, prism) under fingertips and object_pose.",
         trials,

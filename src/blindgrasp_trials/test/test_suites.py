@@ -96,6 +96,10 @@ def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_f
     assert len({spec.name for spec in suite.trials}) == len(suite.trials)
     heavy = [spec for spec in suite.trials if spec.name.startswith("sphere-0.30kg")]
     assert {(spec.mass, spec.reference[5]) for spec in heavy} == {(0.30, 0.4)}
-    for spec in suite.trials:  # the demos' own settings, only the task frame differs
+    from blindgrasp_trials.suites import BEST_KNOWN_CONTROLLER
+
+    for spec in suite.trials:  # the best-known configuration (a user's trial), only the task frame differs
         base = {k: v for k, v in spec.controller_params.items() if k != "task_frame"}
-        assert base == demo_trials()[0].controller_params
+        assert base == BEST_KNOWN_CONTROLLER
+        assert base != demo_trials()[0].controller_params  # the paper-demos suite keeps the paper's gains
+        assert (spec.gain_profile, spec.mass_estimate, spec.dither) == ("paper_hardware", 0.10, True)
