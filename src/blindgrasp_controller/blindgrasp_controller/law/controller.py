@@ -907,11 +907,11 @@ class VirtualFrameController:
             all_in = bool(in_tol.all())
         else:  # no band: every axis counts as in, and nothing gates
             in_tol, all_in = np.ones(6, dtype=bool), False
+        if self._crossing_pending:
+            self._reset_on_crossing(error)
         # Hysteresis (ours; fraction 1 = the paper): the gate closes once every banded axis is within
         # gating_fraction of its band and opens again only when one leaves the band itself, so a
         # noisy measurement of x (object_pose) does not leave the object resting on the band's edge.
-        if self._crossing_pending:
-            self._reset_on_crossing(error)
         gated = False
         if self.config.tolerance_gating and all_in and self._ramp.done(self._time):
             deep = bool(np.all(~banded | (size <= self.config.gating_fraction * self.tolerance)))
