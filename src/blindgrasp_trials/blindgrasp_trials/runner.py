@@ -680,11 +680,20 @@ class CanRosHand(RosHand):
         def finished() -> bool:
             now = self.sim_time()
             self._update_bar(t0)
-            return stop(now) or now >= until or time.time() >= self.end_at
+            if stop(now) or time.time() >= self.end_at:
+                return True
+            # A fault's time counts from TRACK in wall time, the trial's end from the reference in the
+            # world's time: a TRACK call slow to answer (a loaded machine) must not end the trial
+            # before a fault inside its duration has fired (end_at then gives it AFTER_KILL).
+            return now >= until and not self.pending_faults(until - t0)
 
         started = time.monotonic()
         self.S.spin_until(finished, float("inf"), self._stalled)
         self.track_wall += time.monotonic() - started
+
+    def pending_faults(self, duration: float) -> list[Any]:
+        """The process faults not fired yet that are due within ``duration`` s of TRACK."""
+        return [fault for fault in self.faults if fault.at < duration]
 
 
 def run_trial(

@@ -255,3 +255,16 @@ def test_the_can_path_runs_real_time_where_the_runner_may(tmp_path: Path) -> Non
     else:
         assert policy == os.SCHED_OTHER
         assert nice in (0, REAL_TIME_NICE)  # nice where permitted, else the default
+
+
+def test_a_can_trial_waits_for_a_process_fault_due_inside_its_duration():
+    """Fault times count from TRACK (wall), the end from the reference (world time): a slow TRACK must not skip one."""
+    from allegro_can_driver.faults import parse_faults
+    from blindgrasp_trials.runner import CanRosHand
+
+    hand = CanRosHand.__new__(CanRosHand)  # only the fault bookkeeping: no session, no processes
+    hand.faults = parse_faults(["controller_dies:at=1.5", "hand_dies:at=5"])
+    assert [fault.name for fault in hand.pending_faults(3.0)] == ["controller_dies"]
+    assert hand.pending_faults(1.5) == []  # due at the end itself: the trial is over by then
+    hand.faults = []  # fired (_process_faults removes it)
+    assert hand.pending_faults(3.0) == []
