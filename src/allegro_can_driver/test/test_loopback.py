@@ -77,7 +77,12 @@ def test_the_session_and_an_emulated_hand_in_another_process(hub, tmp_path):
         f"bus = open_bus('{LOOPBACK_INTERFACE}', sys.argv[1])\n"
         "hand = EmulatedHand(bus); hand.start()\n"
         "print('ready', flush=True)\n"
-        "sys.stdin.readline()\n"
+        # Told how many the session sent, the hand waits for the last ones still on their way through
+        # the hub (stopping at once lost one of 404 in CI), then reports what it got.
+        "want = int(sys.stdin.readline())\n"
+        "deadline = time.monotonic() + 5.0\n"
+        "while hand.stats.torque_frames_received < want and time.monotonic() < deadline:\n"
+        "    time.sleep(0.01)\n"
         "hand.stop(); bus.shutdown()\n"
         "print(hand.stats.torque_frames_received, flush=True)\n"
     )
@@ -99,7 +104,7 @@ def test_the_session_and_an_emulated_hand_in_another_process(hub, tmp_path):
         assert session.state is SessionState.STREAMING
         session.close()  # + the four zero-torque frames
         sent = session.stats.torque_frames_sent
-        out, _ = proc.communicate("\n", timeout=10)
+        out, _ = proc.communicate(f"{sent}\n", timeout=15)
     finally:
         if proc.poll() is None:
             proc.kill()
