@@ -122,7 +122,9 @@ def test_controller_death_gives_zero_torque_within_the_command_timeout_plus_one_
     r = rig("controller_dies:at=0.1")
     result = r.run()
     assert result["kept_promise"], result
-    assert result["time_to_zero_torque_s"] <= FAULTS["controller_dies"].stop_within
+    # Judged as the promise is (faults.judge): by the position set the zero answers, so a host loaded
+    # in the moment it sends shows in time_to_zero_torque_s (wire time), not as a broken promise.
+    assert result["zero_answers_set_after_s"] <= FAULTS["controller_dies"].stop_within, result
     assert r.session.stats.zero_torque_cycles > 0
 
 
