@@ -29,7 +29,7 @@ def _claim_domain() -> tuple[Any, int]:
     directory from tools/vcan/runner.py (BLINDGRASP_DOMAIN_LOCKS under /run/tmp).
     """
     try:
-        from blindgrasp_trials.runner import DOMAIN_LOCK_DIR, claimed_domain
+        from blindgrasp_trials.orchestration.runner import DOMAIN_LOCK_DIR, claimed_domain
     except ImportError as exc:
         pytest.fail(f"blindgrasp_trials is not importable ({exc}): build the workspace with ./blindgrasp build")
     claim = claimed_domain()

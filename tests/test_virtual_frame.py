@@ -9,8 +9,8 @@ from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.law import ProposedController, compute_frame
 from blindgrasp_sim.physics.grasp import GRASP_FINGERS, euler_beta
 from blindgrasp_sim.physics.kinematics import fingertip_positions
-from blindgrasp_trials.analysis import virtual_frame_from_joints
-from blindgrasp_trials.trialdata import JointSeries
+from blindgrasp_trials.analysis.trial import virtual_frame_from_joints
+from blindgrasp_trials.bags.trialdata import JointSeries
 
 RNG = np.random.default_rng(3)
 DT = 0.003

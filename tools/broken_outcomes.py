@@ -51,7 +51,7 @@ class Break:
 
 BREAKS: dict[str, Break] = {
     "verdict": Break(
-        "src/blindgrasp_trials/blindgrasp_trials/metrics.py",
+        "src/blindgrasp_trials/blindgrasp_trials/analysis/metrics.py",
         'result["success"] = bool(',
         'result["success"] = True or bool(',
         ("src/blindgrasp_trials/test/test_metrics.py",),

@@ -23,7 +23,7 @@ setup(
             f"suite = {PACKAGE}.cli:suite_main",
             f"report = {PACKAGE}.cli:report_main",
             f"demo = {PACKAGE}.cli:demo_main",
-            f"sweep = {PACKAGE}.sweep:main",
+            f"sweep = {PACKAGE}.campaigns.sweep:main",
             f"rehearsal = {PACKAGE}.cli:rehearsal_main",
         ],
     },

@@ -172,7 +172,7 @@ def display_viewers(use_sim_time: Any, when: tuple[str, bool] | None = None) -> 
 
 
 # The paper-demos settings, the best-known configuration: defined here only (this module stays
-# light), imported by blindgrasp_trials.suites (the demos, `trial` and `sweep` defaults), so the
+# light), imported by blindgrasp_trials.campaigns.suites (the demos, `trial` and `sweep` defaults), so the
 # bring-up a person types service calls into runs what the recorded demos run.
 DEMO_SIM: dict[str, Any] = {"friction": 2.0, "coulomb_friction": 0.02, "joint_armature": [0.01]}
 DEMO_CONTROLLER: dict[str, Any] = {

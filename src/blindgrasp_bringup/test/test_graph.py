@@ -142,7 +142,7 @@ def test_bringup_starts_exactly_one_joint_state_source():
 
 
 def test_the_simulated_bringup_runs_the_recorded_demos_settings():
-    from blindgrasp_trials import suites
+    from blindgrasp_trials.campaigns import suites
 
     assert DEMO_SIM == {**suites.DEMO_SIM, "friction": suites.DEMO_FRICTION}
     assert {k: DEMO_CONTROLLER[k] for k in suites.DEMO_CONTROLLER} == suites.DEMO_CONTROLLER

@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from blindgrasp_trials.suites import (
+from blindgrasp_trials.campaigns.suites import (
     CONTROLLERS,
     DEMO_DURATION,
     DEMO_MASS_ESTIMATE,
@@ -274,7 +274,7 @@ def _object_sim(user_object: dict[str, Any]) -> dict[str, Any]:
 
 def trial_main(argv: Sequence[str] | None = None) -> int:
     """``trial SCENARIO [options]``."""
-    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415 - rclpy only when needed
+    from blindgrasp_trials.orchestration.runner import TrialError, run_trial  # noqa: PLC0415 - rclpy only when needed
 
     args = trial_parser().parse_args(argv)
     try:
@@ -381,7 +381,7 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
 
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         list(pool.map(one, trials))
-    from blindgrasp_trials.report import write_suite_report  # noqa: PLC0415
+    from blindgrasp_trials.analysis.report import write_suite_report  # noqa: PLC0415
 
     text = write_suite_report(suite, out, [t.name for t in trials])
     print(text)
@@ -391,7 +391,7 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
 
 def report_main(argv: Sequence[str] | None = None) -> int:
     """``report DIR...``: recompute metrics and figures from recorded bags (ours or ros2 bag record)."""
-    from blindgrasp_trials.report import report_dirs  # noqa: PLC0415
+    from blindgrasp_trials.analysis.report import report_dirs  # noqa: PLC0415
 
     p = argparse.ArgumentParser(prog="report", description="Recompute metrics and plots from recorded bags.")
     p.add_argument("dirs", nargs="+", type=Path, help="trial directories, bag directories or suite directories")
@@ -417,8 +417,8 @@ def report_main(argv: Sequence[str] | None = None) -> int:
 
 def demo_main(argv: Sequence[str] | None = None) -> int:
     """``demo``: the paper's demonstration 1 (sphere 0.20 kg, rotate 0.6 rad) end to end."""
-    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415
-    from blindgrasp_trials.suites import demo_trials  # noqa: PLC0415
+    from blindgrasp_trials.campaigns.suites import demo_trials  # noqa: PLC0415
+    from blindgrasp_trials.orchestration.runner import TrialError, run_trial  # noqa: PLC0415
 
     p = argparse.ArgumentParser(prog="demo", description=demo_main.__doc__)
     p.add_argument("--out", type=Path)
@@ -488,7 +488,7 @@ def _row(name: str, metrics: dict[str, Any], trial: dict[str, Any]) -> str:
 def rehearsal_main(argv: Sequence[str] | None = None) -> int:
     """``rehearsal --out DIR``: sphere on the simulator node and over CAN side by side, then the fault table."""
     from allegro_can_driver.faults import parse_fault  # noqa: PLC0415
-    from blindgrasp_trials.runner import TrialError, run_trial  # noqa: PLC0415
+    from blindgrasp_trials.orchestration.runner import TrialError, run_trial  # noqa: PLC0415
 
     p = argparse.ArgumentParser(prog="rehearsal", description=rehearsal_main.__doc__)
     p.add_argument("--out", type=Path, required=True)
@@ -522,7 +522,7 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
         spec = base.with_changes(name=name, duration=args.fault_duration)
         try:
             if args.rejudge:
-                from blindgrasp_trials.runner import judge_faults  # noqa: PLC0415
+                from blindgrasp_trials.orchestration.runner import judge_faults  # noqa: PLC0415
 
                 killed = json.loads((args.out / name / "trial.json").read_text()).get("killed_by_faults", {})
                 judge_faults(args.out / name, [fault], killed, None)
@@ -547,7 +547,7 @@ def rehearsal_main(argv: Sequence[str] | None = None) -> int:
                 f"{v['pwm_out_of_range_frames']} | {'yes' if v['kept_promise'] else 'NO'} |"
             )
         print(f"  {name}: done", flush=True)
-    from blindgrasp_trials.provenance import generated_by  # noqa: PLC0415
+    from blindgrasp_trials.analysis.provenance import generated_by  # noqa: PLC0415
 
     command = shlex.join(["./blindgrasp", "rehearsal", *(argv if argv is not None else sys.argv[1:])])
     text = "\n".join([generated_by(command), "## sphere: the simulator node and the CAN path", "", *lines, "",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from allegro_description import JOINT_NAMES
-from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore, object_state_message
+from blindgrasp_trials.bags.bagfile import TOPICS, TrialBagWriter, make_typestore, object_state_message
 
 DT = 0.003
 SENSOR_TOPICS = ("object_pose", "tactile_contacts")

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from allegro_description import JOINT_NAMES
-from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
-from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore
+from blindgrasp_trials.analysis.trial import analyse_bag, markdown_table, summary_text
+from blindgrasp_trials.bags.bagfile import TrialBagWriter, make_typestore
 from blindgrasp_trials.cli import report_main
 
 # A posture with the index, middle and thumb tips spread around a grasp (not collinear).
@@ -84,7 +84,7 @@ def test_markdown_table_marks_failed_runs(tmp_path: Path, synthetic_bag) -> None
 
 
 def test_report_of_a_suite_directory_writes_table_and_figure(tmp_path: Path, synthetic_bag, capsys) -> None:
-    from blindgrasp_trials.suites import get_suite
+    from blindgrasp_trials.campaigns.suites import get_suite
 
     suite_dir = tmp_path / "my-run"
     (suite_dir).mkdir()

@@ -6,8 +6,8 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from blindgrasp_trials.bagfile import read_metadata, read_trial
-from blindgrasp_trials.metrics import compute_metrics
+from blindgrasp_trials.analysis.metrics import compute_metrics
+from blindgrasp_trials.bags.bagfile import read_metadata, read_trial
 
 DT = 0.003
 
@@ -163,7 +163,7 @@ def _read_trial_in_memory(path: Path) -> dict[str, Any]:
 
 def _shuffled_bag(path: Path, synthetic_bag) -> None:
     """A synthetic trial received partly out of stamp order, with two malformed joint states."""
-    from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter, make_typestore
+    from blindgrasp_trials.bags.bagfile import TOPICS, TrialBagWriter, make_typestore
 
     source = path.parent / "source"
     synthetic_bag(source, ticks=120, reverse_names=True)
@@ -246,7 +246,7 @@ def test_reading_holds_one_deserialized_message_at_a_time(tmp_path: Path, synthe
 
 
 def test_sensing_inputs_are_recorded_and_read_back(tmp_path: Path, synthetic_bag) -> None:
-    from blindgrasp_trials.bagfile import TOPICS
+    from blindgrasp_trials.bags.bagfile import TOPICS
 
     assert TOPICS["object_pose"] == "geometry_msgs/msg/PoseStamped"
     assert TOPICS["tactile_contacts"] == "blindgrasp_msgs/msg/TactileContacts"
@@ -305,7 +305,7 @@ def test_bags_without_the_sensing_inputs_read_as_before(tmp_path: Path, syntheti
 
 
 def test_an_object_state_message_reads_back_as_written(tmp_path: Path) -> None:
-    from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore, object_state_message
+    from blindgrasp_trials.bags.bagfile import TrialBagWriter, make_typestore, object_state_message
 
     store = make_typestore()
     T = store.types

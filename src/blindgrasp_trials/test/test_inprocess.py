@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blindgrasp_trials.inprocess import run_inprocess
-from blindgrasp_trials.suites import TrialSpec, configured
+from blindgrasp_trials.campaigns.suites import TrialSpec, configured
+from blindgrasp_trials.orchestration.inprocess import run_inprocess
 
 # A short 0.3 rad sphere turn: the tips roll, so the object turns ~1.4 x as far as the fingertip frame.
 TURN = (0.0, 0.0, 0.0, 0.0, 0.0, 0.3)
@@ -63,8 +63,8 @@ def take_grasp_spec(duration: float = 1.0) -> TrialSpec:
 def test_take_grasp_closes_on_the_planned_contacts_and_the_fixture_lets_go_on_hold():
     """The lab sequence in process: POSTURE at the pre-grasp, GRASP, HOLD by itself, the fixture lets go."""
     from blindgrasp_sim.physics.kinematics import fingertip_positions
-    from blindgrasp_trials.inprocess import InProcessHand
-    from blindgrasp_trials.protocol import ProtocolState, take_grasp
+    from blindgrasp_trials.orchestration.inprocess import InProcessHand
+    from blindgrasp_trials.orchestration.protocol import ProtocolState, take_grasp
 
     hand = InProcessHand(take_grasp_spec())
     try:
@@ -98,8 +98,8 @@ def test_take_grasp_closes_on_the_planned_contacts_and_the_fixture_lets_go_on_ho
 
 def test_take_grasp_with_no_object_times_out_and_opens():
     """The object gone before GRASP (the fixture let go of it at once): the fingers close on nothing and open."""
-    from blindgrasp_trials.inprocess import InProcessHand
-    from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolError, ProtocolState, take_grasp
+    from blindgrasp_trials.orchestration.inprocess import InProcessHand
+    from blindgrasp_trials.orchestration.protocol import PREGRASP_POSTURE, ProtocolError, ProtocolState, take_grasp
 
     hand = InProcessHand(take_grasp_spec())
     try:

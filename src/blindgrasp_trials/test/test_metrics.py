@@ -3,7 +3,7 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from blindgrasp_trials.metrics import (
+from blindgrasp_trials.analysis.metrics import (
     AXES,
     MetricsConfig,
     axis_metrics,
@@ -12,8 +12,8 @@ from blindgrasp_trials.metrics import (
     torque_metrics,
     tracking_metrics,
 )
-from blindgrasp_trials.rotations import matrix_from_euler_xyz, quaternion_from_matrix
-from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+from blindgrasp_trials.analysis.rotations import matrix_from_euler_xyz, quaternion_from_matrix
+from blindgrasp_trials.bags.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
 
 DT = 0.003
 
@@ -250,7 +250,7 @@ def test_missing_controller_series_is_a_clear_error() -> None:
 
 
 def test_lost_samples_are_counted() -> None:
-    from blindgrasp_trials.metrics import recording_gaps
+    from blindgrasp_trials.analysis.metrics import recording_gaps
 
     data, _ = _synthetic_trial()
     assert data.controller is not None
@@ -294,7 +294,7 @@ def _with_skips_and_losses() -> TrialData:
 
 
 def test_skipped_controller_cycles_are_counted_once_and_not_as_recording_loss() -> None:
-    from blindgrasp_trials.metrics import recording_loss
+    from blindgrasp_trials.analysis.metrics import recording_loss
 
     data = _with_skips_and_losses()
     loss = recording_loss(data)
@@ -312,7 +312,7 @@ def test_skipped_controller_cycles_are_counted_once_and_not_as_recording_loss() 
 
 def test_world_topics_published_every_third_tick_are_not_counted_as_lost() -> None:
     """The emulated CAN hand publishes object_state and contact_state every 3rd period (truth_every)."""
-    from blindgrasp_trials.metrics import recording_loss
+    from blindgrasp_trials.analysis.metrics import recording_loss
 
     data = _with_skips_and_losses()
     assert data.object is not None
@@ -326,7 +326,7 @@ def test_world_topics_published_every_third_tick_are_not_counted_as_lost() -> No
 
 
 def test_without_cycle_numbers_controller_gaps_count_as_lost() -> None:
-    from blindgrasp_trials.metrics import recording_loss
+    from blindgrasp_trials.analysis.metrics import recording_loss
 
     data = _with_skips_and_losses()
     assert data.controller is not None
@@ -357,7 +357,7 @@ def test_outcomes_name_a_crash_a_drop_and_a_tolerance_not_kept() -> None:
 
 def test_under_the_object_pose_frame_the_verdict_judges_the_object() -> None:
     """The virtual frame settles but the object stays 0.3 rad short: a success blind, a failure with a camera."""
-    from blindgrasp_trials.analysis import summary_text
+    from blindgrasp_trials.analysis.trial import summary_text
 
     data, _ = _synthetic_trial()
     blind = compute_metrics(data)

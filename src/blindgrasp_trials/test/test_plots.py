@@ -3,9 +3,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.image import imread
 
-from blindgrasp_trials.metrics import compute_metrics
-from blindgrasp_trials.plots import plot_comparison, plot_trial
-from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+from blindgrasp_trials.analysis.metrics import compute_metrics
+from blindgrasp_trials.analysis.plots import plot_comparison, plot_trial
+from blindgrasp_trials.bags.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
 
 
 def _trial(rate: float) -> TrialData:

@@ -8,8 +8,8 @@ import shlex
 
 import yaml
 
-from blindgrasp_trials.provenance import commit, generated_by, suite_command
-from blindgrasp_trials.suites import get_suite
+from blindgrasp_trials.analysis.provenance import commit, generated_by, suite_command
+from blindgrasp_trials.campaigns.suites import get_suite
 
 
 def test_a_whole_suite_is_its_bare_command() -> None:

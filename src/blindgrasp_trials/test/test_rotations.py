@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from blindgrasp_trials.rotations import (
+from blindgrasp_trials.analysis.rotations import (
     euler_xyz_from_matrix,
     matrix_from_euler_xyz,
     matrix_from_quaternion,

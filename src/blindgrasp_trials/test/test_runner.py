@@ -4,9 +4,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from blindgrasp_trials import runner
+from blindgrasp_trials.campaigns.suites import BEST_KNOWN_CONTROLLER, DEMO_CONTROLLER, DEMO_SIM, TrialSpec, get_suite
 from blindgrasp_trials.cli import spec_from_args, trial_parser
-from blindgrasp_trials.suites import BEST_KNOWN_CONTROLLER, DEMO_CONTROLLER, DEMO_SIM, TrialSpec, get_suite
+from blindgrasp_trials.orchestration import runner
 
 
 def test_parameters_follow_the_spec() -> None:
@@ -103,7 +103,7 @@ def test_header_stamp_is_read_from_raw_cdr() -> None:
     from rclpy.serialization import serialize_message
 
     from blindgrasp_msgs.msg import ControllerState
-    from blindgrasp_trials.recorder import header_stamp
+    from blindgrasp_trials.orchestration.recorder import header_stamp
 
     msg = ControllerState(controller="proposed")
     msg.header.stamp.sec = 12
@@ -232,7 +232,7 @@ def test_the_can_path_runs_real_time_where_the_runner_may(tmp_path: Path) -> Non
     import os
     import sys
 
-    from blindgrasp_trials.runner import REAL_TIME_NICE, REAL_TIME_PRIORITY, RosProcess
+    from blindgrasp_trials.orchestration.runner import REAL_TIME_NICE, REAL_TIME_PRIORITY, RosProcess
 
     probe = "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, os.nice(0))"
     proc = RosProcess("probe", [sys.executable, "-c", probe], dict(os.environ), tmp_path / "probe.log", real_time=True)
@@ -260,7 +260,7 @@ def test_the_can_path_runs_real_time_where_the_runner_may(tmp_path: Path) -> Non
 def test_a_can_trial_waits_for_a_process_fault_due_inside_its_duration():
     """Fault times count from TRACK (wall), the end from the reference (world time): a slow TRACK must not skip one."""
     from allegro_can_driver.faults import parse_faults
-    from blindgrasp_trials.runner import CanRosHand
+    from blindgrasp_trials.orchestration.runner import CanRosHand
 
     hand = CanRosHand.__new__(CanRosHand)  # only the fault bookkeeping: no session, no processes
     hand.faults = parse_faults(["controller_dies:at=1.5", "hand_dies:at=5"])

@@ -1,6 +1,6 @@
 import pytest
 
-from blindgrasp_trials.suites import SUITES, TrialSpec, get_suite
+from blindgrasp_trials.campaigns.suites import SUITES, TrialSpec, get_suite
 
 
 def test_paper_sim_is_the_issue_list() -> None:
@@ -77,7 +77,7 @@ def test_bad_specs_are_refused() -> None:
 
 
 def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_frame():
-    from blindgrasp_trials.suites import (
+    from blindgrasp_trials.campaigns.suites import (
         OTHER_OBJECT_FRAMES,
         SENSING_OTHER_OBJECTS,
         TASK_FRAMES,
@@ -96,7 +96,7 @@ def test_the_sensing_suite_runs_every_demo_and_the_heavy_turn_under_every_task_f
     assert len({spec.name for spec in suite.trials}) == len(suite.trials)
     heavy = [spec for spec in suite.trials if spec.name.startswith("sphere-0.30kg")]
     assert {(spec.mass, spec.reference[5]) for spec in heavy} == {(0.30, 0.4)}
-    from blindgrasp_trials.suites import BEST_KNOWN_CONTROLLER
+    from blindgrasp_trials.campaigns.suites import BEST_KNOWN_CONTROLLER
 
     for spec in suite.trials:  # the best-known configuration (a user's trial), only the task frame differs
         base = {k: v for k, v in spec.controller_params.items() if k != "task_frame"}

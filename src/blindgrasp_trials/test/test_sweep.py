@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 
 from blindgrasp_sim.objectfile import load_object_file, parse_object
-from blindgrasp_trials import sweep
-from blindgrasp_trials.analysis import additions_text
+from blindgrasp_trials.analysis.trial import additions_text
+from blindgrasp_trials.campaigns import sweep
+from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
 from blindgrasp_trials.cli import spec_from_args, trial_parser
-from blindgrasp_trials.protocol import run_protocol
-from blindgrasp_trials.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.orchestration.protocol import run_protocol
 
 # -- user objects ------------------------------------------------------------------------------------
 
@@ -114,7 +114,7 @@ def test_trial_takes_a_user_object() -> None:
 
 def test_demo_constants_have_one_definition() -> None:
     from blindgrasp_bringup import graph
-    from blindgrasp_trials import suites
+    from blindgrasp_trials.campaigns import suites
 
     assert graph.DEMO_SIM["friction"] == suites.DEMO_FRICTION
     assert suites.DEMO_SIM["coulomb_friction"] == graph.DEMO_SIM["coulomb_friction"]
@@ -308,7 +308,7 @@ def test_tiny_sweep_runs_resumes_and_summarises(tmp_path: Path, monkeypatch: pyt
     assert "| conventional | 2 |" in summary
     assert "### mass" in summary
     # Each trial records the commit it ran at; the summary names that one, not the summary's own.
-    from blindgrasp_trials.provenance import commit
+    from blindgrasp_trials.analysis.provenance import commit
 
     assert {r["commit"] for r in results} == {commit()}
     assert f"trials run at commit {commit()}" in summary
@@ -329,8 +329,8 @@ def test_in_process_and_ros_trials_agree(ros_env, tmp_path: Path) -> None:
     """The same short trial through the in-process hand and as ROS processes: the same outcome."""
     import subprocess
 
-    from blindgrasp_trials.inprocess import run_inprocess
-    from blindgrasp_trials.suites import configured
+    from blindgrasp_trials.campaigns.suites import configured
+    from blindgrasp_trials.orchestration.inprocess import run_inprocess
 
     spec = configured(
         TrialSpec("agree", "sphere", mass=0.2, reference=(0.0, 0.0, 0.0, 0.0, 0.0, 0.1), duration=1.5, ramp_time=0.5)

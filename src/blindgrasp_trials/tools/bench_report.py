@@ -38,8 +38,8 @@ def _bag_bytes(bag: Path) -> int:
 def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
     """A trial directory with bag/ of ``seconds`` of simulated trial; returns the bag's size [bytes]."""
     from allegro_description import JOINT_NAMES  # noqa: PLC0415 - ROS-side imports only here
-    from blindgrasp_trials.bagfile import TrialBagWriter, make_typestore, object_state_message  # noqa: PLC0415
-    from blindgrasp_trials.suites import TrialSpec  # noqa: PLC0415
+    from blindgrasp_trials.bags.bagfile import TrialBagWriter, make_typestore, object_state_message  # noqa: PLC0415
+    from blindgrasp_trials.campaigns.suites import TrialSpec  # noqa: PLC0415
 
     store = make_typestore()
     T = store.types
@@ -112,7 +112,7 @@ def _rss_bytes() -> int:
 
 def measure(trial_dir: Path, traced: bool) -> dict[str, Any]:
     """Run report on trial_dir in this process; peak RSS, or the tracemalloc peak when traced."""
-    from blindgrasp_trials.report import report_dirs  # noqa: PLC0415
+    from blindgrasp_trials.analysis.report import report_dirs  # noqa: PLC0415
 
     before = _rss_bytes()
     if traced:

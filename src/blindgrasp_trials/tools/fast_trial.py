@@ -1,6 +1,6 @@
 """A trial in one process without ROS: the shared in-process trial, summarised on one line, with study switches.
 
-For parameter studies: each trial runs through blindgrasp_trials.inprocess.run_inprocess, i.e. the
+For parameter studies: each trial runs through blindgrasp_trials.orchestration.inprocess.run_inprocess, i.e. the
 same TrialSpec and parameter mapping as the runner (runner.sim_parameters /
 runner.controller_parameters over the nodes' defaults), the one trial protocol
 (protocol.run_protocol: HOLD on the first answer, through the start-up hold, the reference one tick
@@ -27,9 +27,9 @@ import pybullet as pb
 from blindgrasp_controller.law import Mode
 from blindgrasp_sim.parameters import start_scenario
 from blindgrasp_sim.physics import World
-from blindgrasp_trials.inprocess import InProcessHand, run_inprocess
-from blindgrasp_trials.runner import sim_parameters
-from blindgrasp_trials.suites import TrialSpec, get_suite
+from blindgrasp_trials.campaigns.suites import TrialSpec, get_suite
+from blindgrasp_trials.orchestration.inprocess import InProcessHand, run_inprocess
+from blindgrasp_trials.orchestration.runner import sim_parameters
 
 TRACE = 0  # ticks between state prints; 0 = none
 TILTS: tuple[float, ...] = ()  # candidate pinch tilts replacing the scenario's; () = the scenario's

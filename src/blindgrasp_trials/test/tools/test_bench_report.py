@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from blindgrasp_trials.bagfile import read_trial
+from blindgrasp_trials.bags.bagfile import read_trial
 
 
 def test_the_synthetic_bag_is_a_trial_that_report_judges(bench_report, tmp_path: Path) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blindgrasp_trials.inprocess import run_inprocess
-from blindgrasp_trials.suites import TrialSpec, get_suite
+from blindgrasp_trials.campaigns.suites import TrialSpec, get_suite
+from blindgrasp_trials.orchestration.inprocess import run_inprocess
 
 
 def test_the_world_is_the_one_the_simulator_node_would_build(fast_trial):

@@ -21,13 +21,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allegro_description.timing import CONTROL_PERIOD
-from blindgrasp_trials.rotations import (
+from blindgrasp_trials.analysis.rotations import (
     euler_xyz_from_matrix,
     matrix_from_euler_xyz,
     matrix_from_quaternion,
     wrap_angle,
 )
-from blindgrasp_trials.trialdata import FINGER_ORDER, TrialData
+from blindgrasp_trials.bags.trialdata import FINGER_ORDER, TrialData
 
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")

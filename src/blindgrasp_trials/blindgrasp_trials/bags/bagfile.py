@@ -31,7 +31,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
-from blindgrasp_trials.trialdata import (
+from blindgrasp_trials.bags.trialdata import (
     FINGER_ORDER,
     ContactSeries,
     ControllerSeries,

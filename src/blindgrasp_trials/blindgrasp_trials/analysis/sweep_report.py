@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from blindgrasp_trials.provenance import commit
+from blindgrasp_trials.analysis.provenance import commit
 
 
 def _rate(rows: Sequence[dict[str, Any]], key: str) -> str:
@@ -30,7 +30,7 @@ def write_summary(
     out: Path, rows: list[dict[str, Any]], ros: list[dict[str, Any]], config: Any, info: dict[str, Any]
 ) -> dict[str, Any]:
     """Write <out>/summary.md and <out>/heatmap-*.png; returns {"text": ..., "rates": ...}."""
-    from blindgrasp_trials.sweep import SUCCESS  # noqa: PLC0415
+    from blindgrasp_trials.campaigns.sweep import SUCCESS  # noqa: PLC0415
 
     laws = list(config.laws)
     by_law = {law: [r for r in rows if r["law"] == law] for law in laws}

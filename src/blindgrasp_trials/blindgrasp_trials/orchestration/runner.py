@@ -41,10 +41,10 @@ from typing import Any, ClassVar, TextIO
 import yaml
 
 from allegro_description.timing import CONTROL_PERIOD
-from blindgrasp_trials.analysis import analyse_bag, summary_text
-from blindgrasp_trials.bagfile import TrialBagWriter
-from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolError, ProtocolState, run_protocol
-from blindgrasp_trials.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.analysis.trial import analyse_bag, summary_text
+from blindgrasp_trials.bags.bagfile import TrialBagWriter
+from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.orchestration.protocol import PREGRASP_POSTURE, ProtocolError, ProtocolState, run_protocol
 
 DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgrasp-trial-domains"))
 # Fast DDS: domain ids up to ~100 keep the participant ports below the ephemeral range.
@@ -413,7 +413,7 @@ class _Session:
         from std_srvs.srv import SetBool  # noqa: PLC0415
 
         from blindgrasp_msgs.srv import SetControllerMode, SetReference, StepSimulation  # noqa: PLC0415
-        from blindgrasp_trials.recorder import BagRecorder  # noqa: PLC0415
+        from blindgrasp_trials.orchestration.recorder import BagRecorder  # noqa: PLC0415
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)

@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from blindgrasp_msgs.msg import ContactState, ControllerState, ObjectState, TactileContacts
-from blindgrasp_trials.bagfile import TOPICS, TrialBagWriter
+from blindgrasp_trials.bags.bagfile import TOPICS, TrialBagWriter
 
 MSG_CLASSES = {
     "sensor_msgs/msg/JointState": JointState,

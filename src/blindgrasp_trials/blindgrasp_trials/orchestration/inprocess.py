@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from blindgrasp_trials.metrics import MetricsConfig, compute_metrics
-from blindgrasp_trials.protocol import PREGRASP_POSTURE, ProtocolState, run_protocol
-from blindgrasp_trials.runner import controller_parameters, grasp_metadata, sim_parameters
-from blindgrasp_trials.suites import TrialSpec, WrenchPulse
-from blindgrasp_trials.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+from blindgrasp_trials.analysis.metrics import MetricsConfig, compute_metrics
+from blindgrasp_trials.bags.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
+from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.orchestration.protocol import PREGRASP_POSTURE, ProtocolState, run_protocol
+from blindgrasp_trials.orchestration.runner import controller_parameters, grasp_metadata, sim_parameters
 
 
 class SensorFeed:
@@ -291,7 +291,7 @@ def run_inprocess(
             "tolerance_in_force": state.tolerance_in_force,
             "wrenches_applied": state.wrenches_applied,
             "end_time": state.end_time,
-            "runner": "in-process (blindgrasp_trials.inprocess)",
+            "runner": "in-process (blindgrasp_trials.orchestration.inprocess)",
             **grasp_metadata(state),
         }
         data = hand.trial_data(metadata)

@@ -18,7 +18,7 @@ in this process, for sweeps). :func:`run_protocol` is the sequence, defined once
    asked to keep going;
 6. pause.
 
-Both hands produce a :class:`~blindgrasp_trials.trialdata.TrialData` judged by the same
+Both hands produce a :class:`~blindgrasp_trials.bags.trialdata.TrialData` judged by the same
 ``metrics.compute_metrics``.
 """
 
@@ -28,7 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from blindgrasp_trials.suites import TrialSpec, WrenchPulse
+from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
 
 DROP_GRACE = 0.5  # s of simulated time run after a drop before the trial stops
 PREGRASP_POSTURE = "pregrasp"  # the pre-grasp's name in the controller's posture table (the runner adds it)

@@ -10,10 +10,10 @@ from typing import Any
 
 from rosbags.highlevel import AnyReaderError
 
-from blindgrasp_trials.analysis import analyse_bag, markdown_table, summary_text
-from blindgrasp_trials.plots import plot_comparison
-from blindgrasp_trials.provenance import generated_by, suite_command
-from blindgrasp_trials.suites import SUITES, Suite, TrialSpec, get_suite
+from blindgrasp_trials.analysis.plots import plot_comparison
+from blindgrasp_trials.analysis.provenance import generated_by, suite_command
+from blindgrasp_trials.analysis.trial import analyse_bag, markdown_table, summary_text
+from blindgrasp_trials.campaigns.suites import SUITES, Suite, TrialSpec, get_suite
 
 
 def find_bags(path: Path) -> list[Path]:

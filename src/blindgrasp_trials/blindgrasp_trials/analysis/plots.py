@@ -16,9 +16,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-from blindgrasp_trials.metrics import AXES, object_frame_error
-from blindgrasp_trials.rotations import wrap_angle
-from blindgrasp_trials.trialdata import FINGER_ORDER, TrialData
+from blindgrasp_trials.analysis.metrics import AXES, object_frame_error
+from blindgrasp_trials.analysis.rotations import wrap_angle
+from blindgrasp_trials.bags.trialdata import FINGER_ORDER, TrialData
 
 FloatArray = NDArray[np.float64]
 COLOURS = ("tab:blue", "tab:orange", "tab:green")

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from blindgrasp_trials.suites import CONTROLLERS, ROTATION_DEMO_TOLERANCE, TrialSpec, WrenchPulse, configured
+from blindgrasp_trials.campaigns.suites import CONTROLLERS, ROTATION_DEMO_TOLERANCE, TrialSpec, WrenchPulse, configured
 
 # Objects: (scenario the object replaces, shape, size [m]); named for the tables.
 OBJECTS: dict[str, tuple[str, tuple[float, ...]]] = {
@@ -179,8 +179,8 @@ def judge(metrics: dict[str, Any]) -> dict[str, Any]:
 
 def run_one(point: dict[str, Any], law: str, config: SweepConfig, out: str) -> dict[str, Any]:
     """One in-process trial -> <out>/trials/<id>.json (runs in a Dask worker)."""
-    from blindgrasp_trials.inprocess import run_inprocess  # noqa: PLC0415
-    from blindgrasp_trials.provenance import commit  # noqa: PLC0415
+    from blindgrasp_trials.analysis.provenance import commit  # noqa: PLC0415
+    from blindgrasp_trials.orchestration.inprocess import run_inprocess  # noqa: PLC0415
 
     spec = spec_for(point, law, config)
     path = Path(out) / "trials" / f"{spec.name}.json"
@@ -198,7 +198,7 @@ def run_one(point: dict[str, Any], law: str, config: SweepConfig, out: str) -> d
 
 def run_ros(point: dict[str, Any], law: str, config: SweepConfig, out: str) -> dict[str, Any]:
     """The same trial as ROS processes (runner.run_trial) -> <out>/ros/<id>.json."""
-    from blindgrasp_trials.runner import run_trial  # noqa: PLC0415
+    from blindgrasp_trials.orchestration.runner import run_trial  # noqa: PLC0415
 
     spec = spec_for(point, law, config)
     path = Path(out) / "ros" / f"{spec.name}.json"
@@ -220,7 +220,7 @@ def plan_object(point: dict[str, Any], config: SweepConfig) -> str:
     """Plan (and cache on disk) the grasp of one sample's object for the sweep's motions."""
     from blindgrasp_sim.parameters import physics_settings, start_scenario  # noqa: PLC0415
     from blindgrasp_sim.physics import World  # noqa: PLC0415
-    from blindgrasp_trials.runner import sim_parameters  # noqa: PLC0415
+    from blindgrasp_trials.orchestration.runner import sim_parameters  # noqa: PLC0415
 
     params = sim_parameters(spec_for(point, config.laws[0], config))
     with World(physics_settings(params)) as world:
@@ -325,7 +325,7 @@ def run_sweep(
     prior = _read_json(out / "run.json")
     info["wall_seconds_total"] = float(prior.get("wall_seconds_total", 0.0)) + wall
     _write_json(out / "run.json", {"id": "run", **info})
-    from blindgrasp_trials.sweep_report import write_summary  # noqa: PLC0415
+    from blindgrasp_trials.analysis.sweep_report import write_summary  # noqa: PLC0415
 
     return write_summary(out, rows, [ros_done[r["id"]] for r in checks if r["id"] in ros_done], config, info)
 

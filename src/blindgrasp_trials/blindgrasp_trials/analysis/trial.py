@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from blindgrasp_trials.bagfile import read_trial
-from blindgrasp_trials.metrics import AXES, MetricsConfig, compute_metrics
-from blindgrasp_trials.plots import plot_trial
-from blindgrasp_trials.suites import DEFAULT_TOLERANCE
-from blindgrasp_trials.trialdata import ControllerSeries, JointSeries, TrialData
+from blindgrasp_trials.analysis.metrics import AXES, MetricsConfig, compute_metrics
+from blindgrasp_trials.analysis.plots import plot_trial
+from blindgrasp_trials.bags.bagfile import read_trial
+from blindgrasp_trials.bags.trialdata import ControllerSeries, JointSeries, TrialData
+from blindgrasp_trials.campaigns.suites import DEFAULT_TOLERANCE
 
 
 def virtual_frame_from_joints(

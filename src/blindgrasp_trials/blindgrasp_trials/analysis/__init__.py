@@ -1,0 +1,1 @@
+"""Pure analysis of recorded trials (no rclpy): metrics, plots, summaries, reports, provenance."""

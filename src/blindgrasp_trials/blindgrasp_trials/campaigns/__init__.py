@@ -1,0 +1,1 @@
+"""What to run: trial specifications and the named suites (suites), the robustness sweep (sweep)."""

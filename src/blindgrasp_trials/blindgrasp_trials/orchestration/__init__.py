@@ -1,0 +1,1 @@
+"""Running trials: the one trial protocol, on ROS processes (runner, recorder) or in one process (inprocess)."""
