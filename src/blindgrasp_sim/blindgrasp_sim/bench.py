@@ -1,6 +1,8 @@
 """``./blindgrasp bench sim``: lockstep real-time factor with the hand and the paper's prism.
 
-Two figures:
+Figures, each with its share of the physics-only rate:
+0. physics: the same world stepped with the efforts the controller commanded in figure 1,
+   replayed: what the physics alone costs with the controlled grasp's contacts.
 1. world: the physics world stepped as the lockstep node steps it (3 x 1 ms physics steps per tick,
    contact and drop evaluation every tick) with a controller computation per tick in the same
    process: the stack's proposed law (blindgrasp_controller) when it is installed, else a joint
@@ -74,18 +76,38 @@ def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray,
     return "a joint PD (blindgrasp_controller not installed)", make_pd
 
 
-def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[float, str]:
-    """Real-time factor of the in-process lockstep loop and a short outcome."""
+def bench_physics(scenario_name: str, hold_time: float, efforts: list[np.ndarray]) -> float:
+    """Real-time factor of the physics alone: the world stepped as the node steps it, replaying efforts.
+
+    The efforts are the controller's of bench_world, so the contacts (what a physics step costs) are
+    those of the controlled grasp, with no controller computed.
+    """
+    with World() as world:
+        world.reset(get_scenario(scenario_name).with_overrides(hold_time=hold_time))
+        start = time.perf_counter()
+        for effort in efforts:
+            world.joint_state()
+            world.step(effort)
+            world.object_state()
+        elapsed = time.perf_counter() - start
+    return len(efforts) * TICK / elapsed
+
+
+def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[float, str, list[np.ndarray]]:
+    """Real-time factor of the in-process lockstep loop, a short outcome and the efforts commanded."""
     description, make = controller_factory()
     command = make()
     with World() as world:
         world.reset(get_scenario(scenario_name).with_overrides(hold_time=hold_time))
         ticks = round(duration / TICK)
+        efforts = []
         start = time.perf_counter()
         for _ in range(ticks):
             q, qd, _ = world.joint_state()
-            world.step(command(world.time, q, qd))
+            effort = command(world.time, q, qd)
+            world.step(effort)
             world.object_state()  # what the node publishes every tick
+            efforts.append(effort)
         elapsed = time.perf_counter() - start
         state = world.object_state()
     held = "held by the start-up hold" if state.held else "released"
@@ -94,7 +116,7 @@ def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[
         if state.dropped
         else f"{held}, {state.contacts} fingertips on it at the end"
     )
-    return duration / elapsed, f"{description}; object {outcome}"
+    return duration / elapsed, f"{description}; object {outcome}", efforts
 
 
 def bench_nodes(
@@ -182,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds per figure")
     parser.add_argument("--scenario", default="paper-prism")
-    parser.add_argument("--only", choices=("world", "nodes", "paced"), help="print one figure only")
+    parser.add_argument("--only", choices=("physics", "world", "nodes", "paced"), help="print one figure only")
     parser.add_argument(
         "--hold-time",
         type=float,
@@ -192,13 +214,29 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     hold = args.duration + 1.0 if args.hold_time is None else args.hold_time
     print(f"object held by the start-up hold for {hold:.1f} s of the {args.duration:.1f} s run")
-    if args.only in (None, "world"):
-        rtf, note = bench_world(args.duration, args.scenario, hold)
-        print(f"lockstep, world + controller in one process, {args.scenario}: real-time factor {rtf:.2f}")
+    physics = world = None
+    if args.only in (None, "physics", "world"):
+        world, note, efforts = bench_world(args.duration, args.scenario, hold)
+        physics = bench_physics(args.scenario, hold, efforts)
+        print(
+            f"physics only (replaying the efforts below, no controller), {args.scenario}: "
+            f"real-time factor {physics:.2f}"
+        )
+
+    def ratio(rtf: float) -> str:
+        return "" if physics is None else f" ({100 * rtf / physics:.0f} % of physics only)"
+
+    if world is not None and args.only != "physics":
+        print(
+            f"lockstep, world + controller in one process, {args.scenario}: real-time factor {world:.2f}{ratio(world)}"
+        )
         print(f"  ({note})")
     if args.only in (None, "nodes"):
         rtf, _, note = bench_nodes(args.duration, args.scenario, hold)
-        print(f"lockstep, sim node + answering node (two processes), {args.scenario}: real-time factor {rtf:.2f}")
+        print(
+            f"lockstep, sim node + answering node (two processes), {args.scenario}: real-time factor "
+            f"{rtf:.2f}{ratio(rtf)}"
+        )
         print(f"  ({note})")
     if args.only in (None, "paced"):
         rtf, periods, note = bench_nodes(args.duration, args.scenario, hold, mode="paced")
