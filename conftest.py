@@ -6,6 +6,7 @@ of its own, so discovery never leaves loopback and parallel runs do not see each
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -137,18 +138,29 @@ def rclpy_node(ros_domain: int) -> Iterator[Any]:
         rclpy.try_shutdown(context=context)
 
 
-def spin_until(node: Any, predicate: Callable[[], bool], timeout: float) -> bool:
-    """Spin a node's context until predicate() is true or timeout [s] passes."""
+def spin_until(
+    node: Any, predicate: Callable[[], bool], timeout: float | None = None, *, rounds: int | None = None
+) -> bool:
+    """Spin a node's context until predicate() is true, for up to timeout [s] or up to ``rounds`` executor rounds.
+
+    ``rounds`` bounds the work instead of the wall time (a bound, not a timed check): for tests whose
+    outcome must not depend on the machine's load. One of the two must be given.
+    """
     from rclpy.executors import SingleThreadedExecutor
 
+    if (timeout is None) == (rounds is None):
+        raise ValueError("spin_until takes a timeout or rounds, not both or neither")
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    deadline = time.monotonic() + timeout
+    deadline = math.inf if timeout is None else time.monotonic() + timeout
+    limit = math.inf if rounds is None else rounds
+    done = 0
     try:
-        while time.monotonic() < deadline:
+        while done < limit and time.monotonic() < deadline:
             if predicate():
                 return True
             executor.spin_once(timeout_sec=0.02)
+            done += 1
         return predicate()
     finally:
         executor.remove_node(node)
@@ -157,5 +169,5 @@ def spin_until(node: Any, predicate: Callable[[], bool], timeout: float) -> bool
 
 @pytest.fixture
 def spin() -> Callable[..., bool]:
-    """``spin(node, predicate, timeout)``: spin until the predicate holds; returns whether it did."""
+    """``spin(node, predicate, timeout)`` or ``spin(node, predicate, rounds=N)``: whether the predicate came to hold."""
     return spin_until

@@ -47,24 +47,10 @@ def make_driver(context: Any, **params: Any) -> Any:
     return AllegroDriver(context=context, parameter_overrides=overrides)
 
 
-def spin_until(context: Any, node: Any, predicate: Any, limit: int = 400) -> bool:
-    """Spin up to ``limit`` executor rounds (a bound, not a timed check) until predicate()."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        for _ in range(limit):
-            if predicate():
-                return True
-            executor.spin_once(timeout_sec=0.02)
-        return predicate()
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
+ROUNDS = 400  # executor rounds a wait may take: a bound, not a timed check
 
 
-def test_a_dying_session_thread_ends_in_zero_torque_servo_off_and_leaves_active(context):
+def test_a_dying_session_thread_ends_in_zero_torque_servo_off_and_leaves_active(context, spin):
     from diagnostic_msgs.msg import DiagnosticStatus
 
     node = make_driver(context)
@@ -72,7 +58,7 @@ def test_a_dying_session_thread_ends_in_zero_torque_servo_off_and_leaves_active(
         assert node.autostart()
         hand, session = node.emulator, node.session
         session.set_command(np.full(16, 0.1))
-        assert spin_until(context, node, lambda: session.set_command(np.full(16, 0.1)).any() and hand.pwm.any())
+        assert spin(node, lambda: session.set_command(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
         assert hand.servo_on
         assert hand.pwm.any()
         real_poll, polls = session.poll, [0]
@@ -84,10 +70,10 @@ def test_a_dying_session_thread_ends_in_zero_torque_servo_off_and_leaves_active(
             return real_poll(timeout)
 
         session.poll = poll_then_die
-        assert spin_until(context, node, lambda: node._state_machine.current_state[1] == "inactive")
+        assert spin(node, lambda: node._state_machine.current_state[1] == "inactive", rounds=ROUNDS)
         assert "injected" in node.session_failure
         assert node.session_failures == 1
-        assert spin_until(context, node, lambda: not hand.servo_on and hand.periods_ms == [0, 0, 0, 0])
+        assert spin(node, lambda: not hand.servo_on and hand.periods_ms == [0, 0, 0, 0], rounds=ROUNDS)
         assert hand.pwm.tolist() == [0] * 16
         level, message = node._level(session)
         assert level == DiagnosticStatus.ERROR
@@ -123,7 +109,7 @@ def test_diagnostics_after_the_context_is_shut_down_do_not_raise(context):
         node.destroy_node()
 
 
-def test_the_shutdown_path_survives_a_second_ctrl_c(context):
+def test_the_shutdown_path_survives_a_second_ctrl_c(context, spin):
     from allegro_can_driver import node as driver_module
 
     node = make_driver(context)
@@ -132,7 +118,7 @@ def test_the_shutdown_path_survives_a_second_ctrl_c(context):
         assert node.autostart()
         hand = node.emulator
         node.session.set_command(np.full(16, 0.1))
-        assert spin_until(context, node, lambda: node.session.set_command(np.full(16, 0.1)).any() and hand.pwm.any())
+        assert spin(node, lambda: node.session.set_command(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
         real_halt = node._halt
 
         def halt_with_a_second_ctrl_c() -> None:

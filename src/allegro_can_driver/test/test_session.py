@@ -93,15 +93,8 @@ def make_session(channel):
 
 
 def run_for(session, seconds, command=None):
-    samples = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        sample = session.poll(0.02)
-        if sample is not None:
-            samples.append(sample)
-            if command is not None:
-                session.set_command(command)
-    return samples
+    """Run the cycle for ``seconds`` (re-sending the command at each sample)."""
+    return run_sets(session, math.inf, command, timeout=seconds)
 
 
 def run_sets(session, count, command=None, timeout=30.0):

@@ -16,13 +16,6 @@ from blindgrasp_sim.physics.kinematics import (
 from blindgrasp_sim.physics.world import PhysicsSettings, World
 
 
-@pytest.fixture(scope="module")
-def world():
-    w = World()
-    yield w
-    w.close()
-
-
 def test_pybullet_tips_match_the_controllers_hand_model(world):
     from blindgrasp_controller.hand_model import HandModel
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from allegro_description.joints import FINGER_JOINTS, NUM_JOINTS
-from blindgrasp_sim.physics import World, get_scenario
+from blindgrasp_sim.physics import get_scenario
 from blindgrasp_sim.physics.kinematics import LIMITS, fingertip_positions
 from blindgrasp_sim.physics.pregrasp import (
     MAX_RESIDUAL,
@@ -17,13 +17,6 @@ from blindgrasp_sim.physics.pregrasp import (
 )
 
 USED = [0, 1, 3]  # index, middle, thumb rows of fingertip_positions
-
-
-@pytest.fixture(scope="module")
-def world():
-    w = World()
-    yield w
-    w.close()
 
 
 @pytest.mark.parametrize("name", ["sphere", "cube"])

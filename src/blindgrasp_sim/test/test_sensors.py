@@ -238,15 +238,6 @@ def test_bad_tactile_settings_are_refused():
         TactileSensor(position_noise=math.nan)
 
 
-@pytest.fixture(scope="module")
-def world():
-    from blindgrasp_sim.physics import World
-
-    w = World()
-    yield w
-    w.close()
-
-
 def test_world_fingertip_frames_object_pose_and_tactile_points_on_a_formed_grasp(world):
     import pybullet as p
 

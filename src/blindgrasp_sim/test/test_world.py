@@ -18,13 +18,6 @@ from blindgrasp_sim.physics.objects import signed_distance
 KP, KD = 2.0, 0.002  # N·m/rad, N·m·s/rad: stable at 3 ms with these link inertias
 
 
-@pytest.fixture(scope="module")
-def world():
-    w = World()
-    yield w
-    w.close()
-
-
 def pd(world, target):
     q, qd, _ = world.joint_state()
     return KP * (target - q) - KD * qd + world.gravity_torques(q)

@@ -12,6 +12,12 @@ from blindgrasp_trials.bags.bagfile import read_metadata, read_trial
 DT = 0.003
 
 
+def assert_groups(data, *groups: str) -> None:
+    """Each named group of the trial (data.<group>) was read from the bag."""
+    missing = [group for group in groups if getattr(data, group) is None]
+    assert not missing, f"not read from the bag: {missing}"
+
+
 def test_bag_is_mcap_version_9_with_custom_data(tmp_path: Path, synthetic_bag) -> None:
     bag = tmp_path / "bag"
     synthetic_bag(bag, ticks=50)
@@ -43,12 +49,7 @@ def test_round_trip_to_arrays_and_metrics(tmp_path: Path, synthetic_bag) -> None
     bag = tmp_path / "bag"
     synthetic_bag(bag, reverse_names=True)
     data = read_trial(bag)
-    assert data.controller is not None
-    assert data.joints is not None
-    assert data.commands is not None
-    assert data.object is not None
-    assert data.contacts is not None
-    assert data.clock is not None
+    assert_groups(data, "controller", "joints", "commands", "object", "contacts", "clock")
     assert data.controller.t.size == 400
     np.testing.assert_allclose(data.controller.t[:3], [0.0, DT, 2 * DT], atol=1e-9)
     # Joint states were published in reversed name order: read back in driver order.
@@ -195,11 +196,7 @@ def test_streamed_arrays_equal_the_in_memory_reading(tmp_path: Path, synthetic_b
     _shuffled_bag(bag, synthetic_bag)
     data = read_trial(bag)
     ref = _read_trial_in_memory(bag)
-    assert data.joints is not None
-    assert data.commands is not None
-    assert data.controller is not None
-    assert data.object is not None
-    assert data.contacts is not None
+    assert_groups(data, "joints", "commands", "controller", "object", "contacts")
     assert data.joints.t.size == 120
     assert data.message_counts["rejected_joint_states"] == ref["rejected_joint_states"] == 2
     for series, name in ((data.joints, "joint_states"), (data.commands, "effort_commands")):

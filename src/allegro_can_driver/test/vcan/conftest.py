@@ -46,6 +46,15 @@ def need(problem: str | None) -> None:
     pytest.skip(problem)
 
 
+def need_program(name: str, package: str, shown: str | None = None) -> str:
+    """The path of a program on PATH, or skip (fail where required) naming the Debian package that has it."""
+    path = shutil.which(name)
+    if path is None:
+        need(f"{shown or name} is not installed (Debian package {package})")
+    assert path is not None
+    return path
+
+
 @pytest.fixture(scope="session")
 def vcan_interface() -> str:
     """The SocketCAN interface under test, checked once per run."""
@@ -56,17 +65,14 @@ def vcan_interface() -> str:
 @pytest.fixture(scope="session")
 def candump_interface(vcan_interface: str) -> str:
     """The interface, where candump (can-utils) is also there to record it."""
-    need(None if shutil.which("candump") else "candump is not installed (Debian package can-utils)")
+    need_program("candump", "can-utils")
     return vcan_interface
 
 
 @pytest.fixture(scope="session")
 def cangen(candump_interface: str) -> str:
     """Path of can-utils' cangen (another program sending frames)."""
-    path = shutil.which("cangen")
-    need(None if path else "cangen is not installed (Debian package can-utils)")
-    assert path is not None
-    return path
+    return need_program("cangen", "can-utils")
 
 
 @pytest.fixture(scope="session")
@@ -77,19 +83,13 @@ def link_admin(vcan_interface: str) -> str:
     skips with the reason, unless BLINDGRASP_VCAN_REQUIRED=1 (the guest, a vcan host's main run),
     where it fails: there it must run.
     """
-    ip = shutil.which("ip")
-    if ip is None:
-        need("ip(8) is not installed (Debian package iproute2)")
+    ip = need_program("ip", "iproute2", "ip(8)")
     if os.geteuid() != 0:
         need("taking the interface down needs root: sudo -E ./blindgrasp test-vcan")
-    assert ip is not None
     return ip
 
 
 @pytest.fixture(scope="session")
 def traffic_control(link_admin: str) -> str:
     """Path of tc(8), to give the interface a queue that fills (root, as link_admin)."""
-    tc = shutil.which("tc")
-    need(None if tc else "tc(8) is not installed (Debian package iproute2)")
-    assert tc is not None
-    return tc
+    return need_program("tc", "iproute2", "tc(8)")

@@ -284,10 +284,18 @@ SENSOR_PARAMETERS: dict[str, Any] = {
 }
 
 
-def _named(prefix: str, make: Callable[..., T], **kwargs: Any) -> T:
-    """make(**kwargs); its ValueError (which starts with the field's name) names the node parameter instead."""
+# The models' fields that are node parameters, each named <prefix><field> (besides the shared sensor_seed).
+POSE_FIELDS = ("rate", "latency", "position_noise", "orientation_noise", "dropout", "dropout_burst")
+TACTILE_FIELDS = ("position_noise", "force_threshold", "force_noise", "measure_force")
+
+
+def _named(prefix: str, make: Callable[..., T], fields: tuple[str, ...], values: Mapping[str, Any], seed: int) -> T:
+    """make(field=values[prefix + field] for each field, seed=seed).
+
+    Its ValueError (which starts with the field's name) names the node parameter instead.
+    """
     try:
-        return make(**kwargs)
+        return make(**{name: values[prefix + name] for name in fields}, seed=seed)
     except ValueError as exc:
         raise ValueError(f"{prefix}{exc}") from None
 
@@ -302,26 +310,7 @@ def sensor_models(values: Mapping[str, Any]) -> tuple[ObjectPoseSensor, TactileS
     seed = v["sensor_seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sensor_seed must be an integer >= 0, got {seed!r}")
-    pose = _named(
-        "object_pose_",
-        ObjectPoseSensor,
-        rate=v["object_pose_rate"],
-        latency=v["object_pose_latency"],
-        position_noise=v["object_pose_position_noise"],
-        orientation_noise=v["object_pose_orientation_noise"],
-        dropout=v["object_pose_dropout"],
-        dropout_burst=v["object_pose_dropout_burst"],
-        seed=seed,
-    )
+    pose = _named("object_pose_", ObjectPoseSensor, POSE_FIELDS, v, seed)
     if not v["tactile_enabled"]:
         return pose, None
-    tactile = _named(
-        "tactile_",
-        TactileSensor,
-        position_noise=v["tactile_position_noise"],
-        force_threshold=v["tactile_force_threshold"],
-        force_noise=v["tactile_force_noise"],
-        measure_force=v["tactile_measure_force"],
-        seed=seed,
-    )
-    return pose, tactile
+    return pose, _named("tactile_", TactileSensor, TACTILE_FIELDS, v, seed)
