@@ -194,11 +194,17 @@ DEMO_CONTROLLER: dict[str, Any] = {
 # zero (crossing_reset): without it the sphere's yaw +0.3 overshot to +0.07 and the wound-up
 # integral held it there for 10 s (15 s trial: 0.060 at the end, out of a 0.06 band; with it
 # -0.011, in from 5.6 s); the 16 commands above end nearer the goal (yaw +0.3: 0.048 -> -0.004).
+# The squeeze grows where a tip's commanded force would leave a friction cone of mu 1 about the
+# squeeze direction (squeeze_friction): with the paper's fixed k_f the paper's prism (grasped 5 cm
+# off its centre of mass) slid out of the index finger during the default 0.6 rad turn at 0.1 kg
+# and under every turn or lift at 0.3 kg (4 of 4 dropped); with it none of 8 dropped. The price:
+# roll and pitch turns settle later (rolling resistance grows with the normal force), in 6-10 s.
 BEST_KNOWN_ADDITIONS: dict[str, Any] = {
     "kp_scale": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
     "ki_scale": [1.0, 1.0, 1.0, 0.5, 0.5, 0.5],
     "gating_fraction": 0.7,
     "crossing_reset": [0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+    "squeeze_friction": 1.0,
 }
 BEST_KNOWN_CONTROLLER: dict[str, Any] = {**DEMO_CONTROLLER, **BEST_KNOWN_ADDITIONS}
 

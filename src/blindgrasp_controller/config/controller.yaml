@@ -31,6 +31,7 @@ controller:
     tolerance: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # default tolerance band; 0 = none (requests can set it)
     tolerance_gating: true
     gating_fraction: 1.0            # gate closes inside this fraction of the band, opens outside it (1 = the paper)
+    crossing_reset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # fraction of each axis's integral dropped at its first zero crossing (ours); zeros = the paper
     integral_limit: [5.0, 5.0, 5.0, 0.3, 0.3, 0.3]
     freeze_integrator_on_saturation: true
     torque_limit: 0.65              # [N m], applied last to every joint

@@ -90,6 +90,7 @@ def test_trial_defaults_to_the_best_known_configuration_and_says_what_it_adds() 
     assert "dither" in text
     assert "static joint friction 0.02" in text
     assert "crossing_reset [0.0, 0.0, 0.0, 1.0, 1.0, 1.0]" in text
+    assert "friction cone of μ̂ 1.0" in text
     plain = _spec("cube", "--paper-law")
     assert plain.controller_params["null_space_stiffness"] == 0.0
     assert plain.controller_params["tolerance_gating"] is False
@@ -258,6 +259,16 @@ def test_a_sample_becomes_its_trial() -> None:
     assert verdict["frame_in_tolerance"]
     assert not verdict["object_in_tolerance"]
     assert verdict["reachable"] is True
+
+
+def test_the_paper_prism_is_an_object_of_its_own_scenario_outside_the_default_axis() -> None:
+    spec = sweep.spec_for({"object": "prism-200x35mm", "mass": 0.3}, "proposed", sweep.SweepConfig())
+    assert spec.scenario == "paper-prism"  # its grasp 5 cm off the centre of mass, as the paper's
+    assert spec.sim_params["object_shape"] == "prism"
+    assert spec.sim_params["object_size"] == [0.20, 0.0354, 0.0354]
+    assert spec.mass == 0.3
+    assert "prism-200x35mm" not in sweep.AXES["object"]
+    assert sweep.parse_axis("object=prism-200x35mm,cube-60mm") == ("object", ("prism-200x35mm", "cube-60mm"))
 
 
 @pytest.mark.parametrize(

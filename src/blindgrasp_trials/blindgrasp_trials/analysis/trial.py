@@ -243,6 +243,8 @@ def additions_text(spec: dict[str, Any]) -> str:
         ours.append(f"the gate closes at {ctrl['gating_fraction']} of the band")
     if any(float(v) > 0.0 for v in ctrl.get("crossing_reset") or ()):
         ours.append(f"the integral dropped at the first zero crossing (crossing_reset {ctrl['crossing_reset']})")
+    if float(ctrl.get("squeeze_friction", 0.0) or 0.0) > 0.0:
+        ours.append(f"the squeeze grown to keep each tip's force in a friction cone of μ̂ {ctrl['squeeze_friction']}")
     if ctrl.get("attitude_frame", "palm") == "grasp":
         ours.append("γ_a measured from the grasp's frame (attitude_frame grasp)")
     measures = []

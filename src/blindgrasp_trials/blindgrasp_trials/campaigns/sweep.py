@@ -30,14 +30,18 @@ from typing import Any
 
 from blindgrasp_trials.campaigns.suites import CONTROLLERS, ROTATION_DEMO_TOLERANCE, TrialSpec, WrenchPulse, configured
 
-# Objects: (scenario the object replaces, shape, size [m]); named for the tables.
-OBJECTS: dict[str, tuple[str, tuple[float, ...]]] = {
-    "sphere-37.5mm": ("sphere", (0.0375,)),
-    "sphere-30mm": ("sphere", (0.030,)),
-    "cube-60mm": ("cube", (0.060,)),
-    "cube-50mm": ("cube", (0.050,)),
-    "cylinder-25x80mm": ("cylinder", (0.025, 0.08)),
+# Objects: (scenario the object replaces, shape, size [m]); named for the tables. The prism is the
+# paper's simulation object, grasped 5 cm off its centre of mass as the paper does (not in the
+# default axis: --axis object=prism-200x35mm).
+OBJECTS: dict[str, tuple[str, str, tuple[float, ...]]] = {
+    "sphere-37.5mm": ("sphere", "sphere", (0.0375,)),
+    "sphere-30mm": ("sphere", "sphere", (0.030,)),
+    "cube-60mm": ("cube", "cube", (0.060,)),
+    "cube-50mm": ("cube", "cube", (0.050,)),
+    "cylinder-25x80mm": ("cylinder", "cylinder", (0.025, 0.08)),
+    "prism-200x35mm": ("paper-prism", "prism", (0.20, 0.0354, 0.0354)),
 }
+DEFAULT_OBJECTS = tuple(name for name in OBJECTS if not name.startswith("prism"))
 # References Δr (x, y, z [m], roll, pitch, yaw [rad]): direction and size.
 REFERENCES: dict[str, tuple[float, ...]] = {
     "yaw+0.3": (0.0, 0.0, 0.0, 0.0, 0.0, 0.3),
@@ -62,7 +66,7 @@ WRENCHES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 WRENCH_START, WRENCH_DURATION = 2.0, 0.2
 
 AXES: dict[str, tuple[Any, ...]] = {
-    "object": tuple(OBJECTS),
+    "object": DEFAULT_OBJECTS,
     "mass": (0.1, 0.2, 0.3),  # kg
     "friction": (1.0, 1.5, 2.0),  # object friction (μ with the tips' 1.0)
     "mass_estimate_error": (-0.5, 0.0, 0.5),  # m̂_o = m (1 + e)
@@ -81,7 +85,8 @@ class SweepConfig:
     samples: int = 150  # random samples (each run with both laws); ignored with grid
     grid: bool = False
     seed: int = 0
-    duration: float = 6.0  # s after the command
+    # s after the command: the best-known squeeze settles roll and pitch turns in 6-10 s (trial: 15 s).
+    duration: float = 10.0
     ramp: float = 2.0
     laws: tuple[str, ...] = CONTROLLERS
     paper_law: bool = False
@@ -120,7 +125,7 @@ def _model_params(error: str) -> dict[str, Any]:
 def spec_for(point: dict[str, Any], law: str, config: SweepConfig) -> TrialSpec:
     """The TrialSpec of one sample with one law (the best-known configuration under it)."""
     obj = point.get("object", "sphere-37.5mm")
-    shape, size = OBJECTS[obj]
+    scenario, shape, size = OBJECTS[obj]
     mass = float(point.get("mass", 0.2))
     reference = REFERENCES[point.get("reference", "yaw+0.3")]
     force, torque = WRENCHES[point.get("wrench", "none")]
@@ -131,7 +136,7 @@ def spec_for(point: dict[str, Any], law: str, config: SweepConfig) -> TrialSpec:
     reach = tuple(REFERENCES[r] for r in config.axes.get("reference", (point.get("reference", "yaw+0.3"),)))
     base = TrialSpec(
         name=trial_id(point, law),
-        scenario=shape,
+        scenario=scenario,
         controller=law,
         mass=mass,
         reference=reference,
@@ -395,7 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=150, help="random samples, each run with both laws (default 150)")
     p.add_argument("--grid", action="store_true", help="the full grid of the axes instead of random samples")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, default=6.0, help="simulated seconds after the command (default 6)")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds after the command (default 10)")
     p.add_argument("--ramp", type=float, default=2.0, help="reference ramp [s]")
     p.add_argument(
         "--axis", action="append", default=[], metavar="NAME=V1,V2",
