@@ -41,7 +41,8 @@ OBJECTS: dict[str, tuple[str, str, tuple[float, ...]]] = {
     "cylinder-25x80mm": ("cylinder", "cylinder", (0.025, 0.08)),
     "prism-200x35mm": ("paper-prism", "prism", (0.20, 0.0354, 0.0354)),
 }
-DEFAULT_OBJECTS = tuple(name for name in OBJECTS if not name.startswith("prism"))
+OPT_IN_OBJECTS = ("prism-200x35mm",)  # named with --axis object=... only
+DEFAULT_OBJECTS = tuple(name for name in OBJECTS if name not in OPT_IN_OBJECTS)
 # References Δr (x, y, z [m], roll, pitch, yaw [rad]): direction and size.
 REFERENCES: dict[str, tuple[float, ...]] = {
     "yaw+0.3": (0.0, 0.0, 0.0, 0.0, 0.0, 0.3),
