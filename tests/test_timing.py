@@ -19,5 +19,5 @@ def test_the_driver_asks_the_firmware_for_one_set_per_period() -> None:
 
 def test_one_simulator_tick_is_one_period() -> None:
     with World() as world:
-        world.step([0.0] * 16)
+        world.write([0.0] * 16)
         assert world.time_ns == CONTROL_PERIOD_NS

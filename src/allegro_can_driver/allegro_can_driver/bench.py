@@ -133,7 +133,7 @@ def run(
         gc.freeze()
         started = time.monotonic()
         while session.stats.position_sets < cycles and time.monotonic() - started < cycles * 0.01 + 5.0:
-            sample = session.poll(0.05)
+            sample = session.read(0.05)
             if sample is None:
                 continue
             t0 = time.perf_counter()
@@ -141,7 +141,7 @@ def run(
             msg.position = sample.position.tolist()
             msg.velocity = sample.velocity.tolist()
             msg.effort = sample.effort.tolist()
-            session.set_command(amplitude * np.sin(2.0 * np.pi * 0.5 * sample.stamp + np.arange(16)))
+            session.write(amplitude * np.sin(2.0 * np.pi * 0.5 * sample.stamp + np.arange(16)))
             host_times.append(sample.processing_time + time.perf_counter() - t0)
         elapsed = time.monotonic() - started
         session.stop()

@@ -33,7 +33,7 @@ PERIOD = CONTROL_PERIOD  # s, the hand's position period
 COMMAND_TIMEOUT = _DEFAULTS.command_timeout
 POSITION_TIMEOUT = _DEFAULTS.position_timeout
 RECONNECT_PERIOD = _DEFAULTS.reconnect_period
-POLL_SLICE = 0.02  # s, the node's session.poll timeout: an idle bus has its watchdogs run this often
+POLL_SLICE = 0.02  # s, the node's session.read timeout: an idle bus has its watchdogs run this often
 # A command the controller published just before it died may reach the driver after the death (a
 # middleware queue): the command timeout runs from its arrival, seen on the wire as the last change of
 # the torque frames. Changes later than this after the death are not in transit: they are judged.
@@ -81,7 +81,7 @@ FAULTS: dict[str, FaultKind] = {
     "stall": FaultKind(
         "hub",
         {"duration": 0.5},
-        "no position set: no torque frame; servo off (and re-start) after position_timeout, checked every poll "
+        "no position set: no torque frame; servo off (and re-start) after position_timeout, checked every read "
         "slice (20 ms); streams again after",
         POSITION_TIMEOUT + POLL_SLICE + PERIOD,
         True,

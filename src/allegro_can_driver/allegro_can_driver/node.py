@@ -369,7 +369,7 @@ class AllegroDriver(Node):
 
     def _session_cycles(self, session: HandSession) -> None:
         while not self._stop.is_set():
-            sample = session.poll(0.02)
+            sample = session.read(0.02)
             if sample is not None:
                 try:
                     self._publish_state(sample)
@@ -407,7 +407,7 @@ class AllegroDriver(Node):
             return  # rclpy has no lifecycle subscriptions: the gate is here
         try:
             effort = in_driver_order(msg.name, msg.effort, "effort")
-            session.set_command(effort)
+            session.write(effort)
         except (NamedValuesError, ValueError) as exc:
             self.commands_rejected += 1
             self.last_reject = str(exc)

@@ -4,7 +4,7 @@
 read, RTR answers, temperatures, information frames) with the joint model replaced by
 ``blindgrasp_sim.physics.World``: each position period the hand applies the torques of the PWM it
 last received (int16 counts, the V4's own quantisation, clamped per joint as the driver clamps
-them, divided by the torque scale; zero with the servo off) for one 3 ms ``World.step`` per 3 ms of
+them, divided by the torque scale; zero with the servo off) for one 3 ms ``World.write`` per 3 ms of
 period, then reports the world's joint angles (rounded to encoder counts by the frames). Until
 :meth:`begin` the world stands still at the formed grasp (as the simulator node waits for the
 controller's grasp); from then on the scenario's start-up hold (``hold_time``) runs on the hand's
@@ -37,7 +37,7 @@ class PhysicsHand(EmulatedHand):
 
     def __init__(self, bus: can.BusABC, world: Any, device_id: int = 0, **kwargs: Any) -> None:
         self.world = world
-        q, _, _ = world.joint_state()
+        q = world.read().position
         kwargs.setdefault("model", JointModel())
         super().__init__(bus, device_id, posture=tuple(float(v) for v in q), **kwargs)
         self.q = np.asarray(q, dtype=np.float64)  # the world's angles, not clipped to the emulator's posture
@@ -67,9 +67,10 @@ class PhysicsHand(EmulatedHand):
             return
         tau = self.joint_torque()
         for _ in range(max(1, math.floor(dt / TICK + 0.5))):
-            self.world.step(tau)
+            self.world.write(tau)
             self.ticks += 1
-        q, qd, _ = self.world.joint_state()
+        reading = self.world.read()
+        q, qd = reading.position, reading.velocity
         self.q, self.dq = np.asarray(q), np.asarray(qd)
 
     def _emit_due(self, now: float) -> None:

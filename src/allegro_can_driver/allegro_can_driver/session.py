@@ -1,6 +1,7 @@
 """A session with one Allegro Hand V4 over any python-can bus, independent of ROS.
 
-The hand is the clock: :meth:`HandSession.poll` reads frames until the four finger position frames
+A ``Hand`` (``allegro_description.hand``: read the joints, write torques), like the simulator's
+World. The hand is the clock: :meth:`HandSession.read` reads frames until the four finger position frames
 of a cycle are in, sends the four set-torque frames at once (the newest command, or zero when it
 is older than ``command_timeout``) and returns one :class:`JointSample`. Everything else the hand
 sends (temperatures, status, information, serial) is decoded and kept in :attr:`HandSession.hand`.
@@ -14,10 +15,7 @@ Usable from a plain script::
 
     session = HandSession(lambda: open_bus("socketcan", "can0"))
     session.start()
-    while True:
-        sample = session.poll(0.02)
-        if sample is not None:
-            session.set_command(my_law(sample.position, sample.velocity))
+    close_loop(session, lambda sample: my_law(sample.position, sample.velocity), cycles=333 * 60)
 """
 
 from __future__ import annotations
@@ -48,6 +46,7 @@ from allegro_can_driver.protocol.conversions import (
 )
 from allegro_can_driver.protocol.ids import NUM_FINGERS, check_device_id
 from allegro_can_driver.velocity import VelocityEstimator
+from allegro_description.hand import JointReading
 from allegro_description.timing import CONTROL_PERIOD_NS
 
 _ALL_FINGERS = (1 << NUM_FINGERS) - 1
@@ -170,14 +169,14 @@ class SessionConfig:
 
 
 @dataclass(frozen=True)
-class JointSample:
-    """One complete position set: what joint_states publishes."""
+class JointSample(JointReading):
+    """One complete position set: what joint_states publishes.
+
+    stamp: receive time of the set's last frame, seconds since the epoch (python-can clock);
+    velocity: filtered differences; effort: N·m actually sent this cycle (after clamps and watchdog).
+    """
 
     cycle: int
-    stamp: float  # receive time of the set's last frame, seconds since the epoch (python-can clock)
-    position: NDArray[np.float64]  # rad, driver order
-    velocity: NDArray[np.float64]  # rad/s, filtered differences
-    effort: NDArray[np.float64]  # N·m actually sent this cycle (after clamps and watchdog)
     processing_time: float  # s from the set's last frame read to the fourth torque frame sent
 
 
@@ -223,7 +222,7 @@ class SessionStats:
 
 
 class HandSession:
-    """Start-up, streaming, torque, watchdogs and reconnect for one V4 hand on one python-can bus."""
+    """Start-up, streaming, torque, watchdogs and reconnect for one V4 hand on one python-can bus (a Hand)."""
 
     def __init__(
         self,
@@ -261,7 +260,7 @@ class HandSession:
             NUM_JOINTS, self.config.position_period_ms / 1000.0, self.config.velocity_cutoff_hz
         )
         self._zero_frames = self._torque_frames(np.zeros(NUM_JOINTS, dtype=np.int64))
-        # (frames, applied N·m, monotonic time) swapped atomically by set_command from any thread.
+        # (frames, applied N·m, monotonic time) swapped atomically by write from any thread.
         self._command: tuple[list[can.Message], NDArray[np.float64], float] | None = None
         self._last_set_time = 0.0
         self._last_attempt = -math.inf
@@ -273,11 +272,11 @@ class HandSession:
         self._last_burst = -math.inf
         self._last_frames: list[can.Message] | None = None
         self.processing_times: deque[float] = deque(maxlen=4000)
-        self._lock = threading.Lock()  # serialises sends from poll() and stop()
+        self._lock = threading.Lock()  # serialises sends from read() and stop()
 
     # ---- commands -----------------------------------------------------------------------------
-    def set_command(self, effort_nm: ArrayLike, now: float | None = None) -> NDArray[np.float64]:
-        """Store 16 torques [N·m] (driver order) to send from the next cycle; returns what will be sent.
+    def write(self, effort_nm: ArrayLike, now: float | None = None) -> NDArray[np.float64]:
+        """Hand.write: store 16 torques [N·m] (driver order) to send from the next cycle; returns what will be sent.
 
         The frames are built here, not in the cycle, so the cycle only sends. ValueError (and the
         previous command kept) for a wrong shape or a non-finite value.
@@ -401,8 +400,8 @@ class HandSession:
             self.fault = ""
 
     # ---- the cycle --------------------------------------------------------------------------------
-    def poll(self, timeout: float) -> JointSample | None:
-        """Read frames for up to ``timeout`` s; return the first complete position set, or None.
+    def read(self, timeout: float = 0.0) -> JointSample | None:
+        """Hand.read: read frames for up to ``timeout`` s; return the first complete position set, or None.
 
         Sends the cycle's four torque frames before returning the sample. Also runs the watchdogs:
         position loss → RECONNECTING and periodic re-runs of the start-up sequence.
@@ -531,7 +530,7 @@ class HandSession:
         self._cycle += 1
         position = np.asarray(self._counts, dtype=np.float64) * RAD_PER_COUNT
         velocity = self._velocity.update(position, stamp)
-        return JointSample(self._cycle, stamp, position, velocity, effort, processing)
+        return JointSample(stamp, position, velocity, effort, cycle=self._cycle, processing_time=processing)
 
     def _on_second_sender(self, msg: can.Message) -> None:
         self.stats.second_sender_frames += 1
@@ -582,7 +581,7 @@ class HandSession:
                 except (can.CanError, OSError, ValueError) as exc:
                     self.stats.last_error = f"reopen: {exc}"
                     return
-            # No drain here: whatever is queued is read by poll() as usual (a set in it is a sample).
+            # No drain here: whatever is queued is read by read() as usual (a set in it is a sample).
             self._send(codec.encode_servo_off(self._dev))
             self._send(codec.encode_request(codec.MessageId.INFORMATION, self._dev))
             self._send_startup_streaming()

@@ -57,11 +57,11 @@ class Rig:
 
     def _loop(self) -> None:
         while not self._stop.is_set():
-            sample = self.session.poll(0.02)
+            sample = self.session.read(0.02)
             if sample is not None:
                 self.samples.append(sample.position)
                 if self.commanding:
-                    self.session.set_command(COMMAND)
+                    self.session.write(COMMAND)
 
     def run(self) -> dict:
         self.session.start()

@@ -15,7 +15,8 @@ from allegro_can_driver.bus import LOOPBACK_INTERFACE, open_bus
 from allegro_can_driver.emulator import EmulatedHand
 from allegro_can_driver.loopback import LoopbackHub, candump_line, pack, unpack
 from allegro_can_driver.protocol import codec
-from allegro_can_driver.session import HandSession, SessionConfig, SessionState
+from allegro_can_driver.session import HandSession, JointSample, SessionConfig, SessionState
+from allegro_description.hand import close_loop
 
 
 @pytest.fixture
@@ -93,14 +94,11 @@ def test_the_session_and_an_emulated_hand_in_another_process(hub, tmp_path):
         assert proc.stdout.readline().strip() == "ready"
         session = HandSession(lambda: open_bus(LOOPBACK_INTERFACE, hub.path), SessionConfig(position_timeout=1.0))
         session.start()
-        samples = []
-        for _ in range(2000):
-            sample = session.poll(0.05)
-            if sample is not None:
-                samples.append(sample)
-                session.set_command(np.full(16, 0.02))
-                if len(samples) == 100:
-                    break
+        samples: list[JointSample] = []
+        answered = close_loop(
+            session, lambda _sample: np.full(16, 0.02), 100, timeout=1.0, after=lambda s, _a: samples.append(s)
+        )
+        assert answered == 100
         assert session.state is SessionState.STREAMING
         session.close()  # + the four zero-torque frames
         sent = session.stats.torque_frames_sent

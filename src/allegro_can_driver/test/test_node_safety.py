@@ -57,19 +57,19 @@ def test_a_dying_session_thread_ends_in_zero_torque_servo_off_and_leaves_active(
     try:
         assert node.autostart()
         hand, session = node.emulator, node.session
-        session.set_command(np.full(16, 0.1))
-        assert spin(node, lambda: session.set_command(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
+        session.write(np.full(16, 0.1))
+        assert spin(node, lambda: session.write(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
         assert hand.servo_on
         assert hand.pwm.any()
-        real_poll, polls = session.poll, [0]
+        real_read, reads = session.read, [0]
 
-        def poll_then_die(timeout: float) -> Any:
-            polls[0] += 1
-            if polls[0] == 5:
-                raise RuntimeError("injected: the CAN library raised out of poll")
-            return real_poll(timeout)
+        def read_then_die(timeout: float) -> Any:
+            reads[0] += 1
+            if reads[0] == 5:
+                raise RuntimeError("injected: the CAN library raised out of read")
+            return real_read(timeout)
 
-        session.poll = poll_then_die
+        session.read = read_then_die
         assert spin(node, lambda: node._state_machine.current_state[1] == "inactive", rounds=ROUNDS)
         assert "injected" in node.session_failure
         assert node.session_failures == 1
@@ -117,8 +117,8 @@ def test_the_shutdown_path_survives_a_second_ctrl_c(context, spin):
     try:
         assert node.autostart()
         hand = node.emulator
-        node.session.set_command(np.full(16, 0.1))
-        assert spin(node, lambda: node.session.set_command(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
+        node.session.write(np.full(16, 0.1))
+        assert spin(node, lambda: node.session.write(np.full(16, 0.1)).any() and hand.pwm.any(), rounds=ROUNDS)
         real_halt = node._halt
 
         def halt_with_a_second_ctrl_c() -> None:

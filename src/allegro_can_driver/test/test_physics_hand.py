@@ -34,7 +34,7 @@ def test_the_received_pwm_is_the_worlds_joint_torque_after_the_clamps_and_scale(
 
 def test_frozen_until_begin_then_one_world_step_per_3_ms(world):
     hand = PhysicsHand(ScriptedBus(ManualClock()), world)
-    q0 = world.joint_state()[0]
+    q0 = world.read().position
     hand.servo_on = True
     hand.pwm[:] = 50
     hand.step(0.003)
@@ -44,7 +44,7 @@ def test_frozen_until_begin_then_one_world_step_per_3_ms(world):
     hand.step(0.003)
     hand.step(0.006)  # a 6 ms period: two ticks
     assert world.tick == 3
-    np.testing.assert_allclose(hand.q, world.joint_state()[0])
+    np.testing.assert_allclose(hand.q, world.read().position)
     assert np.abs(hand.q - q0).max() > RAD_PER_COUNT  # the torques moved the joints
 
 

@@ -102,11 +102,11 @@ def run_sets(session, count, command=None, timeout=30.0):
     samples = []
     deadline = time.monotonic() + timeout
     while len(samples) < count and time.monotonic() < deadline:
-        sample = session.poll(0.02)
+        sample = session.read(0.02)
         if sample is not None:
             samples.append(sample)
             if command is not None:
-                session.set_command(command)
+                session.write(command)
     return samples
 
 
@@ -114,8 +114,8 @@ def command_until(session, command, predicate, timeout=10.0):
     """Run the cycle, re-sending the command at every sample, until predicate() holds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if session.poll(0.02) is not None:
-            session.set_command(command)
+        if session.read(0.02) is not None:
+            session.write(command)
         if predicate():
             return True
     return predicate()
@@ -127,7 +127,7 @@ def wait_until(predicate, timeout, session=None):
         if predicate():
             return True
         if session is not None:
-            session.poll(0.01)
+            session.read(0.01)
         else:
             time.sleep(0.005)
     return predicate()
@@ -265,7 +265,7 @@ def test_velocity_follows_the_emulated_motion(hand, make_session):
 def test_pwm_clamps_hold_whatever_is_commanded(hand, make_session, scale):
     session = make_session(pwm_per_nm=scale, max_torque_nm=SPEC_MAX_TORQUE_NM)  # the largest a session takes
     session.start()
-    applied = session.set_command(np.full(16, 1e6))
+    applied = session.write(np.full(16, 1e6))
     np.testing.assert_array_equal(np.rint(applied * scale), PWM_CLAMPS)
     assert command_until(session, np.full(16, 1e6), lambda: hand.pwm.tolist() == PWM_CLAMPS.tolist())
     assert command_until(session, np.full(16, -1e6), lambda: hand.pwm.tolist() == (-PWM_CLAMPS).tolist())
@@ -287,10 +287,10 @@ def test_bad_commands_change_nothing(hand, make_session):
     session = make_session()
     session.start()
     good = np.full(16, 0.05)
-    session.set_command(good)
+    session.write(good)
     for bad in (np.full(16, np.nan), np.full(15, 0.0), np.full(16, np.inf)):
         with pytest.raises(ValueError, match=r"finite|16"):
-            session.set_command(bad)
+            session.write(bad)
     samples = run_sets(session, 3)
     np.testing.assert_allclose(samples[-1].effort, np.rint(good * 1200) / 1200)
 

@@ -32,11 +32,11 @@ def cycles(session: HandSession, count: int, command: np.ndarray | None = None) 
     """Poll until ``count`` samples (or 4 × count polls); re-command at every sample."""
     samples = []
     for _ in range(4 * count):
-        sample = session.poll(0.02)
+        sample = session.read(0.02)
         if sample is not None:
             samples.append(sample)
             if command is not None:
-                session.set_command(command)
+                session.write(command)
             if len(samples) == count:
                 break
     return samples
@@ -109,7 +109,7 @@ def test_reconnect_restarts_the_set_assembly():
     hand.lost = {(hand.cycle + 1, 2), (hand.cycle + 1, 3)}
     hand.stalled = (hand.cycle + 2, hand.cycle + 40)  # the hand stops streaming mid-set for 0.11 s
     for _ in range(100):
-        session.poll(0.02)
+        session.read(0.02)
         if session.state is SessionState.RECONNECTING:
             break
     samples = cycles(session, 20)
@@ -152,7 +152,7 @@ def test_bus_off_reopens_the_bus_resets_its_state_and_streams_again():
     buses[0].schedule(off, clock.t)
     torque_before = len(buses[0].torque_frames())
     for _ in range(100):
-        session.poll(0.001)
+        session.read(0.001)
         if session.state is SessionState.RECONNECTING:
             break
     assert session.stats.bus_offs == 1
@@ -213,7 +213,7 @@ def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood():
     clock, bus, _hand, session = scripted(position_timeout=0.2, command_timeout=0.5)
     session.start()
     cycles(session, 20)
-    session.set_command(np.full(16, 0.02))
+    session.write(np.full(16, 0.02))
     sent = len(bus.torque_frames())
     clock.sleep(0.3)
     backlog = bus.pending() // 4  # what the hand sent meanwhile
@@ -227,7 +227,7 @@ def test_a_host_stall_is_caught_up_without_reconnect_or_a_torque_flood():
     # far less than that, so one burst for the whole backlog instead of a hundred.
     assert bursts == 1
     assert session.stats.skipped_torque_sets == backlog - 1
-    session.set_command(np.full(16, 0.03))  # a new command always goes out at the next set
+    session.write(np.full(16, 0.03))  # a new command always goes out at the next set
     cycles(session, 1)
     assert len(bus.torque_frames()) - sent == 8
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from allegro_description.hand import JointReading, close_loop
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.law import ControllerConfig, Mode, ProposedController
 from blindgrasp_controller.postures import default_table
 
@@ -23,21 +25,19 @@ def closed_loop(mode: Mode, posture: str, seconds: float, hold_time: float, coul
     try:
         world.reset(start_scenario({"scenario": "sphere", "hold_time": hold_time}))
         law = ProposedController(ControllerConfig())
-        q, qd, _ = world.joint_state()
-        tau, _ = law.step(world.time, q, qd)
-        q_start = q.copy()
+        first = world.read()
+        commanded = [law.answer(first)]  # OFF: the step into the mode counts too
         if mode != Mode.OFF:
             ok, message = law.set_mode(mode, posture=posture)
             assert ok, message
-        peak, largest_step, last = 0.0, 0.0, tau
-        for _ in range(round(seconds / 0.003)):
-            world.step(tau)
-            q, qd, _ = world.joint_state()
-            tau, _ = law.step(world.time, q, qd)
-            peak = max(peak, float(np.max(np.abs(tau))))
-            largest_step = max(largest_step, float(np.max(np.abs(tau - last))))
-            last = tau
-        return q_start, q, peak, largest_step
+
+        def answer(reading: JointReading) -> np.ndarray:
+            commanded.append(law.answer(reading))
+            return commanded[-1]
+
+        close_loop(world, answer, round(seconds / CONTROL_PERIOD))
+        taus = np.array(commanded)
+        return first.position, world.read().position, np.max(np.abs(taus)), np.max(np.abs(np.diff(taus, axis=0)))
     finally:
         world.close()
 
@@ -57,7 +57,7 @@ def test_gravity_keeps_the_fingers_nearly_still_where_zero_effort_lets_them_fall
     assert np.max(moved[INDEX_MIDDLE]) < 0.03, np.round(q - q_start, 3)
     assert np.max(moved) < 0.15, np.round(q - q_start, 3)
     # From OFF the compensation comes in at mode_torque_rate (2 N m/s): 6 mN m per tick.
-    assert largest_step <= 2.0 * 0.003 + 1e-9
+    assert largest_step <= 2.0 * CONTROL_PERIOD + 1e-9
     q_start, q, _, _ = closed_loop(Mode.OFF, "", 1.5, hold_time=10.0, coulomb_friction=0.0)
     assert np.max(np.abs(q - q_start)) > 0.5
 
@@ -72,21 +72,21 @@ def test_grasp_closes_on_the_sphere_from_ready_and_holds_or_times_out_from_open(
     try:
         world.reset(start_scenario({"scenario": "sphere", "hold_time": 30.0, "friction": 2.0}))
         law = ProposedController(ControllerConfig())
-        q, qd, _ = world.joint_state()
-        tau, _ = law.step(world.time, q, qd)
         events: list[str] = []
 
+        def answer(reading: JointReading) -> np.ndarray:
+            effort = law.answer(reading)
+            if law.last_info is not None and law.last_info.event:
+                events.append(law.last_info.event)
+            return effort
+
         def run(seconds: float, until: Mode | None = None) -> None:
-            nonlocal tau
-            for _ in range(round(seconds / 0.003)):
-                world.step(tau)
-                q, qd, _ = world.joint_state()
-                tau, info = law.step(world.time, q, qd)
-                if info.event:
-                    events.append(info.event)
+            for _ in range(round(seconds / CONTROL_PERIOD)):
+                close_loop(world, answer, 1)
                 if until is not None and law.mode == until:
                     return
 
+        answer(world.read())  # OFF: a measurement before the first mode command
         assert law.set_mode(Mode.POSTURE, posture="ready")[0]
         run(3.0)
         assert world.object_state().contacts < 3  # opened away from the object

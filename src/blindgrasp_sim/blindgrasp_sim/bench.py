@@ -24,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from allegro_description.hand import JointReading, close_loop
 from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_sim.physics import World, get_scenario
 
@@ -76,6 +77,15 @@ def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray,
     return "a joint PD (blindgrasp_controller not installed)", make_pd
 
 
+def node_reads(world: World) -> Callable[[JointReading, np.ndarray], None]:
+    """What the simulator node reads off the world every tick besides the joints: its object state."""
+
+    def read_object(_reading: JointReading, _applied: np.ndarray) -> None:
+        world.object_state()
+
+    return read_object
+
+
 def bench_physics(scenario_name: str, hold_time: float, efforts: list[np.ndarray]) -> float:
     """Real-time factor of the physics alone: the world stepped as the node steps it, replaying efforts.
 
@@ -84,11 +94,9 @@ def bench_physics(scenario_name: str, hold_time: float, efforts: list[np.ndarray
     """
     with World() as world:
         world.reset(get_scenario(scenario_name).with_overrides(hold_time=hold_time))
+        replay = iter(efforts)
         start = time.perf_counter()
-        for effort in efforts:
-            world.joint_state()
-            world.step(effort)
-            world.object_state()
+        close_loop(world, lambda _reading: next(replay), len(efforts), after=node_reads(world))
         elapsed = time.perf_counter() - start
     return len(efforts) * TICK / elapsed
 
@@ -99,15 +107,14 @@ def bench_world(duration: float, scenario_name: str, hold_time: float) -> tuple[
     command = make()
     with World() as world:
         world.reset(get_scenario(scenario_name).with_overrides(hold_time=hold_time))
-        ticks = round(duration / TICK)
-        efforts = []
+        efforts: list[np.ndarray] = []
+
+        def answer(reading: JointReading) -> np.ndarray:
+            efforts.append(command(reading.stamp, reading.position, reading.velocity))
+            return efforts[-1]
+
         start = time.perf_counter()
-        for _ in range(ticks):
-            q, qd, _ = world.joint_state()
-            effort = command(world.time, q, qd)
-            world.step(effort)
-            world.object_state()  # what the node publishes every tick
-            efforts.append(effort)
+        close_loop(world, answer, round(duration / TICK), after=node_reads(world))
         elapsed = time.perf_counter() - start
         state = world.object_state()
     held = "held by the start-up hold" if state.held else "released"

@@ -410,7 +410,8 @@ class SimNode(Node):
         """object_pose (when due) and tactile_contacts, then joint_states, /clock, object_state, contact_state."""
         stamp = to_time(self.stamp_ns)
         self.publish_sensors()
-        q, qd, effort = self.world.joint_state()
+        reading = self.world.read()
+        q, qd, effort = reading.position, reading.velocity, reading.effort
         js = JointState()
         js.header.stamp = stamp
         js.name = list(JOINT_NAMES)
@@ -438,7 +439,7 @@ class SimNode(Node):
             self.publish_state()
             return
         effort = self.commands.effort(self.sim_time)
-        self.world.step(effort)
+        self.world.write(effort)
         self._diag_ticks += 1
         self.publish_state()
 

@@ -76,8 +76,9 @@ def test_positive_torque_moves_the_joint_positively(joint):
             effort = np.zeros(NUM_JOINTS)
             effort[joint] = sign * 0.05
             for _ in range(10):
-                w.step(effort)
-            q, _, applied = w.joint_state()
+                w.write(effort)
+            reading = w.read()
+            q, applied = reading.position, reading.effort
             assert applied[joint] == sign * 0.05
             moves.append(q - q0)
         assert moves[0][joint] > 1e-3

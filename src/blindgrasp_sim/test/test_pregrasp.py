@@ -74,7 +74,7 @@ def test_a_bad_distance_is_refused(world):
 def test_the_open_start_puts_the_hand_at_the_pregrasp_and_the_object_where_the_plan_has_it(world):
     """The closing itself is the controller's GRASP: blindgrasp_trials' test_inprocess closes from here."""
     plan = world.reset(get_scenario("sphere"), start="open")
-    np.testing.assert_allclose(world.joint_state()[0], world.pregrasp.q, atol=1e-9)
+    np.testing.assert_allclose(world.read().position, world.pregrasp.q, atol=1e-9)
     np.testing.assert_allclose(world.object_pose()[0], plan.object_position, atol=1e-9)
     assert not any(c.in_contact for c in world.contacts()), "open: no tip touches the object"
     assert world.link_clearance() > 0.0
@@ -87,7 +87,7 @@ def test_the_fixture_holds_until_released_then_lets_go_after_the_delay(world):
     assert world.held
     assert world.release_time is None
     for _ in range(round(1.0 / 0.003)):  # a second with zero effort: well past hold_time, still held
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
     state = world.object_state()
     assert state.held
     assert not state.dropped
@@ -97,13 +97,13 @@ def test_the_fixture_holds_until_released_then_lets_go_after_the_delay(world):
     assert ends == pytest.approx(t_ask + 0.3)
     assert world.release(5.0) == pytest.approx(t_ask + 0.3), "an earlier release already asked for stands"
     while world.time < ends - 0.003 - 1e-9:
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
         assert world.held, f"let go at {world.time:.3f} s, before {ends:.3f} s"
-    world.step(np.zeros(NUM_JOINTS))
+    world.write(np.zeros(NUM_JOINTS))
     assert not world.held
     assert world.release() is None  # nothing to let go any more
     for _ in range(200):
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
     assert world.object_state().dropped  # open fingers hold nothing
     # A new reset starts open again, held until asked; release(0) lets go at once.
     world.reset(scenario, start="open")
@@ -118,7 +118,7 @@ def test_the_formed_grasp_start_is_unchanged(world):
     assert world.start == "grasp"
     assert world.pregrasp is None
     assert world.release_time == pytest.approx(0.3)
-    np.testing.assert_allclose(world.joint_state()[0], plan.q_contact, atol=1e-12)
+    np.testing.assert_allclose(world.read().position, plan.q_contact, atol=1e-12)
 
 
 def test_the_grasp_is_reported_by_hold_after_grasp_or_by_the_event():

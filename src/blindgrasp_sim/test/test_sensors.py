@@ -259,8 +259,9 @@ def test_world_fingertip_frames_object_pose_and_tactile_points_on_a_formed_grasp
     # Squeezed (a joint PD toward q_squeeze, the object in the start-up hold): the index, middle and
     # thumb contacts read as points on the tip spheres, above the 0.1 N threshold.
     for _ in range(30):
-        q, qd, _ = world.joint_state()
-        world.step(2.0 * (plan.q_squeeze - q) - 0.002 * qd + world.gravity_torques(q))
+        reading = world.read()
+        q, qd = reading.position, reading.velocity
+        world.write(2.0 * (plan.q_squeeze - q) - 0.002 * qd + world.gravity_torques(q))
     readings = TactileSensor(position_noise=0.0, force_noise=0.0).measure(world.contacts(), *world.fingertip_frames())
     assert [r.valid for r in readings] == [True, True, False, True], world.contacts()
     for r in readings:

@@ -19,7 +19,8 @@ KP, KD = 2.0, 0.002  # N·m/rad, N·m·s/rad: stable at 3 ms with these link ine
 
 
 def pd(world, target):
-    q, qd, _ = world.joint_state()
+    reading = world.read()
+    q, qd = reading.position, reading.velocity
     return KP * (target - q) - KD * qd + world.gravity_torques(q)
 
 
@@ -64,14 +65,14 @@ def test_grasp_holds_2s_under_joint_pd_then_drops_when_fingers_open(world, name)
     # The hold lets go at the first tick whose simulated time reaches hold_time, not a tick sooner.
     release_ticks = math.ceil(scenario.hold_time / 0.003 - 1e-9)
     for _ in range(release_ticks - 1):
-        world.step(pd(world, plan.q_squeeze))
+        world.write(pd(world, plan.q_squeeze))
     assert world.object_state().held, f"released before {scenario.hold_time} s (t = {world.time:.3f} s)"
-    world.step(pd(world, plan.q_squeeze))
+    world.write(pd(world, plan.q_squeeze))
     assert not world.object_state().held, f"still held at t = {world.time:.3f} s"
     start = world.object_state().position
     min_contacts = 3
     for _ in range(round(2.0 / 0.003)):
-        world.step(pd(world, plan.q_squeeze))
+        world.write(pd(world, plan.q_squeeze))
         min_contacts = min(min_contacts, world.object_state().contacts)
     state = world.object_state()
     assert not state.held
@@ -84,7 +85,7 @@ def test_grasp_holds_2s_under_joint_pd_then_drops_when_fingers_open(world, name)
     q_open = open_posture(plan)
     t_open = world.time
     for _ in range(round(1.0 / 0.003)):
-        world.step(pd(world, q_open))
+        world.write(pd(world, q_open))
         if world.object_state().dropped:
             break
     state = world.object_state()
@@ -97,7 +98,7 @@ def test_object_falls_without_the_hold_and_without_effort(world):
     world.reset(scenario)
     assert not world.object_state().held
     for _ in range(200):
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
     assert world.object_state().dropped
 
 
@@ -105,14 +106,14 @@ def test_hold_keeps_the_object_fixed_until_hold_time(world):
     scenario = get_scenario("sphere").with_overrides(hold_time=0.3)
     plan = world.reset(scenario)
     for _ in range(60):  # 0.18 s: before the hand-over ramp (the last 0.1 s of the hold)
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
     state = world.object_state()
     assert state.held
     np.testing.assert_allclose(state.position, plan.object_position, atol=1e-4)
     for _ in range(39):
-        world.step(np.zeros(NUM_JOINTS))
+        world.write(np.zeros(NUM_JOINTS))
     assert world.object_state().held  # 0.297 s
-    world.step(np.zeros(NUM_JOINTS))
+    world.write(np.zeros(NUM_JOINTS))
     assert not world.object_state().held  # released at 0.300 s
 
 
@@ -130,7 +131,7 @@ def test_external_wrench_pushes_the_object_for_its_duration(world):
         if force:
             world.apply_wrench(np.array([0.0, force, 0.0]), np.zeros(3), 0.03)
         for _ in range(20):
-            world.step(pd(world, plan.q_squeeze))
+            world.write(pd(world, plan.q_squeeze))
         moved.append(world.object_state().position[1] - start[1])
     assert moved[1] - moved[0] > 2e-3
 
@@ -140,31 +141,35 @@ def test_torque_limit_and_bad_effort(world):
     effort = np.zeros(NUM_JOINTS)
     effort[1] = 3.0
     effort[2] = -3.0
-    world.step(effort)
-    _, _, applied = world.joint_state()
-    assert applied[1] == pytest.approx(0.65)
-    assert applied[2] == pytest.approx(-0.65)
+    returned = world.write(effort)
+    reading = world.read()
+    np.testing.assert_array_equal(returned, reading.effort)  # write returns what read reports applied
+    assert reading.stamp == pytest.approx(world.time)
+    assert world.tick == 1
+    assert reading.effort[1] == pytest.approx(0.65)
+    assert reading.effort[2] == pytest.approx(-0.65)
     before = world.tick
     for bad in (np.full(NUM_JOINTS, np.nan), np.zeros(15)):
         with pytest.raises(ValueError, match="effort must be 16 finite values"):
-            world.step(bad)
+            world.write(bad)
     assert world.tick == before
+    np.testing.assert_array_equal(world.read().effort, reading.effort)  # a refused write changes nothing
 
 
 def test_coulomb_friction_sticks_small_torques():
     with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0), coulomb_friction=0.02)) as w:
         w.reset(get_scenario("sphere").with_overrides(hold_time=10.0))
-        q0 = w.joint_state()[0]
+        q0 = w.read().position
         small = np.zeros(NUM_JOINTS)
         small[9] = 0.01  # ring proximal: free of the object; below the 0.02 N·m friction
         for _ in range(30):
-            w.step(small)
-        assert abs(w.joint_state()[0][9] - q0[9]) < 1e-3
+            w.write(small)
+        assert abs(w.read().position[9] - q0[9]) < 1e-3
         large = np.zeros(NUM_JOINTS)
         large[9] = 0.1
         for _ in range(30):
-            w.step(large)
-        assert w.joint_state()[0][9] - q0[9] > 1e-2
+            w.write(large)
+        assert w.read().position[9] - q0[9] > 1e-2
 
 
 def test_joint_armature_slows_the_joints_and_keeps_the_weight():
@@ -174,12 +179,12 @@ def test_joint_armature_slows_the_joints_and_keeps_the_weight():
     for armature in (0.0, 1e-3):
         with World(PhysicsSettings(gravity=(0.0, 0.0, 0.0), joint_armature=(armature,))) as w:
             w.reset(get_scenario("sphere").with_overrides(hold_time=10.0))
-            q0 = w.joint_state()[0]
+            q0 = w.read().position
             tau = np.zeros(NUM_JOINTS)
             tau[11] = 0.005
             for _ in range(3):
-                w.step(tau)
-            moved.append(w.joint_state()[0][11] - q0[11])
+                w.write(tau)
+            moved.append(w.read().position[11] - q0[11])
     assert moved[0] > 0
     assert moved[1] > 0
     assert moved[0] / moved[1] > 20  # 1.4e-5 kg·m² of link against 1e-3 of armature
@@ -193,7 +198,7 @@ def test_gravity_is_configurable():
         w.reset(get_scenario("cube").with_overrides(hold_time=0.0))
         start = w.object_state().position
         for _ in range(100):
-            w.step(np.zeros(NUM_JOINTS))
+            w.write(np.zeros(NUM_JOINTS))
         assert not w.object_state().dropped
         assert np.linalg.norm(w.object_state().position - start) < 0.01
 
@@ -227,15 +232,15 @@ def test_scenario_overrides_are_validated():
 def test_a_grasp_that_cannot_be_formed_leaves_the_world_unchanged(world):
     plan = world.reset(get_scenario("sphere"))
     for _ in range(5):
-        world.step(pd(world, plan.q_squeeze))
-    before = (world.tick, world.object_state().position.copy(), world.joint_state()[0].copy())
+        world.write(pd(world, plan.q_squeeze))
+    before = (world.tick, world.object_state().position.copy(), world.read().position.copy())
     huge = get_scenario("sphere").with_overrides(size=(0.5,))  # far beyond the hand's reach
     huge = dataclasses.replace(huge, grasp=dataclasses.replace(huge.grasp, tilts=(-0.7,)))  # one try: fast
     with pytest.raises(RuntimeError, match="no grasp found"):
         world.reset(huge)
     assert world.tick == before[0]
     np.testing.assert_array_equal(world.object_state().position, before[1])
-    np.testing.assert_array_equal(world.joint_state()[0], before[2])
+    np.testing.assert_array_equal(world.read().position, before[2])
     assert world.scenario.object.size == (0.0375,)
 
 

@@ -70,7 +70,7 @@ def test_take_grasp_closes_on_the_planned_contacts_and_the_fixture_lets_go_on_ho
     try:
         world = hand.world
         assert world.start == "open"
-        np.testing.assert_allclose(world.joint_state()[0], world.pregrasp.q, atol=1e-9)
+        np.testing.assert_allclose(world.read().position, world.pregrasp.q, atol=1e-9)
         state = ProtocolState()
         take_grasp(hand, state, float(hand.controller_params["grasp_timeout"]))
         assert int(hand.law.mode) == 1  # HOLD, entered by the controller itself
@@ -78,7 +78,7 @@ def test_take_grasp_closes_on_the_planned_contacts_and_the_fixture_lets_go_on_ho
         assert 0.3 < state.grasp_hold_time - state.grasp_command_time < 2.0
         # The tips closed onto the planned contacts (the fixture kept the object where the plan put it).
         used = [0, 1, 3]
-        landed = fingertip_positions(world.joint_state()[0])[used]
+        landed = fingertip_positions(world.read().position)[used]
         planned = fingertip_positions(hand.plan.q_contact)[used]
         assert np.all(np.linalg.norm(landed - planned, axis=1) < 0.006), np.round(1e3 * (landed - planned), 1)
         assert all(c.in_contact for c in world.contacts() if c.finger != "ring")

@@ -67,7 +67,7 @@ def main() -> None:
         for armature in args.armature:
             with World(PhysicsSettings(joint_armature=(armature,))) as world:
                 world.reset(get_scenario(name))
-                q = world.joint_state()[0]
+                q = world.read().position
                 mass = mass_matrix(world, q)
             for profile in ("paper_hardware", "paper_simulation"):
                 for scale in args.kd_rotation_scale:

@@ -268,7 +268,7 @@ def run_cycles(session: object, count: int, timeout: float, on_sample: Callable[
     samples = []
     deadline = time.monotonic() + timeout
     while len(samples) < count and time.monotonic() < deadline:
-        sample = session.poll(0.05)  # type: ignore[attr-defined]
+        sample = session.read(0.05)  # type: ignore[attr-defined]
         if sample is not None:
             samples.append(sample)
             if on_sample is not None:
@@ -287,7 +287,7 @@ def run_until_sent(session: object, groups: int, timeout: float, on_sample: Call
     samples = []
     deadline = time.monotonic() + timeout
     while stats.torque_frames_sent < target and time.monotonic() < deadline:
-        sample = session.poll(0.05)  # type: ignore[attr-defined]
+        sample = session.read(0.05)  # type: ignore[attr-defined]
         if sample is not None:
             samples.append(sample)
             on_sample(sample)
@@ -325,11 +325,11 @@ def test_torque_frames_carry_the_clamped_pwm(hand, wire, session_factory):
     session = session_factory(max_torque_nm=0.65, pwm_per_nm=1200.0, command_timeout=0.5)
     session.start()
     run_cycles(session, 20, timeout=20)
-    start_q = session.poll(1.0)
+    start_q = session.read(1.0)
     assert start_q is not None
     # Beyond every limit: +1 N·m on index and middle, −1 N·m on ring and thumb.
     over = [1.0] * 8 + [-1.0] * 8
-    late = run_until_sent(session, 30, timeout=60, on_sample=lambda _s: session.set_command(over))
+    late = run_until_sent(session, 30, timeout=60, on_sample=lambda _s: session.write(over))
     # The emulated hand (another process) feels them: index/middle flex, ring/thumb extend.
     begin_q = start_q.position
 
@@ -339,13 +339,13 @@ def test_torque_frames_carry_the_clamped_pwm(hand, wire, session_factory):
 
     deadline = time.monotonic() + 20
     while not moved() and time.monotonic() < deadline:
-        late += run_cycles(session, 10, timeout=5, on_sample=lambda _s: session.set_command(over))
+        late += run_cycles(session, 10, timeout=5, on_sample=lambda _s: session.write(over))
     assert moved(), f"the hand did not move as commanded: from {begin_q} to {late[-1].position}"
     # Small commands go through exactly: 0.01·(k+1) N·m → 12·(k+1) PWM.
     small = [0.01 * (k + 1) for k in range(16)]
-    run_until_sent(session, 10, timeout=30, on_sample=lambda _s: session.set_command(small))
+    run_until_sent(session, 10, timeout=30, on_sample=lambda _s: session.write(small))
     with pytest.raises(ValueError, match="finite"):
-        session.set_command([float("nan")] * 16)
+        session.write([float("nan")] * 16)
     # The rejected command changes nothing: the next cycles still carry the small command.
     run_cycles(session, 5, timeout=5)
     session.stop()
@@ -374,7 +374,7 @@ def test_watchdog_zeroes_torque_when_commands_stop(hand, wire, session_factory):
     session.start()
     run_cycles(session, 10, timeout=20)
     command = [0.1] * 16  # 120 PWM on every joint, inside every clamp
-    run_until_sent(session, 3, timeout=30, on_sample=lambda _s: session.set_command(command))
+    run_until_sent(session, 3, timeout=30, on_sample=lambda _s: session.write(command))
     samples = run_cycles(session, 150, timeout=30)  # the command is no longer refreshed
     session.stop()
     groups = _torque_groups(wire.frames())
@@ -403,7 +403,7 @@ def test_a_second_torque_sender_is_detected(hand, wire, session_factory, cangen)
     try:
         deadline = time.monotonic() + 20
         while session.state is not SessionState.FAULT and time.monotonic() < deadline:
-            session.poll(0.05)
+            session.read(0.05)
         assert session.state is SessionState.FAULT, session.stats
         assert "0x180" in session.fault
         assert "another sender" in session.fault
@@ -429,7 +429,7 @@ def test_hand_power_cycle_is_recovered_by_rerunning_the_startup(hand, wire, sess
     hand.power_off()  # the hand's process ends: no more position frames
     deadline = time.monotonic() + 10
     while session.state is not SessionState.RECONNECTING and time.monotonic() < deadline:
-        session.poll(0.05)
+        session.read(0.05)
     assert session.state is SessionState.RECONNECTING
     assert session.stats.position_losses == losses + 1
     lost_at = time.time()
@@ -489,11 +489,11 @@ def test_the_interface_going_down_is_reported_and_recovered(hand, interface, ses
         _set_link(interface, "down")
         deadline = time.monotonic() + 10
         while session.state is not SessionState.RECONNECTING and time.monotonic() < deadline:
-            session.poll(0.05)
+            session.read(0.05)
         assert session.state is SessionState.RECONNECTING
         deadline = time.monotonic() + 10  # the reconnect attempts meet the downed interface
         while session.stats.receive_errors + session.stats.send_errors == 0 and time.monotonic() < deadline:
-            session.poll(0.05)
+            session.read(0.05)
         failures = session.stats.receive_errors + session.stats.send_errors
         assert failures >= 1, session.stats
         assert "Network is down" in session.stats.last_error or "No such device" in session.stats.last_error, (
@@ -619,7 +619,7 @@ def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wi
     session.start()
     command = [0.1] * 16  # 120 PWM on every joint, inside every clamp
     active = (_int16le((120,) * 4),) * 4
-    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.set_command(command))
+    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.write(command))
     losses, attempts = session.stats.position_losses, session.stats.reconnect_attempts
     assert hand.process is not None
     pid = hand.process.proc.pid
@@ -631,9 +631,9 @@ def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wi
         deadline = time.monotonic() + 20
         while session.stats.reconnect_attempts < attempts + 3 and time.monotonic() < deadline:
             begin = time.time()
-            session.poll(POLL_SLICE)  # the node's slice
+            session.read(POLL_SLICE)  # the node's slice
             calls.append((begin, time.time()))
-            session.set_command(command)  # a live controller goes on commanding: no set, still no torque
+            session.write(command)  # a live controller goes on commanding: no set, still no torque
         assert session.state is SessionState.RECONNECTING, session.stats
         stalled_sent = session.stats.torque_frames_sent
     finally:
@@ -641,7 +641,7 @@ def test_a_stalled_firmware_stream_gets_servo_off_and_the_startup_rerun(hand, wi
         # this process reads the clock again.
         resumed_at = time.time()
         os.kill(pid, signal.SIGCONT)
-    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.set_command(command))
+    run_until_sent(session, 20, timeout=30, on_sample=lambda _s: session.write(command))
     assert session.state is SessionState.STREAMING
     session.stop()
     stats = session.stats
@@ -733,7 +733,7 @@ def test_a_full_transmit_queue_refuses_frames_and_only_fresh_ones_follow(hand, w
     def fresh(_sample: object) -> None:
         # A new command every set, 12..240 PWM: a frame on the wire tells which command it carried.
         step = next(counter) % 20 + 1
-        session.set_command([0.01 * step] * 16)
+        session.write([0.01 * step] * 16)
         commands.append((time.time(), 12 * step))
 
     run_until_sent(session, 10, timeout=30, on_sample=fresh)

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from allegro_description.geometry import TORQUE_LIMIT
+from allegro_description.hand import JointReading
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
 from allegro_description.transforms import matrix_quaternion
@@ -462,6 +463,7 @@ class VirtualFrameController:
         self._integral = np.zeros(6)
         self._time = 0.0  # controller clock: sum of valid sample intervals [s]
         self._t_last: float | None = None
+        self.last_info: StepInfo | None = None  # the StepInfo of the latest answer()
         self._last_q: np.ndarray | None = None
         self._posture: np.ndarray | None = None  # null-space posture of the used joints [rad]
         self._last_x: np.ndarray | None = None
@@ -796,6 +798,11 @@ class VirtualFrameController:
             self._crossing_pending = True
 
     # ----------------------------------------------------------------------------- step
+    def answer(self, reading: JointReading) -> np.ndarray:
+        """The law as a ``hand.close_loop`` policy: step on a Hand's reading; its StepInfo is kept in last_info."""
+        effort, self.last_info = self.step(reading.stamp, reading.position, reading.velocity)
+        return effort
+
     def step(self, t: float, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """One control cycle at measurement time t [s]; returns saturated torques (16,) [N m] and info.
 

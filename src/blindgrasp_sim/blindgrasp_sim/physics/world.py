@@ -18,8 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as p
+from numpy.typing import ArrayLike
 
 from allegro_description.geometry import FINGERTIP_RADIUS, TORQUE_LIMIT
+from allegro_description.hand import JointReading
 from allegro_description.joints import FINGERS, FINGERTIP_LINKS, JOINT_NAMES, NUM_JOINTS
 from allegro_description.timing import CONTROL_PERIOD_NS
 from blindgrasp_sim.physics import planner
@@ -125,7 +127,7 @@ class ObjectInfo:
 
 
 class World:
-    """Hand + object in a headless pybullet client of its own."""
+    """Hand + object in a headless pybullet client of its own; a ``Hand`` (read the joints, write torques)."""
 
     def __init__(self, settings: PhysicsSettings | None = None) -> None:
         """A world with the hand only; ``reset`` adds a scenario's object."""
@@ -447,8 +449,12 @@ class World:
         self._wrench = (force, torque)
         self._wrench_until = self.time + duration
 
-    def step(self, effort: np.ndarray) -> None:
-        """One control tick with the 16 joint torques [N·m] held for every physics substep."""
+    def write(self, effort: ArrayLike) -> np.ndarray:
+        """Hand.write: one control tick with the 16 joint torques [N·m] held for every physics substep.
+
+        Returns the torques applied (within the torque limit); ValueError for a wrong shape or a
+        non-finite value, before anything moves.
+        """
         effort = np.asarray(effort, dtype=float)
         if effort.shape != (NUM_JOINTS,) or not np.all(np.isfinite(effort)):
             raise ValueError(f"effort must be {NUM_JOINTS} finite values")
@@ -477,15 +483,17 @@ class World:
             self._ramp_hold()
         self._update_contacts()
         self._update_drop()
+        return self.applied_effort.copy()
 
     # -- state -------------------------------------------------------------------------------
 
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(position [rad], velocity [rad/s], applied effort [N·m]) in driver order."""
+    def read(self, timeout: float = 0.0) -> JointReading:
+        """Hand.read: the joints now (simulated time, driver order); never waits (timeout unused)."""
+        del timeout
         states = p.getJointStates(self.hand, self.joint_ids, physicsClientId=self.client)
         q = np.fromiter((st[0] for st in states), float, NUM_JOINTS)
         qd = np.fromiter((st[1] for st in states), float, NUM_JOINTS)
-        return q, qd, self.applied_effort.copy()
+        return JointReading(self.time, q, qd, self.applied_effort.copy())
 
     def fingertip_positions(self) -> np.ndarray:
         """(4, 3) tip-sphere centres from pybullet, fingers index, middle, ring, thumb."""
@@ -557,7 +565,7 @@ class World:
 
     def virtual_frame_beta(self) -> float:
         """β of the controller's XYZ Euler angles for the current tips (singular at |β| = π/2)."""
-        tips = fingertip_positions(self.joint_state()[0])
+        tips = fingertip_positions(self.read().position)
         return euler_beta(tips[[FINGERS.index(f) for f in GRASP_FINGERS]])
 
     def _update_contacts(self) -> None:

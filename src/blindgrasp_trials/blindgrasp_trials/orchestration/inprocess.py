@@ -105,7 +105,8 @@ class InProcessHand:
         """The controller's answer to the current tick's joint state, recorded with the world's state."""
         t = self.world.time
         self.sensors.feed(self.world)
-        q, qd, applied = self.world.joint_state()
+        reading = self.world.read()
+        q, qd, applied = reading.position, reading.velocity, reading.effort
         effort, info = self.law.step(t, q, qd)
         self._effort = effort
         self.info = info
@@ -142,7 +143,7 @@ class InProcessHand:
         r["slip_speed"].append([c.slip_speed for c in contacts])
 
     def _tick(self) -> None:
-        self.world.step(self._effort)
+        self.world.write(self._effort)
         self._answer()
 
     # -- TrialHand ---------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ def test_damping_is_the_laws_velocity_gain_and_the_armature_makes_it_sampled_sta
     for armature in (0.0, 0.01):
         with World(PhysicsSettings(joint_armature=(armature,))) as world:
             world.reset(get_scenario("sphere"))
-            q = world.joint_state()[0]
+            q = world.read().position
             mass = sampled_stability.mass_matrix(world, q)
         damping, stiffness = sampled_stability.law_jacobians(PAPER_HARDWARE, q)
         assert damping.shape == stiffness.shape == mass.shape == (12, 12)
