@@ -48,15 +48,14 @@ class JointModel:
 
 @dataclass
 class EmulatorStats:
-    """What the emulated hand has seen and sent."""
+    """What the emulated hand has sent, and the frames it decoded by kind (``received[codec.SetTorque]``).
+
+    Every decoded kind is acted on except ``codec.Config`` (ignored, as the V4 has no use for it here);
+    ``codec.Request`` frames are answered.
+    """
 
     position_sets_sent: int = 0
-    torque_frames_received: int = 0
-    requests_answered: int = 0
-    servo_on_received: int = 0
-    servo_off_received: int = 0
-    periodic_read_received: int = 0
-    config_frames_ignored: int = 0
+    received: Counter[type] = field(default_factory=Counter)
     rejected: Counter[str] = field(default_factory=Counter)
 
 
@@ -227,23 +226,17 @@ class EmulatedHand:
             return
         dev = self.device_id
         with self._lock:
+            self.stats.received[type(frame)] += 1
             if isinstance(frame, codec.SetTorque):
-                self.stats.torque_frames_received += 1
                 self.pwm[4 * frame.finger : 4 * frame.finger + 4] = frame.pwm
             elif isinstance(frame, codec.ServoOn):
-                self.stats.servo_on_received += 1
                 self.servo_on = True
             elif isinstance(frame, codec.ServoOff):
-                self.stats.servo_off_received += 1
                 self.servo_on = False
                 self.pwm[:] = 0
             elif isinstance(frame, codec.SetPeriodicRead):
-                self.stats.periodic_read_received += 1
                 self._set_periods([frame.position_ms, frame.imu_ms, frame.temperature_ms, frame.status_ms])
-            elif isinstance(frame, codec.Config):
-                self.stats.config_frames_ignored += 1
             elif isinstance(frame, codec.Request):
-                self.stats.requests_answered += 1
                 self._answer(frame.message_id, dev)
 
     def _set_periods(self, periods: list[int]) -> None:
@@ -313,7 +306,7 @@ def main(argv: list[str] | None = None) -> None:
         bus.shutdown()
         print(
             f"emulator stopped: {hand.stats.position_sets_sent} position sets sent, "
-            f"{hand.stats.torque_frames_received} torque frames received",
+            f"{hand.stats.received[codec.SetTorque]} torque frames received",
             flush=True,
         )
 

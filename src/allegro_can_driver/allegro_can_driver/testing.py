@@ -1,5 +1,8 @@
 """A queued bus on a manual clock, for deterministic tests of the session (no threads, no wall time).
 
+Also :func:`emulated_driver_parameters`, the driver node's parameters for a test on a private
+virtual bus with the emulated hand in the node.
+
 :class:`ScriptedBus` is a python-can bus whose frames arrive at scheduled times of a
 :class:`ManualClock`; ``recv(timeout)`` advances that clock to the next arrival (or by the timeout),
 so a test runs hours of bus time in milliseconds and nothing depends on the machine's load.
@@ -14,8 +17,10 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 
@@ -183,3 +188,17 @@ def sample_cycles(position: list[float] | tuple[float, ...]) -> set[int]:
     """The cycle numbers a sample's 16 positions come from (one element unless cycles were mixed)."""
     counts = [round(q / RAD_PER_COUNT) for q in position]
     return {counts[4 * f] for f in range(NUM_FINGERS)} | {counts[4 * f + 2] for f in range(NUM_FINGERS)}
+
+
+def emulated_driver_parameters(channel_prefix: str, **extra: Any) -> dict[str, Any]:
+    """Driver node parameters: python-can's virtual bus on a channel of its own, the emulated hand in the node.
+
+    position_timeout 1 s: the in-process emulated hand stalls with the driver on a shared machine.
+    """
+    return {
+        "interface": "virtual",
+        "channel": f"{channel_prefix}-{uuid.uuid4().hex[:8]}",
+        "emulate_hand": True,
+        "position_timeout": 1.0,
+        **extra,
+    }

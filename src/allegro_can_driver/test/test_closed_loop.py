@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import uuid
-
 import numpy as np
 import pytest
 
 from allegro_can_driver.protocol.conversions import PWM_CLAMPS
+from allegro_can_driver.testing import emulated_driver_parameters
 from allegro_description import JOINT_NAMES
 
 # No skip for an unbuilt controller: ros_process fails with "build the workspace" (as the root conftest does).
@@ -25,17 +24,7 @@ def test_controller_closes_the_loop_through_the_driver(ros_process, rclpy_node, 
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    driver = ros_process(
-        "allegro_can_driver",
-        "driver",
-        params={
-            "interface": "virtual",
-            "channel": f"loop-{uuid.uuid4().hex[:8]}",
-            "emulate_hand": True,
-            "autostart": True,
-            "position_timeout": 1.0,  # the in-process emulated hand stalls with the driver on a shared machine
-        },
-    )
+    driver = ros_process("allegro_can_driver", "driver", params=emulated_driver_parameters("loop", autostart=True))
     controller = ros_process("blindgrasp_controller", "controller", params={"startup_mode": "HOLD"})
     states, commands, diagnostics = [], [], []
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

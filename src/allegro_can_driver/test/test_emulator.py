@@ -101,7 +101,7 @@ def test_silent_until_asked_and_answers_requests(pair):
     assert position.finger == 3
     np.testing.assert_allclose(np.array(position.counts) * hand.position_resolution, hand.q[12:16], atol=1e-4)
     assert codec.Temperature(1, (32, 32, 32, 32)) in frames
-    assert hand.stats.requests_answered == 4
+    assert hand.stats.received[codec.Request] == 4
 
 
 def test_obeys_the_periodic_read_setting(stepped):
@@ -170,7 +170,7 @@ def test_config_frames_are_ignored(stepped):
     hand, _host, tell, _advance = stepped
     tell(can.Message(arbitration_id=0x1A0, data=b"\x01\x00", is_extended_id=False))
     tell(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))  # malformed servo on
-    assert hand.stats.config_frames_ignored == 1
+    assert hand.stats.received[codec.Config] == 1
     assert hand.stats.rejected["wrong_length"] == 1
     assert not hand.servo_on
 

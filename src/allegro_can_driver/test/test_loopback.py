@@ -75,6 +75,7 @@ def test_the_session_and_an_emulated_hand_in_another_process(hub, tmp_path):
         "import sys, time\n"
         "from allegro_can_driver.bus import open_bus\n"
         "from allegro_can_driver.emulator import EmulatedHand\n"
+        "from allegro_can_driver.protocol import codec\n"
         f"bus = open_bus('{LOOPBACK_INTERFACE}', sys.argv[1])\n"
         "hand = EmulatedHand(bus); hand.start()\n"
         "print('ready', flush=True)\n"
@@ -82,10 +83,10 @@ def test_the_session_and_an_emulated_hand_in_another_process(hub, tmp_path):
         # the hub (stopping at once lost one of 404 in CI), then reports what it got.
         "want = int(sys.stdin.readline())\n"
         "deadline = time.monotonic() + 5.0\n"
-        "while hand.stats.torque_frames_received < want and time.monotonic() < deadline:\n"
+        "while hand.stats.received[codec.SetTorque] < want and time.monotonic() < deadline:\n"
         "    time.sleep(0.01)\n"
         "hand.stop(); bus.shutdown()\n"
-        "print(hand.stats.torque_frames_received, flush=True)\n"
+        "print(hand.stats.received[codec.SetTorque], flush=True)\n"
     )
     proc = subprocess.Popen(
         [sys.executable, "-c", script, hub.path], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True

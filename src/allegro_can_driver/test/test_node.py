@@ -5,13 +5,13 @@ from __future__ import annotations
 import itertools
 import math
 import time
-import uuid
 
 import numpy as np
 import pytest
 
 from allegro_can_driver.bus import MULTICAST_EXAMPLE
 from allegro_can_driver.protocol.conversions import PWM_CLAMPS
+from allegro_can_driver.testing import emulated_driver_parameters
 from allegro_description import JOINT_NAMES
 
 pytestmark = pytest.mark.integration
@@ -34,15 +34,7 @@ SWITCHED_OFF = [
 
 
 def driver_params(**extra):
-    # position_timeout 1 s: the in-process emulated hand stalls with the driver on this shared machine.
-    params = {
-        "interface": "virtual",
-        "channel": f"node-{uuid.uuid4().hex[:8]}",
-        "emulate_hand": True,
-        "position_timeout": 1.0,
-    }
-    params.update(extra)
-    return params
+    return emulated_driver_parameters("node", **extra)
 
 
 class Probe:

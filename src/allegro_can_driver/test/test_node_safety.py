@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 import signal
-import uuid
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
+
+from allegro_can_driver.testing import emulated_driver_parameters
 
 pytestmark = pytest.mark.integration
 
@@ -35,14 +36,7 @@ def make_driver(context: Any, **params: Any) -> Any:
 
     from allegro_can_driver.node import AllegroDriver
 
-    values = {
-        "interface": "virtual",
-        "channel": f"safety-{uuid.uuid4().hex[:8]}",
-        "emulate_hand": True,
-        "position_timeout": 1.0,
-        "diagnostics_period": 0.1,
-        **params,
-    }
+    values = emulated_driver_parameters("safety", diagnostics_period=0.1, **params)
     overrides = [Parameter(k, value=v) for k, v in values.items()]
     return AllegroDriver(context=context, parameter_overrides=overrides)
 

@@ -213,7 +213,7 @@ def test_one_sample_and_four_torque_frames_per_position_set(hand, sniffer, make_
     assert session.stats.incomplete_sets == 0
     assert [s.cycle for s in samples] == list(range(1, len(samples) + 1))
     assert wait_until(lambda: hand.periods_ms == [0, 0, 0, 0], 10.0)  # and streaming off after stop()
-    assert hand.stats.periodic_read_received == 2
+    assert hand.stats.received[codec.SetPeriodicRead] == 2
     sample = samples[-1]
     np.testing.assert_allclose(sample.position, hand.q, atol=RAD_PER_COUNT)
     assert sample.position.shape == sample.velocity.shape == sample.effort.shape == (16,)
@@ -324,7 +324,7 @@ def test_reconnect_after_the_hand_drops_out_and_resets(hand, make_session):
     assert wait_until(lambda: session.state is SessionState.STREAMING, 2.0, session)
     assert session.stats.reconnects == 1
     assert session.stats.reconnect_attempts >= 1
-    assert hand.stats.periodic_read_received >= 2
+    assert hand.stats.received[codec.SetPeriodicRead] >= 2
     assert hand.servo_on
     samples = run_sets(session, 10)
     assert len(samples) == 10
@@ -372,7 +372,7 @@ def test_refuses_to_start_when_another_sender_is_on_the_bus(hand, channel, make_
             session.start()
         assert session.state is SessionState.FAULT
         assert session.stats.torque_frames_sent == 0
-        assert hand.stats.servo_off_received == 0  # it did not touch the hand the other program drives
+        assert hand.stats.received[codec.ServoOff] == 0  # it did not touch the hand the other program drives
 
 
 def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_session):
@@ -389,10 +389,13 @@ def test_stops_sending_torque_when_another_sender_appears(hand, channel, make_se
         assert "another sender" in session.fault
         with pytest.raises(SecondSenderError, match="another sender"):
             session.start_streaming()
-        servo_off, periodic = hand.stats.servo_off_received, hand.stats.periodic_read_received
+        servo_off, periodic = hand.stats.received[codec.ServoOff], hand.stats.received[codec.SetPeriodicRead]
         session.stop()  # must not disturb the other program: no servo off, no streaming off
         time.sleep(0.05)
-        assert (hand.stats.servo_off_received, hand.stats.periodic_read_received) == (servo_off, periodic)
+        assert (hand.stats.received[codec.ServoOff], hand.stats.received[codec.SetPeriodicRead]) == (
+            servo_off,
+            periodic,
+        )
         assert hand.periods_ms[0] == 3
 
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from allegro_description.timing import CONTROL_PERIOD
 from allegro_description.transforms import euler_xyz_angles, euler_xyz_matrix
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import ControllerConfig, Frame, Mode, ProposedController, compute_frame, make_controller
 from blindgrasp_controller.law.controller import palm_moment
 
-DT = 0.003
+DT = CONTROL_PERIOD
 USED = [0, 1, 3]  # index, middle, thumb
 USED_JOINTS = [0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15]
 MODEL = HandModel()

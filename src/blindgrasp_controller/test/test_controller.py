@@ -7,6 +7,7 @@ import pytest
 
 from allegro_description.joints import FINGER_JOINTS, FINGERS
 from allegro_description.postures import PARKED_FINGER
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import (
@@ -24,7 +25,7 @@ from blindgrasp_controller.law.frame import p_matrix, rotation_xyz, wrap_angle
 USED = [0, 1, 3]
 USED_JOINTS = [0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15]
 RING = [8, 9, 10, 11]
-DT = 0.003
+DT = CONTROL_PERIOD
 BARE = {"internal_force_gain": 0.0, "hand_gravity_compensation": False, "park_kp": 0.0, "park_kd": 0.0}
 BIG_LIMIT = {"torque_limit": 1e6}
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.law import ControllerConfig, Mode, PidGains, ProposedController
 
@@ -24,7 +25,7 @@ PAPER_B = {
 }
 FIRST_JOINT = {"index": 0, "middle": 4, "thumb": 12}
 RING = [8, 9, 10, 11]
-DT = 0.003
+DT = CONTROL_PERIOD
 
 
 def test_the_dither_torques_are_the_papers_table_at_150_hz():

@@ -9,12 +9,13 @@ import pytest
 
 from allegro_description.geometry import joint_limits
 from allegro_description.postures import PARKED_FINGER
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
 from blindgrasp_controller.law import ControllerConfig, Mode, ProposedController
 from blindgrasp_controller.postures import check_posture, default_table, load_table, table_from
 
-DT = 0.003
+DT = CONTROL_PERIOD
 ZERO = np.zeros(16)
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from allegro_description.joints import JOINT_NAMES
+from allegro_description.timing import CONTROL_PERIOD
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.law import Frame, Mode, make_controller
 from blindgrasp_controller.params import config_from, defaults
 
 pytestmark = pytest.mark.integration
-DT = 0.003
+DT = CONTROL_PERIOD
 KP = [500.0, 500.0, 500.0, 0.28, 0.28, 0.28]
 KD = [0.008, 0.008, 0.008, 0.16, 0.16, 0.16]
 # No integral action: with a fixed pose the command is then a function of the pose and the goal only.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from allegro_description.timing import CONTROL_PERIOD
 from allegro_description.transforms import euler_xyz_angles
 from blindgrasp_controller.grasps import SPHERE_GRASP
 from blindgrasp_controller.hand_model import HandModel
@@ -18,7 +19,7 @@ from blindgrasp_controller.law.task_frame import (
     rotation_log,
 )
 
-DT = 0.003
+DT = CONTROL_PERIOD
 USED = [0, 1, 3]
 
 

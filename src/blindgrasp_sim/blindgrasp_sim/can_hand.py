@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 from allegro_can_driver.bus import open_bus
 from allegro_can_driver.emulator import JointModel
 from allegro_can_driver.physics_hand import PhysicsHand
+from allegro_can_driver.protocol import codec
 from blindgrasp_msgs.msg import ControllerState
 from blindgrasp_msgs.srv import ApplyWrench
 from blindgrasp_sim.entry import run_node
@@ -154,7 +155,7 @@ class CanHandNode(Node):
                 "servo_on": str(hand.servo_on),
                 "waiting_for_grasp": str(hand.frozen),
                 "position_sets_sent": str(stats.position_sets_sent),
-                "torque_frames_received": str(stats.torque_frames_received),
+                "torque_frames_received": str(stats.received[codec.SetTorque]),
                 "world_ticks": str(hand.ticks),
                 "world_time": f"{self.world.time:.3f}",
                 "object_dropped": str(o.dropped),
