@@ -329,3 +329,13 @@ def test_grasp_refusals():
     assert "'open'" in message
     with pytest.raises(ValueError, match="grasp_speed"):
         ControllerConfig(grasp_speed=0.0)
+
+
+def test_the_law_modes_are_the_messages_modes():
+    # The trials and the node pass law.Mode values as ControllerState.mode / SetControllerMode.mode.
+    from blindgrasp_msgs.msg import ControllerState
+    from blindgrasp_msgs.srv import SetControllerMode
+
+    for message in (ControllerState, SetControllerMode.Request):
+        declared = {name[len("MODE_") :]: getattr(message, name) for name in dir(message) if name.startswith("MODE_")}
+        assert declared == {m.name: m.value for m in Mode}, message

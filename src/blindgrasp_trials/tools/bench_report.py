@@ -38,6 +38,7 @@ def _bag_bytes(bag: Path) -> int:
 def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
     """A trial directory with bag/ of ``seconds`` of simulated trial; returns the bag's size [bytes]."""
     from allegro_description import JOINT_NAMES  # noqa: PLC0415 - ROS-side imports only here
+    from blindgrasp_controller.law.controller import Mode  # noqa: PLC0415
     from blindgrasp_trials.bags.bagfile import TrialBagWriter, make_typestore, object_state_message  # noqa: PLC0415
     from blindgrasp_trials.campaigns.suites import TrialSpec  # noqa: PLC0415
 
@@ -71,7 +72,7 @@ def write_long_bag(trial_dir: Path, seconds: float = 300.0) -> int:
             goal = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.6 if t >= t0 else 0.0])
             cs = T["blindgrasp_msgs/msg/ControllerState"](
                 header=header, controller="proposed", task_frame="fingertips", task_frame_requested="fingertips",
-                mode=2 if t >= t0 else 1, cycle=k + 1, posture="", torque_rate_limited=False, event="",
+                mode=Mode.TRACK if t >= t0 else Mode.HOLD, cycle=k + 1, posture="", torque_rate_limited=False, event="",
                 x=x, attitude_base=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0), x_dot=np.zeros(6),
                 x_initial=goal * 0, reference=goal, reference_goal=goal, error=x - goal, error_rate=np.zeros(6),
                 manipulation_wrench=np.zeros(6), integrator=np.zeros(6), tolerance=tol,

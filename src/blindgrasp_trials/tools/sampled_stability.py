@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as p
 
 from allegro_description.timing import CONTROL_PERIOD
-from blindgrasp_controller.law.controller import ControllerConfig, make_controller
+from blindgrasp_controller.law.controller import ControllerConfig, Mode, make_controller
 from blindgrasp_controller.law.gains import PROFILES, PidGains
 from blindgrasp_sim.physics import PhysicsSettings, World, get_scenario
 
@@ -31,7 +31,7 @@ def law_jacobians(gains: PidGains, q: np.ndarray) -> tuple[np.ndarray, np.ndarra
     ctrl = make_controller("proposed", config)
     zero = np.zeros(16)
     ctrl.step(0.0, q, zero)
-    ctrl.set_mode(1)
+    ctrl.set_mode(Mode.HOLD)
     base, _ = ctrl.step(0.0, q, zero)  # same t: the integrator does not move
     h = 1e-6
     damping, stiffness = np.zeros((16, 16)), np.zeros((16, 16))

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allegro_description.timing import CONTROL_PERIOD
+from blindgrasp_controller.law.controller import Mode
 from blindgrasp_trials.analysis.rotations import (
     euler_xyz_from_matrix,
     matrix_from_euler_xyz,
@@ -350,9 +351,6 @@ def compute_metrics(data: TrialData, config: MetricsConfig | None = None) -> dic
     return result
 
 
-MODE_HOLD, MODE_GRASP = 1, 5  # ControllerState.MODE_*
-
-
 def _forces_at(data: TrialData, t: float) -> dict[str, float] | None:
     """Contact normal forces [N] of index, middle and thumb in the contact_state sample nearest t."""
     c = data.contacts
@@ -371,10 +369,10 @@ def grasp_metrics(data: TrialData) -> dict[str, Any] | None:
     recording has it. None when the controller never was in GRASP.
     """
     ctrl = data.controller
-    if ctrl is None or not np.any(ctrl.mode == MODE_GRASP):
+    if ctrl is None or not np.any(ctrl.mode == Mode.GRASP):
         return None
-    t_cmd = float(ctrl.t[np.flatnonzero(ctrl.mode == MODE_GRASP)[0]])
-    holds = np.flatnonzero((ctrl.t > t_cmd) & (ctrl.mode == MODE_HOLD))
+    t_cmd = float(ctrl.t[np.flatnonzero(ctrl.mode == Mode.GRASP)[0]])
+    holds = np.flatnonzero((ctrl.t > t_cmd) & (ctrl.mode == Mode.HOLD))
     t_hold = float(ctrl.t[holds[0]]) if holds.size else None
     result: dict[str, Any] = {
         "command_time": t_cmd,

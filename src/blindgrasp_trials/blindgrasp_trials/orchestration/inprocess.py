@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from blindgrasp_controller.law.controller import Mode
 from blindgrasp_trials.analysis.metrics import MetricsConfig, compute_metrics
 from blindgrasp_trials.bags.trialdata import ContactSeries, ControllerSeries, JointSeries, ObjectSeries, TrialData
 from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
@@ -155,17 +156,17 @@ class InProcessHand:
         pass  # the law answered the first state in __init__
 
     def hold(self) -> None:
-        ok, message = self.law.set_mode(1, reset_integrator=True)
+        ok, message = self.law.set_mode(Mode.HOLD, reset_integrator=True)
         if not ok:
             raise RuntimeError(f"the controller refused HOLD: {message}")
 
     def posture(self, name: str) -> None:
-        ok, message = self.law.set_mode(3, posture=name)
+        ok, message = self.law.set_mode(Mode.POSTURE, posture=name)
         if not ok:
             raise RuntimeError(f"the controller refused POSTURE {name!r}: {message}")
 
     def grasp(self) -> None:
-        ok, message = self.law.set_mode(5)
+        ok, message = self.law.set_mode(Mode.GRASP)
         if not ok:
             raise RuntimeError(f"the controller refused GRASP: {message}")
 
@@ -186,7 +187,7 @@ class InProcessHand:
         return list(map(float, result.reference_goal)), list(map(float, result.tolerance))
 
     def track(self) -> None:
-        ok, message = self.law.set_mode(2)
+        ok, message = self.law.set_mode(Mode.TRACK)
         if not ok:
             raise RuntimeError(f"the controller refused TRACK: {message}")
 

@@ -28,13 +28,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from blindgrasp_controller.law.controller import Mode
 from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
 
 DROP_GRACE = 0.5  # s of simulated time run after a drop before the trial stops
 PREGRASP_POSTURE = "pregrasp"  # the pre-grasp's name in the controller's posture table (the runner adds it)
 PREGRASP_SETTLE = 0.2  # s in POSTURE at the pre-grasp before GRASP is commanded
 GRASP_MARGIN = 2.0  # s past the controller's grasp_timeout the protocol waits for GRASP to end
-MODE_HOLD, MODE_POSTURE, MODE_GRASP = 1, 3, 5  # ControllerState.MODE_*
 
 
 class ProtocolError(RuntimeError):
@@ -77,7 +77,7 @@ class TrialHand(Protocol):
         """Controller GRASP; raises on refusal."""
 
     def controller_mode(self) -> tuple[int, str]:
-        """The controller's latest mode (ControllerState.MODE_*) and the latest non-empty event it reported."""
+        """The controller's latest mode (a law.Mode value, as in ControllerState) and its latest non-empty event."""
 
     def step(self) -> bool:
         """One lockstep tick; returns whether the object is still held by the start-up hold."""
@@ -170,9 +170,9 @@ def take_grasp(hand: TrialHand, state: ProtocolState, grasp_timeout: float = 5.0
     while hand.sim_time() < give_up:
         hand.step()
         mode, event = hand.controller_mode()
-        if mode == MODE_GRASP:
+        if mode == Mode.GRASP:
             seen_grasp = True
-        elif mode == MODE_HOLD and seen_grasp:
+        elif mode == Mode.HOLD and seen_grasp:
             state.grasp_hold_time = hand.sim_time()
             state.grasp_event = event
             return

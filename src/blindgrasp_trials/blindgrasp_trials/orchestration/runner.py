@@ -41,6 +41,7 @@ from typing import Any, ClassVar, TextIO
 import yaml
 
 from allegro_description.timing import CONTROL_PERIOD
+from blindgrasp_controller.law.controller import Mode
 from blindgrasp_trials.analysis.trial import analyse_bag, summary_text
 from blindgrasp_trials.bags.bagfile import TrialBagWriter
 from blindgrasp_trials.campaigns.suites import TrialSpec, WrenchPulse
@@ -512,21 +513,25 @@ class RosHand:
 
     def hold(self) -> None:
         S = self.S
-        hold = S.call(S.set_mode, S.SetControllerMode.Request(mode=1, reset_integrator=True), "HOLD", self.check)
+        hold = S.call(
+            S.set_mode, S.SetControllerMode.Request(mode=Mode.HOLD, reset_integrator=True), "HOLD", self.check
+        )
         if not hold.success:
             raise TrialError(f"the controller refused HOLD: {hold.message}")
 
     def posture(self, name: str) -> None:
         S = self.S
         self.recorder.watch_controller = True  # the take-grasp sequence reads the controller's mode
-        answer = S.call(S.set_mode, S.SetControllerMode.Request(mode=3, posture=name), f"POSTURE {name}", self.check)
+        answer = S.call(
+            S.set_mode, S.SetControllerMode.Request(mode=Mode.POSTURE, posture=name), f"POSTURE {name}", self.check
+        )
         if not answer.success:
             raise TrialError(f"the controller refused POSTURE {name!r}: {answer.message}")
 
     def grasp(self) -> None:
         S = self.S
         self.recorder.watch_controller = True
-        answer = S.call(S.set_mode, S.SetControllerMode.Request(mode=5), "GRASP", self.check)
+        answer = S.call(S.set_mode, S.SetControllerMode.Request(mode=Mode.GRASP), "GRASP", self.check)
         if not answer.success:
             raise TrialError(f"the controller refused GRASP: {answer.message}")
 
@@ -554,7 +559,9 @@ class RosHand:
 
     def track(self) -> None:
         S = self.S
-        track = S.call(S.set_mode, S.SetControllerMode.Request(mode=2, reset_integrator=False), "TRACK", self.check)
+        track = S.call(
+            S.set_mode, S.SetControllerMode.Request(mode=Mode.TRACK, reset_integrator=False), "TRACK", self.check
+        )
         if not track.success:
             raise TrialError(f"the controller refused TRACK: {track.message}")
 
