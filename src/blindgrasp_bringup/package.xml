@@ -17,6 +17,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>  <!-- markers.py -->
+  <exec_depend>sensor_msgs</exec_depend>  <!-- topic_hand.py -->
+  <exec_depend>allegro_description</exec_depend>  <!-- topic_hand.py: the joint table, the hand interface -->
   <!-- display_launch.py / rviz:=true: on a lab PC from apt -->
   <exec_depend>robot_state_publisher</exec_depend>
   <exec_depend>rviz2</exec_depend>
