@@ -100,13 +100,18 @@ def _pct(values: list[float] | np.ndarray, q: float) -> float:
 
 
 def run(
-    cycles: int, interface: str = "virtual", channel: str | None = None, real_hand: bool = False
+    cycles: int,
+    interface: str = "virtual",
+    channel: str | None = None,
+    real_hand: bool = False,
+    position_period_ms: int = SessionConfig.position_period_ms,
 ) -> dict[str, float]:
     """Run the bench for ``cycles`` position sets; figures in milliseconds and counts.
 
     Default: everything on a fresh python-can virtual bus. ``interface="socketcan"`` runs the same
     on a SocketCAN channel (vcan0, or can0 with ``real_hand``: then no emulator is started and the
-    commanded torque is zero, so the bench is safe on a real hand).
+    commanded torque is zero, so the bench is safe on a real hand). position_period_ms: the
+    periodic read asked of the hand (the V4's 3 ms by default).
     """
     channel = channel or f"bench-{uuid.uuid4().hex[:8]}"
     # The virtual bus lives in this process only: its emulated hand is a thread here.
@@ -120,7 +125,7 @@ def run(
     hand = None if hand_bus is None else EmulatedHand(hand_bus)
     hand_process: _HandProcess | None = None
     amplitude = 0.0 if real_hand else 0.05
-    session = HandSession(drv_bus, SessionConfig())
+    session = HandSession(drv_bus, SessionConfig(position_period_ms=position_period_ms))
     names = list(JOINT_NAMES)
     host_times: list[float] = []
     try:

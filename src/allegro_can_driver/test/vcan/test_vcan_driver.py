@@ -42,7 +42,6 @@ SERVO_ON = "100#"
 SERVO_OFF = "104#"
 INFO_REQUEST = "200#R"  # RTR with DLC 0, as the vendor's traffic has it
 SERIAL_REQUEST = "220#R"
-PERIODIC_3MS_TEMP_1S = "204#03000000E803"  # uint16 LE: position 3 ms, IMU off, temperature 1000 ms
 PERIODIC_10MS_TEMP_1S = "204#0A000000E803"
 # The emulated hand is a Python process: under the guest's software emulation it cannot keep the
 # 3 ms period, and falling behind it reads one frame per set it sends, so the session's torque
@@ -525,11 +524,12 @@ SETS = 50  # complete position sets the start-up test streams
 
 
 def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, session_factory):
-    session = session_factory(position_period_ms=3)
+    # The fixture's 10 ms period, not the V4's 3 ms: the session drops a set whose four frames spread
+    # over more than a period, and under the guest's software emulation the hand's process spreads
+    # them over more than 3 ms at times (15 complete sets of ~4000 in 60 s seen). The order on the
+    # wire is what counts here; the 3 ms encoding is the codec's test.
+    session = session_factory()
     session.start()
-    # 50 complete sets: at a 3 ms period the set window is 3 ms, and under the guest's software
-    # emulation the hand's process sometimes spaces a set's four frames wider (80 complete sets of
-    # ~2700 in 30 s seen), which the session rightly drops as incomplete. The order is what counts here.
     samples = run_cycles(session, SETS, timeout=60)
     session.stop()
     frames = wire.frames()
@@ -543,7 +543,7 @@ def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, sessio
     serial_req = _index(frames, SERIAL_REQUEST, info_req)
     info = _index(frames, INFO_ANSWER, info_req)
     serial = _index(frames, SERIAL_ANSWER, serial_req)
-    periodic = _index(frames, PERIODIC_3MS_TEMP_1S, max(info, serial))
+    periodic = _index(frames, PERIODIC_10MS_TEMP_1S, max(info, serial))
     servo_on = _index(frames, SERVO_ON, periodic)
     first_position = next(i for i, f in enumerate(frames) if f.ident in POSITION_IDS)
     assert first_position > periodic, "the hand streamed before it was asked to"
@@ -567,7 +567,7 @@ def test_startup_streaming_and_shutdown_as_candump_shows_them(hand, wire, sessio
     assert 1 <= len(groups) <= stats.position_sets + 1, stats
     assert set(groups) == {(ZERO_TORQUE,) * 4}, "no command was set: zero torque only"
 
-    # The period is the periodic read's bytes (3 ms, checked above); the rate an emulated hand keeps
+    # The period is the periodic read's bytes (10 ms, checked above); the rate an emulated hand keeps
     # depends on the CPU (under the guest's software emulation it cannot): `./blindgrasp bench driver`.
 
     # Shutdown: zero torque, servo off and streaming off, in that order.

@@ -25,9 +25,11 @@ def vcan(vcan_interface: str) -> str:
 def test_bench_on_socketcan_reports_every_figure(vcan):
     from allegro_can_driver.bench import run
 
-    figures = run(200, "socketcan", vcan)
-    # The bench stops at 200 sets or after 7 s: under software emulation on a busy host fewer sets fit,
-    # so the figures are checked for consistency, not for how many there were.
+    # A 10 ms period: the session drops a set whose four frames spread over more than a period, and
+    # under the guest's software emulation the hand's process spreads them over more than 3 ms at
+    # times (every set of a run seen dropped). The bench stops at 200 sets or after 7 s: fewer fit
+    # on a busy host, so the figures are checked for consistency, not for how many there were.
+    figures = run(200, "socketcan", vcan, position_period_ms=10)
     print(figures)
     cycles = figures["cycles"]
     assert 0 < cycles <= 200, figures
