@@ -334,6 +334,15 @@ def _run_child(spec: TrialSpec, out: Path) -> tuple[int, float]:
     return code, time.monotonic() - started
 
 
+def _first_line(path: Path) -> str:
+    """The first line of a child's output: where a failed trial says why."""
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        return f"no output ({exc.strerror})"
+    return lines[0] if lines else "no output"
+
+
 def suite_main(argv: Sequence[str] | None = None) -> int:
     """``suite NAME [--out DIR] [--jobs N]``: the suite's trials in parallel, a table and a figure."""
     p = argparse.ArgumentParser(prog="suite", description="Run a named suite of trials in parallel.")
@@ -366,6 +375,10 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
         print(f"suite {suite.name}: no trial matches {args.only}", file=sys.stderr)
         return 2
     out = args.out or default_root() / f"{_stamp()}-{suite.name}"
+    recorded = [t.name for t in trials if (out / t.name / "bag").exists()]
+    if recorded:  # a trial refuses to record over its bag: the table would show the old runs as new
+        print(f"suite: {out} already holds recorded trials ({', '.join(recorded)}): choose a new --out", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     marker = {"suite": suite.name, "trials": [t.name for t in trials], "controller_params": ctrl_over,
               "sim_params": sim_over}  # fmt: skip
@@ -377,6 +390,8 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
         code, seconds = _run_child(spec, out / spec.name)
         results[spec.name] = (code, seconds)
         state = EXIT_STATES.get(code, f"FAILED (exit {code})")
+        if code not in EXIT_STATES:
+            state += f": {_first_line(out / spec.name / 'trial-output.txt')}"
         print(f"  {spec.name}: {state} in {seconds:.0f} s", flush=True)
 
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:

@@ -204,6 +204,18 @@ def test_an_existing_bag_is_never_removed(tmp_path: Path, trial_without_nodes: T
     assert (bag / "metadata.yaml").read_text() == "kept"
 
 
+def test_a_suite_into_a_directory_with_recorded_trials_is_refused_before_anything_runs(tmp_path: Path, capsys) -> None:
+    from blindgrasp_trials.cli import suite_main
+
+    name = get_suite("paper-sim").trials[1].name
+    (tmp_path / name / "bag").mkdir(parents=True)
+    (tmp_path / "suite.json").write_text("earlier")
+    assert suite_main(["paper-sim", "--out", str(tmp_path)]) == 2
+    assert f"already holds recorded trials ({name})" in capsys.readouterr().err
+    assert (tmp_path / "suite.json").read_text() == "earlier"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "suite.json"])
+
+
 def test_exit_descriptions_name_the_signal() -> None:
     assert runner.exit_description(-11) == "was killed by SIGSEGV (exit code -11)"
     assert runner.exit_description(1) == "exited with code 1"
