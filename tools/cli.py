@@ -39,6 +39,7 @@ def _exec(cmd: Sequence[str], env: dict[str, str] | None = None) -> int:
 def _ready() -> None:
     workspace.setup()
     workspace.build()
+    workspace.warm_compiled()
 
 
 def cmd_setup(args: argparse.Namespace) -> int:
@@ -53,6 +54,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
 def cmd_build(args: argparse.Namespace) -> int:
     started = time.monotonic()
     changed = workspace.build(args.colcon_args, force=True)
+    workspace.warm_compiled()
     log(f"build {'done' if changed else 'up to date'} ({time.monotonic() - started:.1f} s)")
     return 0
 

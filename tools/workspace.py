@@ -454,6 +454,31 @@ def build(extra_args: Sequence[str] = (), force: bool = False) -> bool:
         return True
 
 
+COMPILED_SOURCE = ROOT / "src" / "blindgrasp_controller" / "blindgrasp_controller" / "compiled.py"
+COMPILED_STAMP = INSTALL / ".blindgrasp-compiled.json"
+
+
+def warm_compiled() -> None:
+    """Compile the controller's numba kernels into their disk cache once per change of their source.
+
+    The first compile takes seconds: done here, no node's start-up (and no test's timeout) waits for it.
+    """
+    if not COMPILED_SOURCE.is_file():
+        return
+    # A numba upgrade (constraints.txt) invalidates its cache too.
+    digest = hashlib.sha256(COMPILED_SOURCE.read_bytes() + CONSTRAINTS.read_bytes()).hexdigest()
+    if _read_json(COMPILED_STAMP).get("digest") == digest:
+        return
+    with _lock("compiled"):
+        if _read_json(COMPILED_STAMP).get("digest") == digest:
+            return
+        started = time.monotonic()
+        code = "from blindgrasp_controller import compiled; print(compiled.warm())"
+        _run([str(venv_python()), "-c", code], env=runtime_env(), quiet=True)
+        COMPILED_STAMP.write_text(json.dumps({"digest": digest}))
+        log(f"controller kinematics compiled in {time.monotonic() - started:.0f} s (numba, cached on disk)")
+
+
 def executable(package: str, name: str) -> Path:
     """Path of a package's console script, where ``ros2 run`` finds it (lib/<package>/<name>)."""
     path = INSTALL / package / "lib" / package / name

@@ -16,6 +16,7 @@
   <exec_depend>blindgrasp_msgs</exec_depend>
   <exec_depend>allegro_description</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>  <!-- optional: compiled.py falls back to NumPy -->
   <exec_depend>python3-yaml</exec_depend>  <!-- postures.py reads the posture table -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -22,6 +22,7 @@ import numpy as np
 from allegro_description.geometry import RIGHT_HAND, FingerGeometry
 from allegro_description.joints import FINGERS, JOINTS_PER_FINGER, NUM_JOINTS
 from allegro_description.transforms import rpy_matrix
+from blindgrasp_controller import compiled
 
 NUM_FINGERS = len(FINGERS)
 STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # palm +z up [m/s²]
@@ -159,10 +160,17 @@ class HandModel:
         beyond = np.arange(LINKS_PER_FINGER)[None, :] >= np.arange(JOINTS_PER_FINGER)[:, None]  # (4, 5): k >= j
         self._mass_beyond = self.link_masses[:, None, :] * beyond  # (4 fingers, 4 joints, 5 bodies)
         self._mass_sum = self._mass_beyond.sum(axis=-1, keepdims=True)  # (4, 4, 1)
+        # The compiled forward pass and gravity (compiled.py) when numba is there; False: the NumPy forms below.
+        self.compiled = compiled.ENABLED
 
     def forward(self, q: np.ndarray) -> HandKinematics:
         """One forward pass of all four chains for joint angles q (16,) [rad]."""
         q = _joint_vector(q, "q")
+        if self.compiled:
+            origins, axes, tip_frames, tip_rotations, tip_points, coms = compiled.forward(
+                q, self._rodrigues, self._local
+            )
+            return HandKinematics(q, origins, axes, tip_frames, tip_rotations, tip_points, coms)
         angles = q.reshape(NUM_FINGERS, JOINTS_PER_FINGER)
         # fixed · Rodrigues = fixed + sin q (fixed K) + (1 - cos q)(fixed K²), (4, 4, 3, 3)
         weights = np.empty((NUM_FINGERS, JOINTS_PER_FINGER, 1, 3))
@@ -223,6 +231,9 @@ class HandModel:
         τ_j = -a_j · ((Σ_{k>=j} m_k c_k - M_j o_j) × g): the weights' moments about joint j
         (the plain sum Σ_k c_k × m_k g - o_j × Σ_k m_k g, see the test) in three array products.
         """
+        if self.compiled:
+            return compiled.gravity(kin.coms, kin.joint_origins, kin.joint_axes, self._mass_beyond, self._mass_sum,
+                                    np.asarray(g, dtype=float))  # fmt: skip
         gx, gy, gz = np.asarray(g, dtype=float).tolist()
         # (d × g) for a row d is d @ [g]×: the cross-product matrix of g applied from the right.
         g_cross = np.array([[0.0, -gz, gy], [gz, 0.0, -gx], [-gy, gx, 0.0]])

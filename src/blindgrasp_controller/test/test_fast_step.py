@@ -56,8 +56,12 @@ def test_batched_cross_is_np_cross():
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_forward_and_gravity_match_the_plain_chain(seed):
+@pytest.mark.parametrize("use_compiled", [False, True])
+def test_forward_and_gravity_match_the_plain_chain(seed, use_compiled):
     model = HandModel()
+    if use_compiled and not model.compiled:
+        pytest.skip("numba is not installed")
+    model.compiled = use_compiled
     q = SPHERE_GRASP + np.random.default_rng(seed).normal(scale=0.3, size=16)
     kin = model.forward(q)
     plain = _plain_forward(model, q)

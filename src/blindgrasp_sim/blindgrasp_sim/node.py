@@ -308,6 +308,7 @@ class SimNode(Node):
         self._cmd_executor = EventsExecutor(context=self.context)
         self._cmd_executor.add_node(self._cmd_node)
         self._executor: SingleThreadedExecutor | None = None
+        self._last_serve = time.monotonic()
         self.create_service(ResetScenario, "reset_scenario", self._on_reset)
         self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
         self.create_service(SetBool, "pause", self._on_pause)
@@ -639,8 +640,9 @@ class SimNode(Node):
                 return False
             # Slices when services must be served too; the command itself wakes the wait at once.
             self._cmd_executor.spin_once(timeout_sec=min(remaining, SERVE_SLICE) if serve else remaining)
-            if serve and self._executor is not None:
-                self._executor.spin_once(timeout_sec=0.0)
+            # Not after every command (a pass over the services costs as much as the physics): once a slice.
+            if serve and self._executor is not None and time.monotonic() - self._last_serve >= SERVE_SLICE:
+                self.serve()
         return False
 
     def _state_seen(self) -> bool:
@@ -675,6 +677,12 @@ class SimNode(Node):
                 self._wait(max(now, self._next_wall) + self.paced_answer_window, True, serve)
         self.advance()
 
+    def serve(self) -> None:
+        """One non-blocking pass over the services and timers."""
+        if self._executor is not None:
+            self._last_serve = time.monotonic()
+            self._executor.spin_once(timeout_sec=0.0)
+
     def run(self, executor: SingleThreadedExecutor) -> None:
         """The simulation loop: one tick per iteration, services and timers served in between."""
         self._executor = executor
@@ -687,7 +695,7 @@ class SimNode(Node):
                 continue
             self.tick()
             if self.world.tick % SERVE_EVERY == 0:
-                executor.spin_once(timeout_sec=0.0)  # services, timers: every few ticks is enough
+                self.serve()  # services, timers: every few ticks is enough
 
     def destroy_node(self) -> None:
         """Close the physics client and the command node with the node."""

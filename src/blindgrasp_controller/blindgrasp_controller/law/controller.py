@@ -20,6 +20,7 @@ from allegro_description.hand import JointReading
 from allegro_description.joints import FINGER_JOINTS, FINGERS, NUM_JOINTS
 from allegro_description.postures import PARKED_FINGER
 from allegro_description.transforms import matrix_quaternion
+from blindgrasp_controller import compiled
 from blindgrasp_controller.hand_model import HandKinematics, HandModel, cross
 from blindgrasp_controller.law.frame import (
     GraspGram,
@@ -842,7 +843,10 @@ class VirtualFrameController:
             tips = kin.tip_frames[f] + np.einsum("nab,nb->na", kin.tip_rotations[f], contact_points)
         # Ĵ_iᵀ of each used finger (n, 4, 3): row j = a_j × (p - o_j); Ĵ_h is their block diagonal,
         # applied finger by finger (a batched product) rather than as a (3n, 4n) matrix.
-        columns = cross(kin.joint_axes[f], tips[:, None, :] - kin.joint_origins[f])
+        if self.model.compiled:
+            columns = compiled.columns(kin.joint_axes, kin.joint_origins, f, tips)
+        else:
+            columns = cross(kin.joint_axes[f], tips[:, None, :] - kin.joint_origins[f])
         frame = compute_frame(tips)
         qdot_used = qdot[self._used_joints]
         x = frame.x
