@@ -377,7 +377,9 @@ def suite_main(argv: Sequence[str] | None = None) -> int:
     out = args.out or default_root() / f"{_stamp()}-{suite.name}"
     recorded = [t.name for t in trials if (out / t.name / "bag").exists()]
     if recorded:  # a trial refuses to record over its bag: the table would show the old runs as new
-        print(f"suite: {out} already holds recorded trials ({', '.join(recorded)}): choose a new --out", file=sys.stderr)
+        print(
+            f"suite: {out} already holds recorded trials ({', '.join(recorded)}): choose a new --out", file=sys.stderr
+        )
         return 2
     out.mkdir(parents=True, exist_ok=True)
     marker = {"suite": suite.name, "trials": [t.name for t in trials], "controller_params": ctrl_over,
