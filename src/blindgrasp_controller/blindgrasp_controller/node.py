@@ -269,8 +269,8 @@ class ControllerNode(Node):
 
     def _on_markers(self) -> None:
         info = self._last_info
-        if info is None:
-            return
+        if info is None or self._marker_pub.get_subscription_count() == 0:
+            return  # markers are built for a viewer only: nobody looks, nothing is built
         # The measured object pose only while it is the frame's fresh source.
         pose = self._object_pose if info.task_frame == "object_pose" else None
         self._marker_pub.publish(

@@ -237,8 +237,8 @@ class WorldTopics:
 
     def _publish_markers(self, world: World, stamp_ns: int) -> None:
         """sim_markers every marker_period of the world's stamps (from the thread that steps the world)."""
-        if self.marker_pub is None or self._marker_period_ns == 0:
-            return
+        if self.marker_pub is None or self._marker_period_ns == 0 or self.marker_pub.get_subscription_count() == 0:
+            return  # built for a viewer only
         last = self._last_marker_ns
         if last is not None and 0 <= stamp_ns - last < self._marker_period_ns:
             return
@@ -632,6 +632,7 @@ class SimNode(Node):
 
     def _wait(self, deadline: float, for_answer: bool, serve: bool) -> bool:
         """Spin until the tick's command came (for_answer) or the wall deadline; True if answered."""
+        started = time.monotonic()
         while rclpy.ok(context=self.context):
             if for_answer and self._answered and self._state_seen():
                 return True
@@ -640,8 +641,9 @@ class SimNode(Node):
                 return False
             # Slices when services must be served too; the command itself wakes the wait at once.
             self._cmd_executor.spin_once(timeout_sec=min(remaining, SERVE_SLICE) if serve else remaining)
-            # Not after every command (a pass over the services costs as much as the physics): once a slice.
-            if serve and self._executor is not None and time.monotonic() - self._last_serve >= SERVE_SLICE:
+            # Only in a long wait (run() serves every few ticks): a pass over the services costs as much as the physics.
+            now = time.monotonic()
+            if serve and now - started >= SERVE_SLICE and now - self._last_serve >= SERVE_SLICE:
                 self.serve()
         return False
 

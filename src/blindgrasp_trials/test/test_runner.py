@@ -111,6 +111,26 @@ def test_header_stamp_is_read_from_raw_cdr() -> None:
     assert header_stamp(serialize_message(msg)) == pytest.approx(12.345)
 
 
+def test_the_recorder_reads_clock_and_object_state_from_their_bytes(rclpy_node) -> None:
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from blindgrasp_msgs.msg import ObjectState
+    from blindgrasp_trials.orchestration.recorder import BagRecorder, header_stamp
+
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 7, 3_000_000
+    assert header_stamp(serialize_message(clock)) == pytest.approx(7.003)
+    recorder = BagRecorder(None, context=rclpy_node.context)
+    try:
+        assert (recorder.object_held, recorder.object_dropped) == (None, False)
+        for held, dropped in ((True, False), (False, True)):
+            recorder._object_raw = serialize_message(ObjectState(held=held, dropped=dropped))
+            assert (recorder.object_held, recorder.object_dropped) == (held, dropped)
+    finally:
+        recorder.destroy_node()
+
+
 def test_the_ros2_daemon_does_not_make_a_domain_busy_but_other_nodes_do() -> None:
     own = "/blindgrasp_trial_recorder"
     graph = [("blindgrasp_trial_recorder", "/"), ("_ros2cli_daemon_7_0a1b2c3d", "/"), ("_ros2cli_daemon_7", "/")]

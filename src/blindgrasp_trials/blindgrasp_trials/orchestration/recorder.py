@@ -57,8 +57,8 @@ class BagRecorder(Node):
         super().__init__("blindgrasp_trial_recorder", **kwargs)  # type: ignore[arg-type]
         self.writer: TrialBagWriter | None = None
         self.sim_time: float | None = None
-        self.object_held: bool | None = None
-        self.object_dropped = False
+        self._object_raw: bytes | None = None
+        self._object_read: tuple[bytes | None, bool | None, bool] = (None, None, False)
         self.object_stamp = -1.0  # header stamp of the newest object_state [s]
         self.controller_stamp = -1.0  # header stamp of the newest controller_state [s]
         self.last_controller_stamp: float | None = None
@@ -70,6 +70,25 @@ class BagRecorder(Node):
         self._subs: list[object] = []
         if writer is not None:
             self.record_into(writer)
+
+    def _object(self) -> tuple[bool | None, bool]:
+        """(held, dropped) of the newest object_state: (None, False) before the first."""
+        raw, held, dropped = self._object_read
+        if raw is not self._object_raw and self._object_raw is not None:
+            msg = deserialize_message(self._object_raw, ObjectState)
+            self._object_read = (self._object_raw, bool(msg.held), bool(msg.dropped))
+            _, held, dropped = self._object_read
+        return held, dropped
+
+    @property
+    def object_held(self) -> bool | None:
+        """Whether the newest object_state says the object is held (None before the first)."""
+        return self._object()[0]
+
+    @property
+    def object_dropped(self) -> bool:
+        """Whether the newest object_state says the object dropped."""
+        return self._object()[1]
 
     def record_into(self, writer: TrialBagWriter) -> None:
         """Subscribe to the trial topics, appending every message to writer."""
@@ -88,18 +107,15 @@ class BagRecorder(Node):
 
             def on_clock(data: bytes) -> None:
                 write(topic, time.time_ns(), data)
-                clock = deserialize_message(data, Clock).clock
-                self.sim_time = clock.sec + 1e-9 * clock.nanosec
+                self.sim_time = header_stamp(data)  # a Clock's CDR starts with its Time, as a Header does
 
             return on_clock
         if topic == "object_state":
 
             def on_object(data: bytes) -> None:
                 write(topic, time.time_ns(), data)
-                msg = deserialize_message(data, ObjectState)
-                self.object_held = bool(msg.held)
-                self.object_dropped = bool(msg.dropped)
-                self.object_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                self.object_stamp = header_stamp(data)
+                self._object_raw = data  # read when asked (a few times a second), not on each tick
 
             return on_object
 
