@@ -52,6 +52,7 @@ DOMAIN_LOCK_DIR = Path(os.environ.get("BLINDGRASP_DOMAIN_LOCKS", "/tmp/blindgras
 DOMAIN_RANGE = (1, 100)
 DOMAIN_MAX = 232  # the largest id Fast DDS can map to ports
 DOMAIN_SETTLE = 0.5  # s the recorder listens before judging the domain empty
+CHECK_PERIOD = 0.05  # s between two looks at the processes (and the progress bar) while spinning
 ROS2_DAEMON_PREFIX = "_ros2cli_daemon"  # `ros2 daemon`'s node: harmless in a trial's domain
 
 
@@ -441,11 +442,15 @@ class _Session:
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, check: Callable[[], None]) -> bool:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        checked = 0.0
+        while (now := time.monotonic()) < deadline:
             if predicate():
                 return True
-            self.executor.spin_once(timeout_sec=0.02)
-            check()
+            self.executor.spin_once(timeout_sec=0.02)  # returns after one message: hundreds a second
+            if now - checked >= CHECK_PERIOD:  # the processes' liveness: polling them per message costs a core's tenth
+                checked = now
+                check()
+        check()
         return predicate()
 
     def call(self, client: Any, request: Any, what: str, check: Callable[[], None], timeout: float = 20.0) -> Any:
@@ -592,14 +597,19 @@ class RosHand:
             return
         S = self.S
 
+        shown = [0.0]
+
         def finished() -> bool:
             now = self.sim_time() or t0
-            self._update_bar(t0)
+            if time.monotonic() - shown[0] >= CHECK_PERIOD:
+                shown[0] = time.monotonic()
+                self._update_bar(t0)
             return stop(now) or now >= until
 
         S.call(S.pause, S.SetBool.Request(data=False), "start the manipulation", self.check)
         started = time.monotonic()
         S.spin_until(finished, float("inf"), self._stalled)
+        self._update_bar(t0)
         self.track_wall += time.monotonic() - started
 
     def _update_bar(self, t0: float) -> None:
