@@ -69,6 +69,7 @@ _MODE_NAMES = {
 }
 SERVE_SLICE = 0.02  # s: while waiting for a command, services are served at least this often
 SERVE_EVERY = 5  # ticks between two non-blocking passes over services and timers
+FIRST_ANSWER_WAIT = 0.2  # s a lockstep tick waits for an answer while no command has answered a state yet
 TICK = CONTROL_PERIOD_NS * 1e-9
 # Set at start-up only: they define the world.
 STARTUP_ONLY = tuple(name for name, param in PARAMS.items() if not param.runtime)
@@ -309,6 +310,7 @@ class SimNode(Node):
         self._cmd_executor.add_node(self._cmd_node)
         self._executor: SingleThreadedExecutor | None = None
         self._last_serve = time.monotonic()
+        self._ever_answered = False  # a command has answered one of our states (a controller is in the loop)
         self.create_service(ResetScenario, "reset_scenario", self._on_reset)
         self.create_service(ApplyWrench, "apply_wrench", self._on_wrench)
         self.create_service(SetBool, "pause", self._on_pause)
@@ -452,7 +454,7 @@ class SimNode(Node):
             self.get_logger().warn(f"effort command rejected: {self.commands.last_error}", throttle_duration_sec=1.0)
             return
         if stamp == self.stamp_ns:
-            self._answered = True
+            self._answered = self._ever_answered = True
 
     def _on_controller_state(self, msg: ControllerState) -> None:
         self._state_stamp_ns = from_time(msg.header.stamp)
@@ -662,7 +664,11 @@ class SimNode(Node):
         serve: also serve services and timers while waiting (not from inside a service callback).
         """
         if self.mode == "lockstep":
-            if not self._wait(time.monotonic() + self.lockstep_timeout, True, serve):
+            # Before the first answer no controller is in the loop yet, and the state it would answer may
+            # have gone out before it subscribed: a short wait, not the whole timeout, and not counted as one.
+            joined = self._ever_answered
+            wait = self.lockstep_timeout if joined else min(self.lockstep_timeout, FIRST_ANSWER_WAIT)
+            if not self._wait(time.monotonic() + wait, True, serve) and joined:
                 self.lockstep_timeouts += 1
         else:
             self._next_wall += TICK

@@ -99,6 +99,34 @@ def test_lockstep_timeout_goes_on_and_bad_commands_are_rejected(ros_process, rcl
     assert "rejected" in sim.output()
 
 
+def test_lockstep_waits_briefly_until_a_controller_first_answers_then_the_whole_timeout(ros_process, rclpy_node, spin):
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    sim = ros_process("blindgrasp_sim", "sim", params={"scenario": "cube", "lockstep_timeout": 3.0})
+    answerer = Answerer(rclpy_node)
+    answerer.answer = False
+    diagnostics: list = []
+    rclpy_node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    # No answer yet: a tick every 0.2 s (FIRST_ANSWER_WAIT), not every 3 s, and no lockstep timeout counted.
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 1, timeout=30), sim.output()
+    assert spin(rclpy_node, lambda: len(answerer.states) >= 6, timeout=6.0), f"{len(answerer.states)} ticks in 6 s"
+    first = [stamp_ns(m) for m in answerer.states]
+    assert np.all(np.diff(first) == 3_000_000)
+    assert spin(rclpy_node, lambda: bool(diagnostics), timeout=10)
+    values = {v.key: v.value for v in diagnostics[-1].status[0].values}
+    assert values["lockstep_timeouts"] == "0"
+    # Once a command has answered a state, a tick waits the whole lockstep_timeout for its answer.
+    answerer.answer = True
+    assert spin(rclpy_node, lambda: len(answerer.states) >= len(first) + 2, timeout=10)
+    answerer.answer = False
+    n = len(answerer.states)
+    started = time.monotonic()
+    spin(rclpy_node, lambda: len(answerer.states) > n + 1, timeout=2.0)
+    assert len(answerer.states) <= n + 1, f"{len(answerer.states) - n} ticks in {time.monotonic() - started:.1f} s"
+
+
 def test_effort_is_clipped_and_applied(ros_process, rclpy_node, spin):
     """A named command in any order is applied (echoed in joint_states.effort), clipped to 0.65 N·m."""
     # The stand-in is no controller (no controller_state): the world runs without waiting for a grasp.

@@ -512,7 +512,7 @@ class RosHand:
         # subscribed: step until the controller has answered a joint state.
         for _ in range(100):
             t_tick = self._step(1, "first tick")
-            if self.S.spin_until(lambda t=t_tick: self.recorder.controller_stamp >= t - 1e-9, 2.0, self.check):
+            if self.S.spin_until(lambda t=t_tick: self.recorder.controller_stamp >= t - 1e-9, 0.5, self.check):
                 return
         raise TrialError("the controller never answered a joint state (controller_state missing)")
 
@@ -871,6 +871,8 @@ def _record(
                 and S.set_mode.service_is_ready()
                 and S.set_reference.service_is_ready()
                 and all(recorder.count_publishers(t) > 0 for t in ("joint_states", "controller_state", "object_state"))
+                # The controller's joint_states subscription beside the recorder's: it answers the first tick.
+                and recorder.count_subscribers("joint_states") >= 2
             ),
             startup_timeout,
             check,
