@@ -454,7 +454,7 @@ class SimNode(Node):
             self.get_logger().warn(f"effort command rejected: {self.commands.last_error}", throttle_duration_sec=1.0)
             return
         if stamp == self.stamp_ns:
-            self._answered = self._ever_answered = True
+            self._answered = True
 
     def _on_controller_state(self, msg: ControllerState) -> None:
         self._state_stamp_ns = from_time(msg.header.stamp)
@@ -637,6 +637,7 @@ class SimNode(Node):
         started = time.monotonic()
         while rclpy.ok(context=self.context):
             if for_answer and self._answered and self._state_seen():
+                self._ever_answered = True  # a controller's answer (a watchdog's zero effort has no controller_state)
                 return True
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
