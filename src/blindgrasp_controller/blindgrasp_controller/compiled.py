@@ -6,7 +6,8 @@ Jacobians' columns are a third of them; here they are plain loops compiled once 
 next to this file) that do the same arithmetic in the same order as the NumPy reference in
 :mod:`blindgrasp_controller.hand_model`, which stays the definition (the tests compare the two).
 
-``BLINDGRASP_NO_JIT=1`` in the environment, or no numba, keeps the NumPy forms.
+``BLINDGRASP_NO_JIT=1`` in the environment, no numba, or no writable cache directory (numba caches next to this
+file, else in ~/.cache or NUMBA_CACHE_DIR) keeps the NumPy forms.
 """
 
 from __future__ import annotations
@@ -123,12 +124,15 @@ def _columns(axes: np.ndarray, origins: np.ndarray, fingers: np.ndarray, tips: n
     return out
 
 
+forward = gravity = columns = None  # uncompiled the loops would be far slower than NumPy: callers keep NumPy
 if njit is not None:
-    forward = njit(cache=True)(_forward)
-    gravity = njit(cache=True)(_gravity)
-    columns = njit(cache=True)(_columns)
-else:  # the same loops uncompiled would be far slower than NumPy: callers keep their NumPy forms
-    forward = gravity = columns = None
+    try:
+        forward = njit(cache=True)(_forward)
+        gravity = njit(cache=True)(_gravity)
+        columns = njit(cache=True)(_columns)
+    except RuntimeError:  # no writable cache directory (a read-only install): a compile per process costs seconds
+        forward = gravity = columns = None
+        ENABLED = False
 
 
 def warm() -> bool:

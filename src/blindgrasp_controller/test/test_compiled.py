@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,3 +80,22 @@ def test_no_jit_in_the_environment_keeps_the_numpy_forms():
     )
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["False", "None", "False"]
+
+
+@needs_numba
+def test_a_read_only_install_keeps_the_numpy_forms(tmp_path: Path):
+    """No writable cache directory (the vcan guest's read-only root): NumPy, not a compile in every process."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare(1) for a read-only mount")
+    shutil.copy(compiled.__file__, tmp_path / "kernels.py")
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "BLINDGRASP_NO_JIT")}
+    env["HOME"] = "/proc/no-home"  # no user-wide cache either
+    script = (
+        f"mount --bind {tmp_path} {tmp_path} && mount -o remount,bind,ro {tmp_path} && "
+        f"{sys.executable} -c 'import sys; sys.path.insert(0, \"{tmp_path}\"); import kernels; print(kernels.ENABLED)'"
+    )
+    result = subprocess.run(["unshare", "-m", "sh", "-c", script], env=env, capture_output=True, text=True, check=False)
+    if result.returncode != 0 and result.stderr.startswith(("unshare:", "mount:")):
+        pytest.skip(f"no private read-only mount here: {result.stderr.strip()[:200]}")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.split() == ["False"]
