@@ -8,6 +8,8 @@ effort command and the ControllerState message). Wall time includes preemption b
 processes on a shared machine; thread CPU time does not. ``--task-frames`` adds the same rows for
 the contacts and object_pose task frames (synthetic tactile readings at 111 Hz and object poses at
 67 Hz, 9 ms late, offered between the timed steps); the conventional law has no object_pose.
+Then (bench_latency.py) the joint_states -> effort_commands latency through the controller node
+and through a bare rclpy echo, each in a process of its own, and their ratio.
 """
 
 from __future__ import annotations
@@ -153,6 +155,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=int, default=200, help="unmeasured steps first")
     parser.add_argument("--no-messages", action="store_true", help="skip the node-work case")
     parser.add_argument(
+        "--no-latency", action="store_true", help="skip the latency through the node and a bare echo (processes)"
+    )
+    parser.add_argument("--latency-cycles", type=int, default=2000, help="joint states per latency figure")
+    parser.add_argument(
         "--task-frames", action="store_true", help="also the contacts and object_pose task frames (rows law/frame)"
     )
     args = parser.parse_args(argv)
@@ -172,6 +178,11 @@ def main(argv: list[str] | None = None) -> None:
             print(_row(f"{label}: library step", bench_law(kind, args.cycles, args.warmup, False, frame)))
             if not args.no_messages:
                 print(_row(f"{label}: step + message work", bench_law(kind, args.cycles, args.warmup, True, frame)))
+    if not args.no_latency:
+        from blindgrasp_controller.bench_latency import run  # noqa: PLC0415 - starts ROS processes
+
+        for row in run(args.latency_cycles, args.warmup):
+            print(row, flush=True)
 
 
 if __name__ == "__main__":
