@@ -35,6 +35,7 @@ from visualization_msgs.msg import MarkerArray
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS, NamedValuesError, in_driver_order
 from allegro_description.timing import CONTROL_PERIOD
+from blindgrasp_controller import compiled
 from blindgrasp_controller.law.controller import Mode, StepInfo, VirtualFrameController, make_controller
 from blindgrasp_controller.law.task_frame import contact_arrays
 from blindgrasp_controller.markers import controller_markers
@@ -139,6 +140,7 @@ class ControllerNode(Node):
         self._controller: VirtualFrameController = make_controller(
             self._values["controller"], config, model_from(self._values)
         )
+        compiled.warm()  # the compiled kinematics loaded now, not in the first cycle (a third of a second)
         self._startup_mode = STARTUP_MODES[normalized_startup_mode(self._values["startup_mode"])]
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -43,8 +43,10 @@ def controller_factory() -> tuple[str, Callable[[], Callable[[float, np.ndarray,
     except ImportError:
         make_controller = None
     if make_controller is not None:
+        from blindgrasp_controller import compiled  # noqa: PLC0415 - with the law
 
         def make_law() -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+            compiled.warm()  # its compiled kernels loaded (a third of a second, once) before anything is timed
             # The controller README's pybullet setting: rotational K_d x 0.1 (stable at 333 Hz).
             config = ControllerConfig(gains=PAPER_HARDWARE.scaled(kd=np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])))
             law = make_controller("proposed", config)
