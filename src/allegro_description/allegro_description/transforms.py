@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -34,6 +36,17 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
 def euler_xyz_matrix(angles: np.ndarray | tuple[float, float, float]) -> np.ndarray:
     """R = Rx(α) Ry(β) Rz(γ), the virtual frame's orientation parameterisation; (..., 3) -> (..., 3, 3)."""
     a = np.asarray(angles, dtype=float)
+    if a.shape == (3,):  # one rotation (every control cycle): plain floats, the same expressions
+        alpha, beta, gamma = a.tolist()
+        ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        return np.array(
+            [
+                [cb * cg, -cb * sg, sb],
+                [ca * sg + sa * sb * cg, ca * cg - sa * sb * sg, -sa * cb],
+                [sa * sg - ca * sb * cg, sa * cg + ca * sb * sg, ca * cb],
+            ]
+        )
     ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
     cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
     cg, sg = np.cos(a[..., 2]), np.sin(a[..., 2])

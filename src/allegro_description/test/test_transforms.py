@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from allegro_description import transforms
-from allegro_description.transforms import axis_angle_matrix, rpy_matrix
+from allegro_description.transforms import axis_angle_matrix, euler_xyz_matrix, rpy_matrix
 
 
 def _rx(a):
@@ -45,3 +45,14 @@ def test_quaternion_matrix_is_the_rotation_of_a_ros_quaternion():
         np.testing.assert_allclose(transforms.quaternion_matrix(-q), r, atol=1e-12)  # q and -q: one rotation
         axis = q[:3] / np.linalg.norm(q[:3])
         np.testing.assert_allclose(r @ axis, axis, atol=1e-12)  # the axis stays put
+
+
+def test_one_euler_rotation_in_floats_equals_the_batched_form_and_the_axis_product():
+    rng = np.random.default_rng(5)
+    angles = rng.normal(scale=2.0, size=(50, 3))
+    batched = euler_xyz_matrix(angles)
+    for a, r in zip(angles, batched, strict=True):
+        single = euler_xyz_matrix(a)
+        np.testing.assert_allclose(single, r, rtol=0.0, atol=1e-15)
+        rx, ry, rz = (axis_angle_matrix(axis, v) for axis, v in zip(np.eye(3), a, strict=True))
+        np.testing.assert_allclose(single, rx @ ry @ rz, atol=1e-12)  # R = Rx(α) Ry(β) Rz(γ)

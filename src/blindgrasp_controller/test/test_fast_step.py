@@ -162,3 +162,12 @@ def test_quintic_evaluate_matches_horner():
         np.testing.assert_allclose(r, pos, rtol=1e-13, atol=1e-13)
         np.testing.assert_allclose(rdot, vel, rtol=1e-13, atol=1e-13)
         np.testing.assert_allclose(rddot, acc, rtol=1e-13, atol=1e-12)
+
+
+def test_attitude_moment_is_the_sum_of_the_column_cross_products():
+    from allegro_description.transforms import euler_xyz_matrix
+    from blindgrasp_controller.law.controller import attitude_moment
+
+    for _ in range(20):
+        a, b = euler_xyz_matrix(RNG.normal(size=3)), euler_xyz_matrix(RNG.normal(size=3))
+        np.testing.assert_allclose(attitude_moment(a, b), np.cross(a.T, b.T).sum(axis=0), rtol=0, atol=1e-15)

@@ -379,6 +379,16 @@ def squeeze_factor(tips: np.ndarray, centroid: np.ndarray, forces: np.ndarray, k
     return max(1.0, float(need.max()))
 
 
+def attitude_moment(rotation: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    """Σ_l ρ_l × ρ_l^d over the columns of two rotations (3,), in plain floats (the attitude spring's moment / K_o)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = rotation.tolist()
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = desired.tolist()
+    mx = (a10 * b20 - a20 * b10) + (a11 * b21 - a21 * b11) + (a12 * b22 - a22 * b12)
+    my = (a20 * b00 - a00 * b20) + (a21 * b01 - a01 * b21) + (a22 * b02 - a02 * b22)
+    mz = (a00 * b10 - a10 * b00) + (a01 * b11 - a11 * b01) + (a02 * b12 - a12 * b02)
+    return np.array([mx, my, mz])
+
+
 def palm_moment(gamma: np.ndarray, u: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
     """The palm-frame moment Y = R_0 S(γ)⁻ᵀ u whose generalised force on γ_a is u (R_0 = base, None: I)."""
     moment = s_transpose_solve(gamma, u)
@@ -1218,9 +1228,10 @@ class ConventionalController(VirtualFrameController):
         desired = c.palm_rotation(c.r[3:])
         k_o = self.attitude_gain
         attitude = k_o * c.frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
-        forces = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain)
-        forces = forces + np.tile(position_force / n, n) + attitude
-        moment = k_o * cross(c.frame.rotation.T, desired.T).sum(axis=0)
+        # u_f plus each tip's share of the position springs, (k_f (p_a - p_t) + f/n) per tip in one pass.
+        squeeze = self.config.internal_force_gain * (c.frame.centroid - c.frame.tips)
+        forces = (squeeze + position_force / n).reshape(-1) + attitude
+        moment = k_o * attitude_moment(c.frame.rotation, desired)
         if self.config.joint_damping is not None:
             return TaskOutput(
                 forces, np.concatenate([position_force, moment]), True, -self.config.joint_damping * c.qdot_used

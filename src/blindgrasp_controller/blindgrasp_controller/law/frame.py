@@ -19,7 +19,7 @@ import numpy as np
 from allegro_description import transforms
 from allegro_description.frame import virtual_frame
 from allegro_description.joints import FINGERS
-from blindgrasp_controller.hand_model import HandModel, cross, skew
+from blindgrasp_controller.hand_model import HandModel, skew
 
 # The shared XYZ Euler convention (allegro_description.transforms): R = Rx(α) Ry(β) Rz(γ).
 wrap_angle = transforms.wrap_angle
@@ -251,20 +251,29 @@ class VirtualFrame:
 
     def columns_vjp(self, weights: np.ndarray) -> np.ndarray:
         """Σ_l (∂ρ_l/∂p_t)ᵀ w_l (3n,) for column weights w = [w_x w_y w_z] (3, 3), without the matrices."""
-        _, rho_y, rho_z = self.rotation.T
-        w_x, w_y, w_z = weights.T
-        # ρx = ρy × ρz: its weight moves onto ρy (as ρz × w_x) and onto ρz (as -ρy × w_x).
-        u_y = w_y + cross(rho_z, w_x)
-        u_z = w_z - cross(rho_y, w_x)
-        g_y = (u_y - rho_y * (rho_y @ u_y)) / self._dy_norm
-        h = (u_z - rho_z * (rho_z @ u_z)) / self._cz_norm
-        a, b = self.tips[2] - self.tips[0], self.tips[1] - self.tips[0]
-        a_h, b_h = cross(a, h), cross(b, h)
-        out = np.zeros(3 * self.tips.shape[0])
-        out[0:3] = g_y + a_h - b_h
-        out[3:6] = -g_y - a_h
-        out[6:9] = b_h
-        return out
+        # In plain floats (a fifth of the NumPy form's time on 3-vectors); rows of R: (ρx_i, ρy_i, ρz_i).
+        (_, yx, zx), (_, yy, zy), (_, yz, zz) = self.rotation.tolist()
+        (ax_, ay_, az_), (bx_, by_, bz_), (cx_, cy_, cz_) = weights.tolist()  # rows: (w_x_i, w_y_i, w_z_i)
+        # ρx = ρy × ρz: its weight w_x moves onto ρy (as ρz × w_x) and onto ρz (as -ρy × w_x).
+        uyx = ay_ + (zy * cx_ - zz * bx_)
+        uyy = by_ + (zz * ax_ - zx * cx_)
+        uyz = cy_ + (zx * bx_ - zy * ax_)
+        uzx = az_ - (yy * cx_ - yz * bx_)
+        uzy = bz_ - (yz * ax_ - yx * cx_)
+        uzz = cz_ - (yx * bx_ - yy * ax_)
+        k = yx * uyx + yy * uyy + yz * uyz
+        ny = self._dy_norm
+        gx, gy, gz = (uyx - yx * k) / ny, (uyy - yy * k) / ny, (uyz - yz * k) / ny
+        k = zx * uzx + zy * uzy + zz * uzz
+        nz = self._cz_norm
+        hx, hy, hz = (uzx - zx * k) / nz, (uzy - zy * k) / nz, (uzz - zz * k) / nz
+        (p1x, p1y, p1z), (p2x, p2y, p2z), (p3x, p3y, p3z) = self.tips[:3].tolist()
+        ax, ay, az = p3x - p1x, p3y - p1y, p3z - p1z  # a = p3 - p1
+        bx, by, bz = p2x - p1x, p2y - p1y, p2z - p1z  # b = p2 - p1
+        ahx, ahy, ahz = ay * hz - az * hy, az * hx - ax * hz, ax * hy - ay * hx  # a × h
+        bhx, bhy, bhz = by * hz - bz * hy, bz * hx - bx * hz, bx * hy - by * hx  # b × h
+        out = [gx + ahx - bhx, gy + ahy - bhy, gz + ahz - bhz, -gx - ahx, -gy - ahy, -gz - ahz, bhx, bhy, bhz]
+        return np.array(out + [0.0] * (3 * self.tips.shape[0] - 9))
 
     @cached_property
     def d_columns(self) -> np.ndarray:
