@@ -95,7 +95,7 @@ def measure(command: Sequence[str], cycles: int, warmup: int, env: dict[str, str
         period_ns = round(CONTROL_PERIOD * 1e9)
         next_send = time.perf_counter()
         k, measured_from = 0, None  # counting starts `warmup` states after the first answer (start-up work)
-        while measured_from is None or k < measured_from + cycles:
+        while measured_from is None or k < measured_from + cycles - 1:  # states measured_from .. +cycles-1
             k += 1
             if measured_from is None and latencies:
                 measured_from = k + warmup

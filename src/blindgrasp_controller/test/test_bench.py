@@ -53,6 +53,7 @@ def test_the_latency_rows_time_the_echo_and_the_node_in_their_own_processes(ros_
     for r in rows:
         assert 0.0 < float(r["p50"]) <= float(r["p99"]) <= float(r["max"])
         assert int(r["answered"]) + int(r["lost"]) == 300
+        assert int(r["lost"]) >= 0  # never more answers counted than states sent
         assert int(r["answered"]) >= 270, r.group(0)  # all but a few answered: the answerers ran the whole time
     ratio = re.search(r"node p99 / echo p99 = ([\d.]+) \(target <= 1.5\); domain (\d+)$", lines[-1])
     assert ratio, lines[-1]
