@@ -140,7 +140,11 @@ class ControllerNode(Node):
         self._controller: VirtualFrameController = make_controller(
             self._values["controller"], config, model_from(self._values)
         )
-        compiled.warm()  # the compiled kinematics loaded now, not in the first cycle (a third of a second)
+        started = time.perf_counter()
+        if compiled.warm() and time.perf_counter() - started > 1.0:  # loaded now, not in the first cycle
+            self.get_logger().info(
+                f"compiled the kinematics in {time.perf_counter() - started:.1f} s (numba; cached for the next start)"
+            )
         self._startup_mode = STARTUP_MODES[normalized_startup_mode(self._values["startup_mode"])]
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
