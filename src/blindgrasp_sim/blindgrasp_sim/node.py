@@ -666,8 +666,9 @@ class SimNode(Node):
         """
         if self.mode == "lockstep":
             # Before the first answer no controller is in the loop yet, and the state it would answer may
-            # have gone out before it subscribed: a short wait, not the whole timeout, and not counted as one.
-            joined = self._ever_answered
+            # have gone out before it subscribed: while the world stands still at the grasp (nothing moves
+            # on a tick), a short wait, not the whole timeout, and not counted as one.
+            joined = self._ever_answered or not self.waiting
             wait = self.lockstep_timeout if joined else min(self.lockstep_timeout, FIRST_ANSWER_WAIT)
             if not self._wait(time.monotonic() + wait, True, serve) and joined:
                 self.lockstep_timeouts += 1
