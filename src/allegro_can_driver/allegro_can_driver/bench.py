@@ -14,7 +14,6 @@ import argparse
 import gc
 import json
 import math
-import signal
 import subprocess
 import sys
 import threading
@@ -23,6 +22,7 @@ import uuid
 
 import can
 import numpy as np
+from blindgrasp_bringup.processes import interrupt
 from sensor_msgs.msg import JointState  # the node's per-cycle message, built but not published
 
 from allegro_can_driver.bus import open_bus
@@ -84,13 +84,7 @@ class _HandProcess:
         raise RuntimeError(f"the emulator did not start on {interface}:{channel}: {' | '.join(lines)}")
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        interrupt(self.proc)
         if self.proc.stdout is not None:
             self.proc.stdout.close()
 

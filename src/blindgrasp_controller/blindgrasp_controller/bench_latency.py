@@ -18,6 +18,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from blindgrasp_bringup.processes import interrupt
 
 from allegro_description.joints import JOINT_NAMES, NUM_JOINTS
 from allegro_description.timing import CONTROL_PERIOD
@@ -124,12 +125,7 @@ def measure(command: Sequence[str], cycles: int, warmup: int, env: dict[str, str
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        answerer.send_signal(2)
-        try:
-            answerer.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            answerer.kill()
-            answerer.wait()
+        interrupt(answerer)
 
 
 def run(cycles: int, warmup: int) -> list[str]:

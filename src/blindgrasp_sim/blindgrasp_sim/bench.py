@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from blindgrasp_bringup.processes import interrupt
 
 from allegro_description.hand import JointReading, close_loop
 from allegro_description.timing import CONTROL_PERIOD
@@ -198,12 +199,7 @@ def bench_nodes(
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        sim.send_signal(2)
-        try:
-            sim.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-            sim.wait()
+        interrupt(sim)
 
 
 def main(argv: list[str] | None = None) -> int:
