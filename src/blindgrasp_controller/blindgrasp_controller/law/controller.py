@@ -1228,8 +1228,8 @@ class ConventionalController(VirtualFrameController):
         desired = c.palm_rotation(c.r[3:])
         k_o = self.attitude_gain
         attitude = k_o * c.frame.columns_vjp(desired)  # K_o Σ_l (∂ρ_l/∂p_t)ᵀ ρ_l^d
-        # u_f plus each tip's share of the position springs, (k_f (p_a - p_t) + f/n) per tip in one pass.
-        squeeze = self.config.internal_force_gain * (c.frame.centroid - c.frame.tips)
+        # u_f plus each tip's share of the position springs, added per tip (no tiled copy of f/n).
+        squeeze = internal_force(c.frame.tips, c.frame.centroid, self.config.internal_force_gain).reshape(n, 3)
         forces = (squeeze + position_force / n).reshape(-1) + attitude
         moment = k_o * attitude_moment(c.frame.rotation, desired)
         if self.config.joint_damping is not None:
